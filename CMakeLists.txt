@@ -1,0 +1,43 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+cmake_minimum_required(VERSION 3.22)
+project(verdant VERSION 0.1.0 LANGUAGES C CXX)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(VERDANT_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(VERDANT_BUILD_PYTHON "Build the pybind11 module verdant._native" ON)
+option(VERDANT_BUILD_BENCHMARKS "Build the native peer programs used by benchmarks/" ON)
+
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+include(VerdantCompilerOptions)
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+# Debian's VTK 9.1 config names MPI::MPI_C without looking for MPI itself; PCL's io component
+# loads that config, so MPI is found first.
+find_package(MPI QUIET COMPONENTS C)
+find_package(PCL 1.12 REQUIRED COMPONENTS common io)
+find_package(Threads REQUIRED)
+
+add_subdirectory(native)
+
+if(VERDANT_BUILD_PYTHON)
+  # Blender 3.4 on Debian runs the system Python 3.11; the module must be built for that
+  # interpreter, never for another python3 that happens to come first on PATH.
+  set(Python_EXECUTABLE /usr/bin/python3 CACHE FILEPATH "Python the module is built for")
+  find_package(Python 3.11 REQUIRED COMPONENTS Interpreter Development.Module)
+  find_package(pybind11 2.10 REQUIRED CONFIG)
+  add_subdirectory(native/python)
+endif()
+
+if(VERDANT_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED CONFIG)
+  add_subdirectory(tests/native)
+endif()
+
+if(VERDANT_BUILD_BENCHMARKS)
+  add_subdirectory(benchmarks/peers)
+endif()

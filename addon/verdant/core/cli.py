@@ -1,0 +1,143 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""``bin/verdant``: the command line of DESIGN.md.
+
+Exit status: 0 on success, 1 when the work failed (one line on stderr says why; ``--debug``
+adds the traceback), 2 for a usage error (argparse prints the usage), 130 when interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import traceback
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+from . import ingest as ingest_stage
+from . import pipeline
+from .errors import EXPECTED_ERRORS, UsageError
+from .files import write_json
+from .native import _native
+from .scene import load_scene
+
+PROG = "verdant"
+
+
+def _write_report(args: argparse.Namespace, report: dict[str, Any]) -> None:
+    if getattr(args, "json", None):
+        write_json(args.json, report)
+
+
+def _cmd_ingest(args: argparse.Namespace) -> int:
+    options = {
+        "format": args.format,
+        "drop_non_finite": not args.keep_non_finite,
+        "units": args.units,
+        "encoding": args.encoding,
+    }
+    report = ingest_stage.ingest_file(args.input, args.out, options)
+    _write_report(args, report)
+    print(
+        f"{args.out}: {report['points']} points"
+        f" (colour: {'yes' if report['has_color'] else 'no'},"
+        f" normals: {'yes' if report['has_normals'] else 'no'}, units: {report['units']})"
+    )
+    return 0
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    scene = load_scene(args.scene)
+    out = Path(args.out) if args.out else None
+    report = pipeline.run(scene, out, log=print)
+    _write_report(args, report)
+    print(f"scene '{scene.name}' done in {report['timings_ms']['total'] / 1e3:.2f} s; "
+          f"outputs in {report['output_dir']}")
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    try:
+        from benchmarks import driver  # a source checkout puts the repository on sys.path
+    except ImportError:
+        raise UsageError(
+            "the benchmarks are not part of this installation; run bin/verdant bench from a "
+            "source checkout of Verdant (they live in benchmarks/)"
+        ) from None
+    report = driver.run_suite(args.suite, repeat=args.repeat, quick=args.quick, log=print)
+    if args.json:
+        write_json(args.json, report)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog=PROG,
+        description="Verdant: from scans of a real site to a planted landscape design.",
+    )
+    parser.add_argument("--version", action="version", version=f"verdant {_native.__version__}")
+    parser.add_argument("--debug", action="store_true", help="show the traceback of a failure")
+    commands = parser.add_subparsers(dest="command", metavar="<command>")
+    commands.required = True
+
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--json", metavar="FILE", help="write the machine-readable report here")
+
+    defaults = ingest_stage.default_options()
+    ingest = commands.add_parser(
+        "ingest", parents=[common], help="read a scan (PLY, PCD) and write it as PLY",
+        description="Read one point cloud, drop non-finite points, convert known units to "
+        "metres and write a PLY that keeps the float64 origin.",
+    )
+    ingest.add_argument("input", help="PLY or PCD file")
+    ingest.add_argument("--out", required=True, metavar="CLOUD.ply", help="output PLY")
+    ingest.add_argument("--format", choices=("auto", "ply", "pcd"), default=defaults["format"],
+                        help="input format (default: %(default)s, decided by the content)")
+    ingest.add_argument("--units", choices=tuple(ingest_stage.UNITS_TO_METRES),
+                        default=defaults["units"],
+                        help="units of the input; known units are converted to metres "
+                        "(default: %(default)s)")
+    ingest.add_argument("--encoding", choices=("binary_little_endian", "binary_big_endian", "ascii"),
+                        default=defaults["encoding"], help="output encoding (default: %(default)s)")
+    ingest.add_argument("--keep-non-finite", action="store_true",
+                        help="keep points with NaN/inf coordinates (default: drop them)")
+    ingest.set_defaults(handler=_cmd_ingest)
+
+    run = commands.add_parser(
+        "run", parents=[common], help="run a scene file's stages (everything but rendering)",
+        description="Validate a scene file, then run the stages it has sections for.",
+    )
+    run.add_argument("scene", help="scene file (.toml)")
+    run.add_argument("--out", metavar="DIR", help="output folder (default: the scene's output_dir)")
+    run.set_defaults(handler=_cmd_run)
+
+    bench = commands.add_parser(
+        "bench", parents=[common], help="benchmark Verdant side by side with its peers",
+        description="Run a benchmark suite: Verdant and its peers on the same data in one run.",
+    )
+    bench.add_argument("suite", choices=("ingest",), help="which benchmark to run")
+    bench.add_argument("--repeat", type=int, default=7, metavar="N",
+                       help="timed repetitions per case (default: %(default)s)")
+    bench.add_argument("--quick", action="store_true", help="fewer cases and repetitions (smoke run)")
+    bench.set_defaults(handler=_cmd_bench)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    handler: Callable[[argparse.Namespace], int] = args.handler
+    try:
+        return handler(args)
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130
+    except EXPECTED_ERRORS as error:
+        if args.debug:
+            traceback.print_exc()
+        message = " ".join(str(error).split("\n"))
+        print(f"{PROG}: error: {message}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,153 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Ingest: read a scan into Verdant's cloud type and write it as a PLY that keeps its origin."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+from .errors import EmptyInputError, UsageError
+from .native import _native
+
+PointCloud = _native.PointCloud
+
+# Length of one unit in metres. "unknown" leaves coordinates as they are and says so.
+UNITS_TO_METRES: dict[str, float | None] = {
+    "m": 1.0,
+    "ft": 0.3048,
+    "us-ft": 1200.0 / 3937.0,  # US survey foot
+    "unknown": None,
+}
+
+Progress = Callable[[float], Any]
+
+
+def default_options() -> dict[str, Any]:
+    """Ingest options with their defaults, taken from the native option structs (one source)."""
+    read = _native.ReadOptions()
+    write = _native.PlyWriteOptions()
+    return {
+        "format": read.format,
+        "drop_non_finite": read.drop_non_finite,
+        "units": "unknown",
+        "encoding": write.encoding,
+    }
+
+
+def _check_units(units: str) -> None:
+    if units not in UNITS_TO_METRES:
+        raise UsageError(f"unknown units '{units}'; use one of {', '.join(UNITS_TO_METRES)}")
+
+
+def read_cloud(
+    path: str | os.PathLike[str],
+    *,
+    format: str = "auto",
+    drop_non_finite: bool | None = None,
+    progress: Progress | None = None,
+) -> tuple[PointCloud, dict[str, Any]]:
+    """Read a PLY or PCD file. Returns the cloud and the reader's report.
+
+    Raises ``FormatError`` (a ``ValueError``) for malformed content and ``IoError`` (an
+    ``OSError``) when the file cannot be read; both name the file.
+    """
+    options = _native.ReadOptions()
+    options.format = format
+    if drop_non_finite is not None:
+        options.drop_non_finite = drop_non_finite
+    if progress is not None:
+        options.progress = progress
+    return _native.read_cloud(os.fspath(path), options)
+
+
+def convert_to_metres(cloud: PointCloud, units: str) -> str:
+    """Scale a cloud given in ``units`` to metres in place; returns the units it is now in."""
+    _check_units(units)
+    factor = UNITS_TO_METRES[units]
+    if factor is None:
+        return "unknown"
+    if factor != 1.0:
+        points = cloud.points  # a view: scaled in place, no copy
+        points *= factor
+        cloud.origin = cloud.origin * factor
+    return "m"
+
+
+def summary(cloud: PointCloud, units: str) -> dict[str, Any]:
+    """The fields DESIGN.md fixes for ``ingest --json``, plus the origin."""
+    low, high = cloud.bounds()
+    return {
+        "points": len(cloud),
+        "bounds": {"min": [float(v) for v in low], "max": [float(v) for v in high]},
+        "has_color": cloud.has_colors,
+        "has_normals": cloud.has_normals,
+        "units": units,
+        "origin": [float(v) for v in cloud.origin],
+    }
+
+
+def require_points(cloud: PointCloud, path: str | os.PathLike[str], report: dict[str, Any]) -> None:
+    if len(cloud) > 0:
+        return
+    dropped = report.get("dropped_non_finite", 0)
+    if dropped:
+        raise EmptyInputError(
+            f"{os.fspath(path)}: no finite points: all {dropped} points have NaN or infinite "
+            "coordinates; check the export or the depth scale"
+        )
+    raise EmptyInputError(f"{os.fspath(path)}: the file holds no points")
+
+
+def ingest_file(
+    input_path: str | os.PathLike[str],
+    output_path: str | os.PathLike[str],
+    options: dict[str, Any] | None = None,
+    progress: Progress | None = None,
+) -> dict[str, Any]:
+    """Read one cloud, convert it to metres when its units are known, write it as PLY.
+
+    ``options`` holds any of the keys of :func:`default_options`. Returns the report that
+    ``bin/verdant ingest --json`` writes.
+    """
+    effective = default_options()
+    unknown = set(options or {}) - set(effective)
+    if unknown:
+        raise UsageError(f"unknown ingest option(s): {', '.join(sorted(unknown))}")
+    effective.update(options or {})
+    _check_units(effective["units"])
+
+    started = time.perf_counter()
+    cloud, read_report = read_cloud(
+        input_path,
+        format=effective["format"],
+        drop_non_finite=effective["drop_non_finite"],
+        progress=progress,
+    )
+    read_done = time.perf_counter()
+    require_points(cloud, input_path, read_report)
+    units = convert_to_metres(cloud, effective["units"])
+
+    write_options = _native.PlyWriteOptions()
+    write_options.encoding = effective["encoding"]
+    write_options.comment = f"source {Path(input_path).name}"
+    _native.write_ply(cloud, os.fspath(output_path), write_options)
+    finished = time.perf_counter()
+
+    report = summary(cloud, units)
+    report.update(
+        {
+            "input": os.fspath(input_path),
+            "output": os.fspath(output_path),
+            "source_units": effective["units"],
+            "read": read_report,
+            "options": effective,
+            "timings_ms": {
+                "read": round((read_done - started) * 1e3, 3),
+                "write": round((finished - read_done) * 1e3, 3),
+                "total": round((finished - started) * 1e3, 3),
+            },
+        }
+    )
+    return report

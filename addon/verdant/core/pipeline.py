@@ -1,0 +1,110 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The pipeline: the stages of DESIGN.md, run in order for the sections a scene file has.
+
+Each stage defines its scene section here, next to the function that runs it, so the schema and
+the stage cannot drift apart. ``bin/verdant run``, the add-on and batch scripts all call
+:func:`run`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+from . import ingest as ingest_stage
+from .files import write_json
+from .native import _native
+from .scene import BOOL, CHOICE, INPUT_FILES, Key, Scene, SceneError, define_section
+
+Log = Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class Stage:
+    name: str
+    run: Callable[[Scene, Path, Log], dict[str, Any]]
+
+
+_ingest_defaults = ingest_stage.default_options()
+define_section(
+    "ingest",
+    "Scans to read. Each input is written to `ingest/<name>.ply` with its float64 origin.",
+    [
+        Key("inputs", INPUT_FILES, doc="PLY or PCD files, relative to the scene file"),
+        Key("format", CHOICE, _ingest_defaults["format"], "file format; auto reads the content",
+            choices=("auto", "ply", "pcd")),
+        Key("drop_non_finite", BOOL, _ingest_defaults["drop_non_finite"],
+            "drop points with NaN or infinite coordinates"),
+        Key("units", CHOICE, _ingest_defaults["units"],
+            "units of the input coordinates; known units are converted to metres",
+            choices=tuple(ingest_stage.UNITS_TO_METRES)),
+        Key("encoding", CHOICE, _ingest_defaults["encoding"], "encoding of the written PLY",
+            choices=("binary_little_endian", "binary_big_endian", "ascii")),
+    ],
+)
+
+
+def _unique_names(paths: list[Path]) -> list[str]:
+    names: list[str] = []
+    for path in paths:
+        stem, n = path.stem, 2
+        name = stem
+        while name in names:
+            name, n = f"{stem}_{n}", n + 1
+        names.append(name)
+    return names
+
+
+def _run_ingest(scene: Scene, out_dir: Path, log: Log) -> dict[str, Any]:
+    section = scene.section("ingest")
+    options = {key: section[key] for key in ("format", "drop_non_finite", "units", "encoding")}
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_json(out_dir / "options.json", scene.effective()["ingest"])
+    clouds = []
+    inputs: list[Path] = section["inputs"]
+    for index, (path, name) in enumerate(zip(inputs, _unique_names(inputs)), start=1):
+        report = ingest_stage.ingest_file(path, out_dir / f"{name}.ply", options)
+        log(f"  ingest [{index}/{len(inputs)}] {path.name}: {report['points']} points"
+            f" -> {out_dir.name}/{name}.ply ({report['timings_ms']['total']:.0f} ms)")
+        clouds.append(report)
+    return {"clouds": clouds, "points": sum(c["points"] for c in clouds)}
+
+
+STAGES: list[Stage] = [Stage("ingest", _run_ingest)]
+
+
+def run(scene: Scene, out_dir: str | Path | None = None, log: Log | None = None) -> dict[str, Any]:
+    """Run every stage the scene has a section for; returns the scene report.
+
+    Writes ``scene.effective.json`` (the options in force, defaults included) and
+    ``report.json`` into the output folder, and each stage's outputs into a folder of its name.
+    """
+    log = log or (lambda message: None)
+    stages = [stage for stage in STAGES if scene.has(stage.name)]
+    if not stages:
+        raise SceneError(
+            f"{scene.path or 'scene'}: names no stage to run; add a section for one of: "
+            + ", ".join(f"[{stage.name}]" for stage in STAGES)
+        )
+    out = Path(out_dir) if out_dir is not None else scene.output_dir
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "scene.effective.json", scene.effective())
+    report: dict[str, Any] = {
+        "scene": scene.name,
+        "scene_file": str(scene.path) if scene.path else None,
+        "verdant_version": _native.__version__,
+        "output_dir": str(out),
+        "stages": {},
+        "timings_ms": {},
+    }
+    started = time.perf_counter()
+    for number, stage in enumerate(stages, start=1):
+        log(f"[{number}/{len(stages)}] {stage.name}")
+        stage_started = time.perf_counter()
+        report["stages"][stage.name] = stage.run(scene, out / stage.name, log)
+        report["timings_ms"][stage.name] = round((time.perf_counter() - stage_started) * 1e3, 3)
+    report["timings_ms"]["total"] = round((time.perf_counter() - started) * 1e3, 3)
+    write_json(out / "report.json", report)
+    return report

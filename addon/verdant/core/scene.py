@@ -1,0 +1,268 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Scene files: one TOML file names a scene's inputs, per-stage options and outputs.
+
+The schema is built from sections that each stage defines with :func:`define_section`. Loading
+checks the whole file against it before any work starts: an unknown section or key, a value of
+the wrong type, a choice outside its list or an input file that does not exist is rejected with
+a :class:`SceneError` that names the key and the reason.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import os
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .errors import SceneError
+
+REQUIRED = object()
+
+# Kinds of value a key may hold.
+BOOL, INT, FLOAT, STR, CHOICE, PATH, INPUT_FILES = (
+    "bool",
+    "int",
+    "float",
+    "str",
+    "choice",
+    "path",
+    "input files",
+)
+
+
+@dataclass(frozen=True)
+class Key:
+    name: str
+    kind: str
+    default: Any = REQUIRED
+    doc: str = ""
+    choices: tuple[str, ...] = ()
+    minimum: float | None = None
+    maximum: float | None = None
+
+
+@dataclass
+class Section:
+    name: str
+    doc: str
+    keys: dict[str, Key] = field(default_factory=dict)
+
+
+SCHEMA: dict[str, Section] = {}
+
+
+def define_section(name: str, doc: str, keys: list[Key]) -> Section:
+    """Add a section to the scene schema (each stage defines its own, once)."""
+    if name in SCHEMA:
+        raise RuntimeError(f"scene section [{name}] is defined twice")
+    section = Section(name, doc, {key.name: key for key in keys})
+    SCHEMA[name] = section
+    return section
+
+
+define_section(
+    "scene",
+    "What the scene is and where its outputs go.",
+    [
+        Key("name", STR, None, "name used in reports; defaults to the file name without .toml"),
+        Key(
+            "output_dir",
+            PATH,
+            None,
+            "folder for every output, relative to the scene file; defaults to out/<name>; "
+            "`--out` overrides it",
+        ),
+        Key("seed", INT, 0, "seed of every random choice, so a scene reruns to the same bytes",
+            minimum=0, maximum=2**63 - 1),
+        Key("description", STR, "", "free text carried into the report"),
+    ],
+)
+
+
+@dataclass
+class Scene:
+    """A validated scene: every section present in the file, with defaults filled in."""
+
+    path: Path | None
+    base_dir: Path
+    values: dict[str, dict[str, Any]]
+
+    @property
+    def name(self) -> str:
+        return self.values["scene"]["name"]
+
+    @property
+    def output_dir(self) -> Path:
+        return self.values["scene"]["output_dir"]
+
+    def has(self, section: str) -> bool:
+        return section in self.values
+
+    def section(self, section: str) -> dict[str, Any]:
+        return self.values[section]
+
+    def effective(self) -> dict[str, Any]:
+        """The effective options as JSON-able data (paths as strings)."""
+
+        def plain(value: Any) -> Any:
+            if isinstance(value, Path):
+                return str(value)
+            if isinstance(value, list):
+                return [plain(v) for v in value]
+            return value
+
+        return {
+            name: {key: plain(value) for key, value in section.items()}
+            for name, section in self.values.items()
+        }
+
+
+def _suggest(word: str, known: list[str]) -> str:
+    close = difflib.get_close_matches(word, known, n=1)
+    return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+def _type_name(value: Any) -> str:
+    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string",
+            list: "a list", dict: "a table"}.get(type(value), type(value).__name__)
+
+
+def _check_value(key: Key, value: Any, base_dir: Path) -> tuple[Any, str | None]:
+    """Returns (converted value, None) or (None, reason)."""
+    if key.kind == BOOL:
+        if not isinstance(value, bool):
+            return None, f"expected true or false, got {_type_name(value)}"
+        return value, None
+    if key.kind in (INT, FLOAT):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return None, f"expected a number, got {_type_name(value)}"
+        if key.kind == INT and not isinstance(value, int):
+            return None, f"expected an integer, got {value!r}"
+        if isinstance(value, float) and not math.isfinite(value):
+            return None, f"expected a finite number, got {value!r}"
+        if key.minimum is not None and value < key.minimum:
+            return None, f"{value!r} is below the minimum {key.minimum:g}"
+        if key.maximum is not None and value > key.maximum:
+            return None, f"{value!r} is above the maximum {key.maximum:g}"
+        return (float(value) if key.kind == FLOAT else value), None
+    if key.kind in (STR, CHOICE, PATH):
+        if not isinstance(value, str):
+            return None, f"expected a string, got {_type_name(value)}"
+        if key.kind == CHOICE and value not in key.choices:
+            return None, f"'{value}' is not one of {', '.join(key.choices)}"
+        if key.kind == PATH:
+            if not value:
+                return None, "the path is empty"
+            return (base_dir / value), None
+        return value, None
+    if key.kind == INPUT_FILES:
+        if isinstance(value, str):
+            value = [value]
+        if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+            return None, "expected a file name or a list of file names"
+        if not value:
+            return None, "the list is empty; name at least one input file"
+        paths = []
+        for item in value:
+            path = base_dir / item
+            if not path.exists():
+                return None, f"'{item}' does not exist (looked for {path})"
+            if not path.is_file():
+                return None, f"'{item}' is not a file ({path})"
+            paths.append(path)
+        return paths, None
+    raise RuntimeError(f"unknown key kind {key.kind!r}")
+
+
+def parse_scene(text: str, base_dir: Path, source: str = "<scene>",
+                default_name: str = "scene") -> Scene:
+    """Validate TOML text against the schema. Relative paths are taken from ``base_dir``."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise SceneError(f"{source}: not valid TOML: {error}") from None
+
+    problems: list[str] = []
+    values: dict[str, dict[str, Any]] = {}
+    known_sections = sorted(SCHEMA)
+    for section_name, content in data.items():
+        if section_name not in SCHEMA:
+            problems.append(
+                f"unknown section [{section_name}]{_suggest(section_name, known_sections)}; "
+                f"known sections: {', '.join(known_sections)}"
+            )
+            continue
+        if not isinstance(content, dict):
+            problems.append(f"'{section_name}' must be a section ([{section_name}]), not a value")
+            continue
+        section = SCHEMA[section_name]
+        checked: dict[str, Any] = {}
+        for key_name, value in content.items():
+            key = section.keys.get(key_name)
+            if key is None:
+                problems.append(
+                    f"[{section_name}] unknown key '{key_name}'"
+                    f"{_suggest(key_name, list(section.keys))}; known keys: "
+                    f"{', '.join(section.keys)}"
+                )
+                continue
+            converted, reason = _check_value(key, value, base_dir)
+            if reason is not None:
+                problems.append(f"[{section_name}] {key_name}: {reason}")
+            else:
+                checked[key_name] = converted
+        for key in section.keys.values():
+            if key.name in checked or key.name in content:
+                continue
+            if key.default is REQUIRED:
+                problems.append(f"[{section_name}] {key.name}: required ({key.doc})")
+            else:
+                checked[key.name] = key.default
+        values[section_name] = checked
+
+    if problems:
+        more = f" (and {len(problems) - 1} more: {'; '.join(problems[1:])})" if len(problems) > 1 else ""
+        raise SceneError(f"{source}: {problems[0]}{more}")
+
+    scene_values = values.setdefault(
+        "scene", {key.name: key.default for key in SCHEMA["scene"].keys.values()}
+    )
+    if not scene_values.get("name"):
+        scene_values["name"] = default_name
+    if scene_values.get("output_dir") is None:
+        scene_values["output_dir"] = base_dir / "out" / scene_values["name"]
+    return Scene(path=None, base_dir=base_dir, values=values)
+
+
+def load_scene(path: str | os.PathLike[str]) -> Scene:
+    """Read and validate a scene file; raises SceneError or OSError with the reason."""
+    scene_path = Path(path)
+    if scene_path.is_dir():
+        raise SceneError(f"{scene_path}: is a directory; give a scene file (.toml)")
+    try:
+        text = scene_path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise SceneError(f"{scene_path}: no such scene file") from None
+    except UnicodeDecodeError:
+        raise SceneError(f"{scene_path}: not a text file (scene files are UTF-8 TOML)") from None
+    scene = parse_scene(text, scene_path.resolve().parent, str(scene_path), scene_path.stem)
+    scene.path = scene_path.resolve()
+    return scene
+
+
+def describe_schema() -> str:
+    """The schema as Markdown, for docs/scene-file.md."""
+    lines: list[str] = []
+    for section in SCHEMA.values():
+        lines += [f"### [{section.name}]", "", section.doc, "", "| key | kind | default | meaning |",
+                  "| --- | --- | --- | --- |"]
+        for key in section.keys.values():
+            kind = key.kind if key.kind != CHOICE else " / ".join(key.choices)
+            default = "required" if key.default is REQUIRED else f"`{key.default!r}`"
+            lines.append(f"| `{key.name}` | {kind} | {default} | {key.doc} |")
+        lines.append("")
+    return "\n".join(lines)
+

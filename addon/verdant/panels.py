@@ -1,0 +1,41 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The "Verdant" tab of the 3D View sidebar."""
+
+from __future__ import annotations
+
+import bpy
+
+from . import scan_objects
+from .operators import VERDANT_OT_import_scan
+
+
+class VIEW3D_PT_verdant_scan(bpy.types.Panel):
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "Verdant"
+    bl_label = "Scan"
+
+    def draw(self, context):
+        layout = self.layout
+        settings = context.scene.verdant
+        column = layout.column(align=True)
+        column.prop(settings, "units")
+        column.prop(settings, "drop_non_finite")
+        column.prop(settings, "point_radius")
+        layout.operator(VERDANT_OT_import_scan.bl_idname, icon="IMPORT")
+
+        scans = scan_objects.scan_objects(context.scene)
+        if not scans:
+            layout.label(text="No scans yet", icon="INFO")
+            return
+        box = layout.box()
+        for obj in scans:
+            row = box.row()
+            row.label(text=obj.name, icon="OUTLINER_OB_POINTCLOUD")
+            row.label(text=f"{len(obj.data.vertices):,} points")
+        origin = scan_objects.site_origin(context.scene)
+        if origin is not None:
+            layout.label(text="Site origin: " + ", ".join(f"{v:.3f}" for v in origin))
+
+
+CLASSES = (VIEW3D_PT_verdant_scan,)

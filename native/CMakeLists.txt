@@ -1,0 +1,21 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+add_library(verdant STATIC
+  src/common/file.cpp
+  src/common/point_cloud.cpp
+  src/common/progress.cpp
+  src/io/cloud_io.cpp
+  src/io/pcd_reader.cpp
+  src/io/ply_header.cpp
+  src/io/ply_reader.cpp
+  src/io/ply_writer.cpp
+)
+add_library(verdant::verdant ALIAS verdant)
+target_include_directories(verdant
+  PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
+  PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src
+)
+target_link_libraries(verdant
+  PUBLIC Eigen3::Eigen verdant_options Threads::Threads
+  PRIVATE ${PCL_IO_LIBRARIES} ${PCL_COMMON_LIBRARIES}
+)
+target_include_directories(verdant SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})

@@ -1,0 +1,291 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// verdant._native: bindings only. No logic lives here beyond converting between numpy/Python
+// and the C++ types; the Python package builds its API on top.
+#include <pybind11/eigen.h>
+#include <pybind11/functional.h>
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <cstring>
+#include <memory>
+#include <optional>
+#include <string>
+
+#include "verdant/common/errors.hpp"
+#include "verdant/common/point_cloud.hpp"
+#include "verdant/io/cloud_io.hpp"
+
+namespace py = pybind11;
+using namespace verdant;
+
+static_assert(sizeof(Eigen::Vector3f) == 3 * sizeof(float), "points must be packed xyz");
+static_assert(sizeof(Rgb8) == 3, "colours must be packed rgb");
+
+namespace {
+
+// A numpy array that aliases `data` and keeps `owner` alive: no copy for millions of points.
+template <typename T>
+py::array_t<T> view(T* data, std::size_t rows, std::size_t cols, py::handle owner) {
+  if (rows == 0) return py::array_t<T>(std::vector<py::ssize_t>{0, static_cast<py::ssize_t>(cols)});
+  return py::array_t<T>(
+      {static_cast<py::ssize_t>(rows), static_cast<py::ssize_t>(cols)},
+      {static_cast<py::ssize_t>(cols * sizeof(T)), static_cast<py::ssize_t>(sizeof(T))}, data,
+      owner);
+}
+
+template <typename T>
+py::array_t<T, py::array::c_style | py::array::forcecast> as_rows(py::handle array,
+                                                                  const char* what) {
+  auto a = py::array_t<T, py::array::c_style | py::array::forcecast>::ensure(array);
+  if (!a) throw std::invalid_argument(std::string(what) + " must be an array of numbers");
+  if (a.ndim() != 2 || a.shape(1) != 3) {
+    throw std::invalid_argument(std::string(what) + " must have shape (N, 3), got " +
+                                std::string(py::str(py::getattr(array, "shape", py::none()))));
+  }
+  return a;
+}
+
+void set_points(PointCloud& cloud, py::handle array) {
+  const auto a = as_rows<float>(array, "points");
+  const auto n = static_cast<std::size_t>(a.shape(0));
+  cloud.points.resize(n);
+  std::memcpy(static_cast<void*>(cloud.points.data()), a.data(), n * sizeof(Eigen::Vector3f));
+}
+
+void set_normals(PointCloud& cloud, py::handle array) {
+  if (array.is_none()) {
+    cloud.normals.clear();
+    return;
+  }
+  const auto a = as_rows<float>(array, "normals");
+  const auto n = static_cast<std::size_t>(a.shape(0));
+  if (n != cloud.size()) {
+    throw std::invalid_argument("normals has " + std::to_string(n) + " rows for " +
+                                std::to_string(cloud.size()) + " points");
+  }
+  cloud.normals.resize(n);
+  std::memcpy(static_cast<void*>(cloud.normals.data()), a.data(), n * sizeof(Eigen::Vector3f));
+}
+
+void set_colors(PointCloud& cloud, py::handle array) {
+  if (array.is_none()) {
+    cloud.colors.clear();
+    return;
+  }
+  const auto a = as_rows<std::uint8_t>(array, "colors");
+  const auto n = static_cast<std::size_t>(a.shape(0));
+  if (n != cloud.size()) {
+    throw std::invalid_argument("colors has " + std::to_string(n) + " rows for " +
+                                std::to_string(cloud.size()) + " points");
+  }
+  cloud.colors.resize(n);
+  std::memcpy(cloud.colors.data(), a.data(), n * sizeof(Rgb8));
+}
+
+py::dict report_dict(const io::ReadReport& r) {
+  py::dict d;
+  d["format"] = r.format;
+  d["encoding"] = r.encoding;
+  d["points_in_file"] = r.points_in_file;
+  d["dropped_non_finite"] = r.dropped_non_finite;
+  d["cleared_normals"] = r.cleared_normals;
+  d["width"] = r.width;
+  d["height"] = r.height;
+  d["ignored"] = r.ignored;
+  d["read_ms"] = r.read_ms;
+  return d;
+}
+
+// Wraps a Python callable so native loops can call it with the GIL released around them. The
+// callable sits behind a shared_ptr whose deleter takes the GIL, so the std::function may be
+// copied and destroyed on any thread without touching Python reference counts.
+ProgressCallback wrap_progress(const py::object& callback) {
+  if (callback.is_none()) return {};
+  std::shared_ptr<py::object> held(new py::object(callback), [](py::object* o) {
+    py::gil_scoped_acquire gil;
+    delete o;
+  });
+  return [held](double fraction) {
+    py::gil_scoped_acquire gil;
+    const py::object result = (*held)(fraction);
+    return result.is_none() || result.cast<bool>();
+  };
+}
+
+io::CloudFormat format_from_string(const std::string& name) {
+  if (name == "auto") return io::CloudFormat::kAuto;
+  if (name == "ply") return io::CloudFormat::kPly;
+  if (name == "pcd") return io::CloudFormat::kPcd;
+  throw std::invalid_argument("unknown cloud format '" + name + "'; use auto, ply or pcd");
+}
+
+std::string format_to_string(io::CloudFormat format) {
+  switch (format) {
+    case io::CloudFormat::kAuto:
+      return "auto";
+    case io::CloudFormat::kPly:
+      return "ply";
+    case io::CloudFormat::kPcd:
+      return "pcd";
+  }
+  return "auto";
+}
+
+}  // namespace
+
+PYBIND11_MODULE(_native, m) {
+  m.doc() = "Verdant's native library (C++): point clouds and their readers and writers.";
+  m.attr("__version__") = VERDANT_VERSION;
+
+  // Project errors. FormatError is also a ValueError and IoError an OSError, so callers that
+  // catch the standard types keep working.
+  auto base = py::register_exception<Error>(m, "VerdantError", PyExc_RuntimeError);
+  static py::object format_error = py::reinterpret_steal<py::object>(PyErr_NewExceptionWithDoc(
+      "verdant._native.FormatError", "A file's content does not follow its format.",
+      py::make_tuple(base, py::handle(PyExc_ValueError)).ptr(), nullptr));
+  static py::object io_error = py::reinterpret_steal<py::object>(PyErr_NewExceptionWithDoc(
+      "verdant._native.IoError", "The file system refused a read or write.",
+      py::make_tuple(base, py::handle(PyExc_OSError)).ptr(), nullptr));
+  static py::object cancelled = py::reinterpret_steal<py::object>(PyErr_NewExceptionWithDoc(
+      "verdant._native.Cancelled", "The progress callback asked the work to stop.",
+      py::make_tuple(base).ptr(), nullptr));
+  m.attr("FormatError") = format_error;
+  m.attr("IoError") = io_error;
+  m.attr("Cancelled") = cancelled;
+  py::register_exception_translator([](std::exception_ptr p) {
+    try {
+      if (p) std::rethrow_exception(p);
+    } catch (const FormatError& e) {
+      PyErr_SetString(format_error.ptr(), e.what());
+    } catch (const IoError& e) {
+      PyErr_SetString(io_error.ptr(), e.what());
+    } catch (const Cancelled& e) {
+      PyErr_SetString(cancelled.ptr(), e.what());
+    }
+  });
+
+  py::class_<PointCloud>(m, "PointCloud",
+                         "Points as float32 relative to a float64 origin (absolute = origin + "
+                         "point), with optional normals and 8-bit colours.")
+      .def(py::init<>())
+      .def(py::init([](py::handle points, py::handle normals, py::handle colors,
+                       const Eigen::Vector3d& origin) {
+             PointCloud cloud;
+             cloud.origin = origin;
+             set_points(cloud, points);
+             set_normals(cloud, normals);
+             set_colors(cloud, colors);
+             cloud.check_consistent();
+             return cloud;
+           }),
+           py::arg("points"), py::arg("normals") = py::none(), py::arg("colors") = py::none(),
+           py::arg("origin") = Eigen::Vector3d::Zero())
+      .def("__len__", &PointCloud::size)
+      .def_property_readonly("size", &PointCloud::size)
+      .def_property(
+          "origin", [](const PointCloud& c) { return c.origin; },
+          [](PointCloud& c, const Eigen::Vector3d& o) {
+            if (!o.allFinite()) throw std::invalid_argument("origin must be finite");
+            c.origin = o;
+          },
+          "float64 offset added to every point")
+      .def_property(
+          "points",
+          [](py::object self) {
+            auto& c = self.cast<PointCloud&>();
+            return view(c.points.empty() ? nullptr : c.points.data()->data(), c.size(), 3, self);
+          },
+          [](PointCloud& c, py::handle a) {
+            set_points(c, a);
+            if (c.has_normals() && c.normals.size() != c.size()) c.normals.clear();
+            if (c.has_colors() && c.colors.size() != c.size()) c.colors.clear();
+          },
+          "(N, 3) float32 view of the points relative to origin (no copy)")
+      .def_property(
+          "normals",
+          [](py::object self) -> py::object {
+            auto& c = self.cast<PointCloud&>();
+            if (!c.has_normals()) return py::none();
+            return view(c.normals.data()->data(), c.size(), 3, self);
+          },
+          [](PointCloud& c, py::handle a) { set_normals(c, a); },
+          "(N, 3) float32 view of the normals, or None")
+      .def_property(
+          "colors",
+          [](py::object self) -> py::object {
+            auto& c = self.cast<PointCloud&>();
+            if (!c.has_colors()) return py::none();
+            return view(&c.colors.data()->r, c.size(), 3, self);
+          },
+          [](PointCloud& c, py::handle a) { set_colors(c, a); },
+          "(N, 3) uint8 view of the colours, or None")
+      .def_property_readonly("has_normals", &PointCloud::has_normals)
+      .def_property_readonly("has_colors", &PointCloud::has_colors)
+      .def(
+          "bounds",
+          [](const PointCloud& c) {
+            const Bounds b = c.bounds();
+            return py::make_tuple(b.min, b.max);
+          },
+          "(min, max) corners in absolute float64 coordinates")
+      .def("__repr__", [](const PointCloud& c) {
+        return "<verdant PointCloud " + std::to_string(c.size()) + " points" +
+               (c.has_normals() ? ", normals" : "") + (c.has_colors() ? ", colours" : "") + ">";
+      });
+
+  m.def(
+      "remove_non_finite",
+      [](PointCloud& cloud) {
+        const auto r = remove_non_finite(cloud);
+        py::dict d;
+        d["removed_points"] = r.removed_points;
+        d["cleared_normals"] = r.cleared_normals;
+        return d;
+      },
+      py::arg("cloud"), "Drop points with NaN/inf coordinates in place; returns the counts.");
+
+  py::class_<io::ReadOptions>(m, "ReadOptions")
+      .def(py::init<>())
+      .def_readwrite("drop_non_finite", &io::ReadOptions::drop_non_finite)
+      .def_property(
+          "format", [](const io::ReadOptions& o) { return format_to_string(o.format); },
+          [](io::ReadOptions& o, const std::string& s) { o.format = format_from_string(s); })
+      .def_property(
+          "progress", [](const io::ReadOptions&) { return py::none(); },
+          [](io::ReadOptions& o, const py::object& cb) { o.progress = wrap_progress(cb); },
+          "callable(fraction) -> bool|None; False cancels");
+
+  py::class_<io::PlyWriteOptions>(m, "PlyWriteOptions")
+      .def(py::init<>())
+      .def_property(
+          "encoding", [](const io::PlyWriteOptions& o) { return io::to_string(o.encoding); },
+          [](io::PlyWriteOptions& o, const std::string& s) {
+            o.encoding = io::ply_encoding_from_string(s);
+          })
+      .def_readwrite("write_normals", &io::PlyWriteOptions::write_normals)
+      .def_readwrite("write_colors", &io::PlyWriteOptions::write_colors)
+      .def_readwrite("comment", &io::PlyWriteOptions::comment);
+
+  m.def(
+      "read_cloud",
+      [](const std::string& path, const io::ReadOptions& options) {
+        io::ReadResult result;
+        {
+          py::gil_scoped_release release;
+          result = io::read_cloud(path, options);
+        }
+        return py::make_tuple(std::move(result.cloud), report_dict(result.report));
+      },
+      py::arg("path"), py::arg("options") = io::ReadOptions(),
+      "Read a PLY or PCD file; returns (PointCloud, report dict).");
+
+  m.def(
+      "write_ply",
+      [](const PointCloud& cloud, const std::string& path, const io::PlyWriteOptions& options) {
+        py::gil_scoped_release release;
+        io::write_ply(cloud, path, options);
+      },
+      py::arg("cloud"), py::arg("path"), py::arg("options") = io::PlyWriteOptions(),
+      "Write a PLY atomically (temporary file, then rename), keeping the float64 origin.");
+}

@@ -1,0 +1,25 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+include(GoogleTest)
+
+add_executable(verdant_tests
+  common/test_file.cpp
+  common/test_point_cloud.cpp
+  common/test_progress.cpp
+  io/test_cloud_io.cpp
+  io/test_pcd_reader.cpp
+  io/test_ply_reader.cpp
+  io/test_ply_writer.cpp
+)
+target_include_directories(verdant_tests PRIVATE
+  ${CMAKE_CURRENT_SOURCE_DIR}
+  ${PROJECT_SOURCE_DIR}/native/src
+)
+target_link_libraries(verdant_tests PRIVATE verdant::verdant verdant_options GTest::gtest_main)
+# Tests read ../shared/data beside the checkout; VERDANT_DATA overrides it at run time.
+target_compile_definitions(verdant_tests PRIVATE
+  VERDANT_DEFAULT_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data"
+)
+gtest_discover_tests(verdant_tests DISCOVERY_TIMEOUT 60)
+# PCL is the independent oracle for the PCD tests (it writes files that Verdant reads back).
+target_include_directories(verdant_tests SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
+target_link_libraries(verdant_tests PRIVATE ${PCL_IO_LIBRARIES} ${PCL_COMMON_LIBRARIES})

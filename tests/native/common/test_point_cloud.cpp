@@ -1,0 +1,78 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include "verdant/common/point_cloud.hpp"
+
+#include <gtest/gtest.h>
+
+#include <limits>
+
+namespace verdant {
+namespace {
+
+constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
+constexpr float kInf = std::numeric_limits<float>::infinity();
+
+TEST(PointCloud, BoundsAddTheFloat64Origin) {
+  PointCloud cloud;
+  cloud.origin = {500000.0, 3500000.0, 12.5};
+  cloud.points = {{0.25f, -1.0f, 0.0f}, {2.0f, 3.0f, -0.5f}};
+  const Bounds b = cloud.bounds();
+  EXPECT_DOUBLE_EQ(b.min.x(), 500000.25);
+  EXPECT_DOUBLE_EQ(b.min.y(), 3499999.0);
+  EXPECT_DOUBLE_EQ(b.min.z(), 12.0);
+  EXPECT_DOUBLE_EQ(b.max.x(), 500002.0);
+  EXPECT_DOUBLE_EQ(b.max.y(), 3500003.0);
+  EXPECT_DOUBLE_EQ(b.max.z(), 12.5);
+}
+
+TEST(PointCloud, EmptyCloudHasNoBounds) {
+  PointCloud cloud;
+  EXPECT_THROW(cloud.bounds(), std::invalid_argument);
+}
+
+TEST(PointCloud, MismatchedAttributesAreRejected) {
+  PointCloud cloud;
+  cloud.points = {{0, 0, 0}, {1, 1, 1}};
+  cloud.colors = {{1, 2, 3}};
+  EXPECT_THROW(cloud.check_consistent(), std::invalid_argument);
+  cloud.colors.clear();
+  cloud.normals = {{0, 0, 1}};
+  EXPECT_THROW(cloud.check_consistent(), std::invalid_argument);
+  cloud.normals.clear();
+  cloud.origin.x() = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_THROW(cloud.check_consistent(), std::invalid_argument);
+}
+
+TEST(RemoveNonFinite, DropsPointsAndKeepsAttributesAligned) {
+  PointCloud cloud;
+  cloud.points = {{0, 0, 0}, {kNaN, 0, 0}, {1, 1, 1}, {0, kInf, 0}, {2, 2, 2}};
+  cloud.colors = {{1, 1, 1}, {2, 2, 2}, {3, 3, 3}, {4, 4, 4}, {5, 5, 5}};
+  cloud.normals = {{0, 0, 1}, {0, 0, 1}, {kNaN, 0, 0}, {0, 0, 1}, {1, 0, 0}};
+  const auto report = remove_non_finite(cloud);
+  EXPECT_EQ(report.removed_points, 2u);
+  EXPECT_EQ(report.cleared_normals, 1u);
+  ASSERT_EQ(cloud.size(), 3u);
+  EXPECT_EQ(cloud.colors[0], (Rgb8{1, 1, 1}));
+  EXPECT_EQ(cloud.colors[1], (Rgb8{3, 3, 3}));
+  EXPECT_EQ(cloud.colors[2], (Rgb8{5, 5, 5}));
+  EXPECT_EQ(cloud.points[2], Eigen::Vector3f(2, 2, 2));
+  EXPECT_EQ(cloud.normals[1], Eigen::Vector3f::Zero());  // unknown, not NaN
+  EXPECT_EQ(cloud.normals[2], Eigen::Vector3f(1, 0, 0));
+}
+
+TEST(RemoveNonFinite, AllNaNLeavesAnEmptyCloud) {
+  PointCloud cloud;
+  cloud.points.assign(100, Eigen::Vector3f(kNaN, kNaN, kNaN));
+  EXPECT_EQ(remove_non_finite(cloud).removed_points, 100u);
+  EXPECT_TRUE(cloud.empty());
+}
+
+TEST(RemoveNonFinite, CleanCloudIsUnchanged) {
+  PointCloud cloud;
+  cloud.points = {{0, 0, 0}, {1, 2, 3}, {-4, 5, 6}};
+  const PointCloud before = cloud;
+  EXPECT_EQ(remove_non_finite(cloud).removed_points, 0u);
+  EXPECT_EQ(cloud.points, before.points);
+}
+
+}  // namespace
+}  // namespace verdant
