@@ -1,0 +1,101 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""bin/verdant as a user runs it: exit codes, one-line reasons, the --json reports."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from datasets import shared_file
+from samples import bad_files, coloured_ply
+
+ROOT = Path(__file__).resolve().parents[3]
+VERDANT = ROOT / "bin" / "verdant"
+
+
+def verdant(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([str(VERDANT), *map(str, args)], capture_output=True, text=True,
+                          cwd=cwd, timeout=600)
+
+
+def test_ingest_json_has_the_contract_fields(tmp_path):
+    path = shared_file("pcl-test/table_scene_mug_stereo_textured.pcd")
+    result = verdant("ingest", path, "--out", tmp_path / "mug.ply", "--json", tmp_path / "r.json")
+    assert result.returncode == 0, result.stderr
+    report = json.loads((tmp_path / "r.json").read_text())
+    for key in ("points", "bounds", "has_color", "has_normals", "units"):
+        assert key in report
+    assert report["points"] == 209280 and report["has_color"] is True
+    assert "209280 points" in result.stdout
+
+
+def test_ingest_of_a_bunny_scan_round_trips(tmp_path):
+    path = shared_file("stanford-bunny-scans/bun045.ply")
+    assert verdant("ingest", path, "--out", tmp_path / "a.ply").returncode == 0
+    result = verdant("ingest", tmp_path / "a.ply", "--out", tmp_path / "b.ply",
+                     "--json", tmp_path / "b.json")
+    assert result.returncode == 0, result.stderr
+    assert json.loads((tmp_path / "b.json").read_text())["points"] == 40097
+
+
+@pytest.mark.parametrize("name", ["empty", "truncated", "wrong_header", "directory", "all_nan",
+                                  "unknown_format"])
+def test_failures_print_one_line_and_exit_1(tmp_path, name):
+    path = bad_files(tmp_path / "bad")[name]
+    result = verdant("ingest", path, "--out", tmp_path / "out.ply")
+    assert result.returncode == 1
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("verdant: error: "), result.stderr
+    assert "Traceback" not in result.stderr
+    assert not (tmp_path / "out.ply").exists()
+
+
+def test_debug_shows_the_traceback(tmp_path):
+    result = verdant("--debug", "ingest", tmp_path / "missing.ply", "--out", tmp_path / "o.ply")
+    assert result.returncode == 1 and "Traceback" in result.stderr
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        [],
+        ["frobnicate"],
+        ["ingest"],
+        ["ingest", "x.ply"],  # --out is required
+        ["ingest", "x.ply", "--out", "y.ply", "--units", "yards"],
+        ["run"],
+        ["bench", "everything"],
+    ],
+)
+def test_usage_errors_exit_2_with_usage(args):
+    result = verdant(*args)
+    assert result.returncode == 2
+    assert "usage: verdant" in result.stderr
+
+
+def test_run_a_scene_file(tmp_path):
+    coloured_ply(tmp_path / "scan.ply")
+    (tmp_path / "s.toml").write_text('[ingest]\ninputs = ["scan.ply"]\n')
+    result = verdant("run", tmp_path / "s.toml", "--out", tmp_path / "out",
+                     "--json", tmp_path / "report.json")
+    assert result.returncode == 0, result.stderr
+    assert "[1/1] ingest" in result.stdout
+    assert (tmp_path / "out" / "ingest" / "scan.ply").exists()
+    assert json.loads((tmp_path / "report.json").read_text())["stages"]["ingest"]["points"] == 4
+
+
+def test_a_bad_scene_file_is_rejected_before_any_work(tmp_path):
+    coloured_ply(tmp_path / "scan.ply")
+    (tmp_path / "s.toml").write_text('[ingest]\ninputs = ["scan.ply"]\nunits = "furlong"\n')
+    result = verdant("run", tmp_path / "s.toml", "--out", tmp_path / "out")
+    assert result.returncode == 1
+    assert "[ingest] units: 'furlong' is not one of" in result.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_version():
+    result = verdant("--version")
+    assert result.returncode == 0 and result.stdout.startswith("verdant 0.")

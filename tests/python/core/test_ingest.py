@@ -1,0 +1,80 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from datasets import shared_file
+from samples import bad_files, coloured_ply
+from verdant import _native
+from verdant.core import errors, ingest
+
+
+def test_ingest_writes_a_ply_that_keeps_the_origin(tmp_path):
+    source = coloured_ply(tmp_path / "in.ply", origin=(612345.125, 4512345.5, 80.0))
+    report = ingest.ingest_file(source, tmp_path / "out.ply")
+    assert report["points"] == 4
+    assert report["has_color"] is True and report["has_normals"] is False
+    assert report["units"] == "unknown"
+    assert report["bounds"] == {"min": [612345.125, 4512345.5, 80.0],
+                                "max": [612346.125, 4512346.5, 80.5]}
+    back, _ = _native.read_cloud(str(tmp_path / "out.ply"))
+    assert back.origin.tolist() == [612345.125, 4512345.5, 80.0]
+    assert b"obj_info verdant_origin 612345.125 4512345.5 80" in (tmp_path / "out.ply").read_bytes()
+
+
+def test_known_units_are_converted_to_metres(tmp_path):
+    source = coloured_ply(tmp_path / "ft.ply", origin=(1000.0, 2000.0, 0.0))
+    report = ingest.ingest_file(source, tmp_path / "m.ply", {"units": "ft"})
+    assert report["units"] == "m" and report["source_units"] == "ft"
+    assert report["bounds"]["min"] == pytest.approx([304.8, 609.6, 0.0])
+    assert report["bounds"]["max"] == pytest.approx([305.1048, 609.9048, 0.1524])
+    us = ingest.ingest_file(source, tmp_path / "us.ply", {"units": "us-ft"})
+    assert us["bounds"]["min"][0] == pytest.approx(1000.0 * 1200.0 / 3937.0)
+    with pytest.raises(errors.UsageError, match="unknown units 'yards'"):
+        ingest.ingest_file(source, tmp_path / "y.ply", {"units": "yards"})
+    with pytest.raises(errors.UsageError, match="unknown ingest option"):
+        ingest.ingest_file(source, tmp_path / "y.ply", {"colour": True})
+
+
+@pytest.mark.parametrize(
+    "name, error, message",
+    [
+        ("empty", errors.FormatError, "empty"),
+        ("truncated", errors.FormatError, "truncated"),
+        ("wrong_header", errors.FormatError, "header line"),
+        ("directory", errors.IoError, "is a directory"),
+        ("all_nan", errors.EmptyInputError, "no finite points"),
+        ("unknown_format", errors.FormatError, "not a point-cloud format"),
+    ],
+)
+def test_bad_files_get_a_clear_error_and_no_output(tmp_path, name, error, message):
+    path = bad_files(tmp_path / "bad")[name]
+    out = tmp_path / "out.ply"
+    with pytest.raises(error, match=message):
+        ingest.ingest_file(path, out)
+    assert not out.exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["bad"]  # no temporary file either
+
+
+def test_real_stanford_scan(tmp_path):
+    path = shared_file("stanford-bunny-scans/bun000.ply")
+    report = ingest.ingest_file(path, tmp_path / "bun000.ply")
+    assert report["points"] == 40256
+    assert report["read"]["ignored"] == ["range_grid"]
+    reference = np.loadtxt(path, skiprows=24, max_rows=40256, dtype=np.float32)
+    assert report["bounds"]["min"] == pytest.approx(reference.min(axis=0).tolist(), abs=0)
+    assert report["bounds"]["max"] == pytest.approx(reference.max(axis=0).tolist(), abs=0)
+
+
+def test_real_organized_kinect_pcd(tmp_path):
+    import open3d  # the independent reader for the count of finite points
+
+    path = shared_file("pcl-test/office1.pcd")
+    report = ingest.ingest_file(path, tmp_path / "office1.ply")
+    expected = np.asarray(open3d.io.read_point_cloud(str(path), remove_nan_points=True).points)
+    assert report["points"] == len(expected) == 254456
+    assert report["read"]["width"] == 640 and report["read"]["height"] == 480
+    assert report["read"]["dropped_non_finite"] == 640 * 480 - len(expected)
+    assert report["has_color"] is True
+    assert report["bounds"]["min"] == pytest.approx(expected.min(axis=0).tolist(), abs=1e-6)

@@ -1,0 +1,91 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+from __future__ import annotations
+
+import pytest
+
+from samples import coloured_ply
+from verdant.core import scene as scene_module
+from verdant.core.errors import SceneError
+from verdant.core.scene import load_scene, parse_scene
+
+
+def write_scene(tmp_path, text, with_input=True):
+    if with_input:
+        coloured_ply(tmp_path / "scan.ply")
+    path = tmp_path / "site.toml"
+    path.write_text(text)
+    return path
+
+
+def test_defaults_are_filled_and_paths_resolved(tmp_path):
+    scene = load_scene(write_scene(tmp_path, '[ingest]\ninputs = ["scan.ply"]\n'))
+    assert scene.name == "site"
+    assert scene.output_dir == tmp_path / "out" / "site"
+    assert scene.section("ingest") == {
+        "inputs": [tmp_path / "scan.ply"],
+        "format": "auto",
+        "drop_non_finite": True,
+        "units": "unknown",
+        "encoding": "binary_little_endian",
+    }
+    assert scene.section("scene")["seed"] == 0
+    assert scene.effective()["ingest"]["inputs"] == [str(tmp_path / "scan.ply")]
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ('[ingets]\ninputs = ["scan.ply"]\n', r"unknown section \[ingets\] \(did you mean 'ingest'\?\)"),
+        ('[ingest]\ninputs = ["scan.ply"]\nunits = "yard"\n', r"\[ingest\] units: 'yard' is not one of"),
+        ('[ingest]\ninputs = ["scan.ply"]\ndrop_nonfinite = true\n',
+         r"unknown key 'drop_nonfinite' \(did you mean 'drop_non_finite'\?\)"),
+        ('[ingest]\ninputs = ["scan.ply"]\ndrop_non_finite = 1\n', "expected true or false, got an integer"),
+        ('[ingest]\ninputs = ["missing.ply"]\n', r"'missing.ply' does not exist"),
+        ('[ingest]\ninputs = []\n', "the list is empty"),
+        ('[ingest]\nformat = "ply"\n', r"\[ingest\] inputs: required"),
+        ('[scene]\nseed = -1\n[ingest]\ninputs = ["scan.ply"]\n', "below the minimum"),
+        ('[scene]\nseed = 1.5\n[ingest]\ninputs = ["scan.ply"]\n', "expected an integer"),
+        ('ingest = 3\n', "must be a section"),
+        ('[ingest\ninputs = 3', "not valid TOML"),
+    ],
+)
+def test_bad_scenes_are_rejected_naming_the_key(tmp_path, text, message):
+    with pytest.raises(SceneError, match=message):
+        load_scene(write_scene(tmp_path, text))
+
+
+def test_every_problem_is_listed(tmp_path):
+    text = '[ingest]\ninputs = ["scan.ply"]\nunits = "yard"\nfoo = 1\n[bar]\n'
+    with pytest.raises(SceneError) as caught:
+        load_scene(write_scene(tmp_path, text))
+    message = str(caught.value)
+    assert "and 2 more" in message and "foo" in message and "units" in message
+
+
+def test_missing_and_unreadable_scene_files(tmp_path):
+    with pytest.raises(SceneError, match="no such scene file"):
+        load_scene(tmp_path / "nope.toml")
+    with pytest.raises(SceneError, match="is a directory"):
+        load_scene(tmp_path)
+    (tmp_path / "binary.toml").write_bytes(b"\xff\xfe\x00")
+    with pytest.raises(SceneError, match="not a text file"):
+        load_scene(tmp_path / "binary.toml")
+
+
+def test_sections_cannot_be_defined_twice():
+    with pytest.raises(RuntimeError, match="defined twice"):
+        scene_module.define_section("ingest", "again", [])
+
+
+def test_schema_documentation_lists_every_key():
+    text = scene_module.describe_schema()
+    for section in scene_module.SCHEMA.values():
+        assert f"[{section.name}]" in text
+        for key in section.keys:
+            assert f"`{key}`" in text
+
+
+def test_parse_scene_without_a_file(tmp_path):
+    coloured_ply(tmp_path / "scan.ply")
+    scene = parse_scene('[ingest]\ninputs = "scan.ply"\n', tmp_path, default_name="inline")
+    assert scene.name == "inline" and scene.section("ingest")["inputs"] == [tmp_path / "scan.ply"]
