@@ -14,12 +14,13 @@ from .core.errors import EXPECTED_ERRORS
 
 
 def _display_radius(cloud) -> float:
-    """Half the mean spacing of points spread over the cloud's bounding box (a display guess)."""
+    """0.6 of the mean spacing of points spread over the cloud's bounding box, so neighbouring
+    points just overlap (a display guess)."""
     low, high = cloud.bounds()
     extent = sorted(float(h - l) for l, h in zip(low, high))
     # Scans are surfaces: spread the points over the two largest extents of the box.
     area = max(extent[1] * extent[2], 1e-12)
-    return 0.5 * math.sqrt(area / max(len(cloud), 1))
+    return 0.6 * math.sqrt(area / max(len(cloud), 1))
 
 
 class VERDANT_OT_import_scan(bpy.types.Operator, ImportHelper):

@@ -114,10 +114,12 @@ def cloud_to_object(
     # foreach_set wants a flat buffer; the cloud's points are already contiguous float32.
     mesh.vertices.foreach_set("co", np.ascontiguousarray(cloud.points, dtype=np.float32).ravel())
     if cloud.has_colors:
-        attribute = mesh.color_attributes.new(COLOR_ATTRIBUTE, "BYTE_COLOR", "POINT")
+        # Float colour, not byte colour: Cycles 3.4 does not pass byte colour attributes on to
+        # the point cloud that Mesh to Points makes, so a byte attribute renders grey.
+        attribute = mesh.color_attributes.new(COLOR_ATTRIBUTE, "FLOAT_COLOR", "POINT")
         rgba = np.ones((count, 4), dtype=np.float32)
         rgba[:, :3] = cloud.colors / np.float32(255.0)
-        # Scan colours are sRGB bytes; color_srgb stores them without a second conversion.
+        # Scan colours are sRGB; color_srgb converts them to the scene-linear values stored.
         attribute.data.foreach_set("color_srgb", rgba.ravel())
         mesh.color_attributes.active_color = attribute
     if cloud.has_normals:

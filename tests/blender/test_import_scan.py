@@ -41,7 +41,7 @@ def test_real_kinect_pcd_keeps_its_colours():
     cloud, report = _native.read_cloud(str(path))
     assert len(obj.data.vertices) == len(cloud) == report["points_in_file"] - report["dropped_non_finite"]
     attribute = obj.data.color_attributes[scan_objects.COLOR_ATTRIBUTE]
-    assert attribute.domain == "POINT" and attribute.data_type == "BYTE_COLOR"
+    assert attribute.domain == "POINT" and attribute.data_type == "FLOAT_COLOR"
     rgba = np.empty(len(cloud) * 4, dtype=np.float32)
     attribute.data.foreach_get("color_srgb", rgba)
     stored = np.round(rgba.reshape(-1, 4)[:, :3] * 255).astype(np.uint8)
@@ -59,7 +59,8 @@ def test_survey_origin_is_kept_in_double_precision(tmp_path):
     assert tuple(imported("second").location) == pytest.approx((10.75, -5.5, 1.0))
     assert tuple(imported("first").location) == pytest.approx((0.25, -0.5, 0.0))
     colours = imported("first").data.color_attributes["Col"]
-    assert tuple(colours.data[0].color_srgb) == pytest.approx((1.0, 0.0, 0.0, 1.0))
+    # sRGB in, scene-linear stored, sRGB out: equal to well within one 8-bit step.
+    assert tuple(colours.data[0].color_srgb) == pytest.approx((1.0, 0.0, 0.0, 1.0), abs=1e-3)
     assert len(scan_objects.scan_objects(scene)) == 2
 
 

@@ -8,14 +8,18 @@ adds the traceback), 2 for a usage error (argparse prints the usage), 130 when i
 from __future__ import annotations
 
 import argparse
+import os
+import shutil
+import subprocess
 import sys
 import traceback
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+from . import demo_site
 from . import ingest as ingest_stage
 from . import pipeline
-from .errors import EXPECTED_ERRORS, UsageError
+from .errors import EXPECTED_ERRORS, UsageError, VerdantError
 from .files import write_json
 from .native import _native
 from .scene import load_scene
@@ -52,6 +56,45 @@ def _cmd_run(args: argparse.Namespace) -> int:
     _write_report(args, report)
     print(f"scene '{scene.name}' done in {report['timings_ms']['total'] / 1e3:.2f} s; "
           f"outputs in {report['output_dir']}")
+    return 0
+
+
+def _blender() -> str:
+    chosen = os.environ.get("VERDANT_BLENDER")
+    if chosen:
+        if not (os.path.isfile(chosen) and os.access(chosen, os.X_OK)):
+            raise UsageError(f"VERDANT_BLENDER={chosen} is not an executable file; point it at "
+                             "a Blender 3.4+ binary or unset it")
+        return chosen
+    blender = shutil.which("blender")
+    if not blender:
+        raise UsageError("Blender is not installed; install Debian's 'blender' package "
+                         "(scripts/install-deps.sh) or set VERDANT_BLENDER")
+    return blender
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    load_scene(args.scene)  # a bad scene fails here, before Blender starts
+    entry = Path(__file__).resolve().parents[1] / "headless.py"
+    command = [_blender(), "-b", "--factory-startup", "--python-exit-code", "1",
+               "--python", str(entry), "--", str(args.scene)]
+    if args.out:
+        command += ["--out", str(args.out)]
+    if args.json:
+        command += ["--json", str(args.json)]
+    if args.debug:
+        command.append("--debug")
+    status = subprocess.run(command, check=False).returncode
+    if status != 0:
+        raise VerdantError(f"headless Blender failed (exit status {status}); its output above "
+                           "says why")
+    return 0
+
+
+def _cmd_demo_site(args: argparse.Namespace) -> int:
+    summary = demo_site.generate(args.out, seed=args.seed, density_per_m2=args.density)
+    _write_report(args, summary)
+    print(demo_site.describe(summary))
     return 0
 
 
@@ -109,6 +152,26 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("scene", help="scene file (.toml)")
     run.add_argument("--out", metavar="DIR", help="output folder (default: the scene's output_dir)")
     run.set_defaults(handler=_cmd_run)
+
+    render = commands.add_parser(
+        "render", parents=[common], help="run a scene file and render it in headless Blender",
+        description="Run the scene's stages, build the Blender scene, render with Cycles on the "
+        "CPU and save the .blend.",
+    )
+    render.add_argument("scene", help="scene file (.toml)")
+    render.add_argument("--out", metavar="DIR", help="output folder (default: the scene's output_dir)")
+    render.set_defaults(handler=_cmd_render)
+
+    demo = commands.add_parser(
+        "demo-site", parents=[common], help="generate the built-in demo park and its survey",
+        description="Write the demo park's simulated drone LiDAR survey (PLY) and the site's "
+        "true layout (JSON).",
+    )
+    demo.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    demo.add_argument("--seed", type=int, default=7, help="random seed (default: %(default)s)")
+    demo.add_argument("--density", type=float, default=40.0, metavar="PTS_PER_M2",
+                      help="LiDAR points per square metre (default: %(default)s)")
+    demo.set_defaults(handler=_cmd_demo_site)
 
     bench = commands.add_parser(
         "bench", parents=[common], help="benchmark Verdant side by side with its peers",

@@ -16,7 +16,8 @@ from typing import Any, Callable
 from . import ingest as ingest_stage
 from .files import write_json
 from .native import _native
-from .scene import BOOL, CHOICE, INPUT_FILES, Key, Scene, SceneError, define_section
+from .errors import SceneError
+from .scene import BOOL, CHOICE, INPUT_FILES, INT, Key, Scene, define_section
 
 Log = Callable[[str], None]
 
@@ -73,6 +74,22 @@ def _run_ingest(scene: Scene, out_dir: Path, log: Log) -> dict[str, Any]:
 
 
 STAGES: list[Stage] = [Stage("ingest", _run_ingest)]
+
+# Rendering runs inside Blender (``bin/verdant render``), not in :func:`run`; its section is
+# defined here so that every scene file validates the same way under ``run`` and ``render``.
+RENDER_SECTION = define_section(
+    "render",
+    "Headless renders by `bin/verdant render` (Cycles on the CPU).",
+    [
+        Key("samples", INT, 16, "Cycles samples per pixel", minimum=1, maximum=4096),
+        Key("resolution_x", INT, 960, "image width in pixels", minimum=16, maximum=16384),
+        Key("resolution_y", INT, 540, "image height in pixels", minimum=16, maximum=16384),
+    ],
+)
+
+
+def render_defaults() -> dict[str, Any]:
+    return {key.name: key.default for key in RENDER_SECTION.keys.values()}
 
 
 def run(scene: Scene, out_dir: str | Path | None = None, log: Log | None = None) -> dict[str, Any]:

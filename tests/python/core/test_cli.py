@@ -99,3 +99,35 @@ def test_a_bad_scene_file_is_rejected_before_any_work(tmp_path):
 def test_version():
     result = verdant("--version")
     assert result.returncode == 0 and result.stdout.startswith("verdant 0.")
+
+
+def test_render_refuses_a_bad_scene_before_starting_blender(tmp_path):
+    (tmp_path / "s.toml").write_text('[render]\nsamples = 0\n')
+    result = verdant("render", tmp_path / "s.toml", "--out", tmp_path / "out")
+    assert result.returncode == 1 and "[render] samples: 0 is below the minimum 1" in result.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_render_says_when_blender_is_missing(tmp_path, monkeypatch):
+    coloured_ply(tmp_path / "scan.ply")
+    (tmp_path / "s.toml").write_text('[ingest]\ninputs = ["scan.ply"]\n')
+    monkeypatch.setenv("VERDANT_BLENDER", str(tmp_path / "no-blender"))
+    result = verdant("render", tmp_path / "s.toml")
+    assert result.returncode == 1 and "is not an executable file" in result.stderr
+
+
+def test_demo_site_is_deterministic(tmp_path):
+    for name in ("a", "b"):
+        result = verdant("demo-site", "--out", tmp_path / name, "--seed", "5", "--density", "3",
+                         "--json", tmp_path / f"{name}.json")
+        assert result.returncode == 0, result.stderr
+    first = (tmp_path / "a" / "drone_lidar.ply").read_bytes()
+    assert first == (tmp_path / "b" / "drone_lidar.ply").read_bytes()
+    assert b"obj_info verdant_origin 243700 3486000 4" in first
+    summary = json.loads((tmp_path / "a.json").read_text())
+    assert summary["points"] > 5000 and summary["crs"] == "EPSG:32651"
+    other = verdant("demo-site", "--out", tmp_path / "c", "--seed", "6", "--density", "3")
+    assert other.returncode == 0
+    assert (tmp_path / "c" / "drone_lidar.ply").read_bytes() != first
+    bad = verdant("demo-site", "--out", tmp_path / "d", "--density", "-1")
+    assert bad.returncode == 1 and "outside (0, 2000]" in bad.stderr

@@ -1,0 +1,187 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The built-in demo site: a small urban park, surveyed by a simulated drone LiDAR pass.
+
+About 0.2 ha (50 m x 40 m) in the paper's setting (Wuxi, Yangtze delta; UTM zone 51N), with
+gentle relief, lawn, a pond, two paths, a small building and four existing trees. Everything is
+drawn from one seeded generator, so a seed gives the same bytes. The survey is written as a
+coloured PLY in survey coordinates (float64 origin), with the true layout of the site beside it
+for the later stages to be scored against.
+
+What a drone pass sees, and so what the cloud holds: the first return from the canopy where the
+beam hits a crown (some beams pass through gaps to the ground), roofs but hardly any walls, and
+few returns from open water (the beam reflects away specularly).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .files import write_json
+from .native import _native
+
+# UTM 51N (EPSG:32651) near Wuxi; the float64 origin keeps survey coordinates exact.
+SITE_ORIGIN = (243700.0, 3486000.0, 4.0)
+CRS = "EPSG:32651"
+
+
+@dataclass(frozen=True)
+class Tree:
+    x: float
+    y: float
+    crown_radius_m: float
+    height_m: float
+    trunk_diameter_m: float
+
+
+@dataclass(frozen=True)
+class DemoSite:
+    width_m: float = 50.0
+    depth_m: float = 40.0
+    pond_centre: tuple[float, float] = (33.0, 12.0)
+    pond_radii: tuple[float, float] = (8.0, 5.0)
+    building: tuple[float, float, float, float] = (5.0, 26.0, 14.0, 34.0)  # x0 y0 x1 y1
+    building_height_m: float = 4.2
+    path_width_m: float = 2.2
+    trees: tuple[Tree, ...] = field(default_factory=lambda: (
+        Tree(19.0, 7.0, 3.2, 7.5, 0.35),
+        Tree(41.0, 31.0, 2.6, 6.0, 0.28),
+        Tree(9.0, 12.0, 2.2, 5.0, 0.22),
+        Tree(46.0, 5.0, 3.0, 8.0, 0.40),
+    ))
+
+    # -- geometry (site coordinates: metres from the south-west corner) -------------------------
+
+    def ground_z(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Terrain height: a slope to the south-east, a lawn mound, and the pond's basin."""
+        z = 0.012 * (self.width_m - x) + 0.008 * y
+        z = z + 0.9 * np.exp(-(((x - 22.0) / 7.0) ** 2 + ((y - 25.0) / 6.0) ** 2))
+        r = self._pond_r(x, y)
+        basin = np.clip(1.0 - r, 0.0, None)
+        return z - 1.1 * basin**0.7
+
+    def _pond_r(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        (cx, cy), (rx, ry) = self.pond_centre, self.pond_radii
+        return np.sqrt(((x - cx) / rx) ** 2 + ((y - cy) / ry) ** 2)
+
+    def water_level(self) -> float:
+        """The water surface: 0.8 m above the deepest point of the basin."""
+        cx, cy = self.pond_centre
+        return float(self.ground_z(np.array([cx]), np.array([cy]))[0] + 0.8)
+
+    def in_pond(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        return (self._pond_r(x, y) < 1.0) & (self.ground_z(x, y) < self.water_level())
+
+    def path_distance(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Distance to the nearest path centre line (a curved walk and a spur to the door)."""
+        curve = np.abs(y - (20.0 + 6.0 * np.sin(x / self.width_m * math.pi)))
+        spur = np.where((y >= 20.0) & (y <= 26.0), np.abs(x - 9.5), np.inf)
+        return np.minimum(curve, spur)
+
+    def in_building(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        x0, y0, x1, y1 = self.building
+        return (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
+
+    def truth(self) -> dict[str, Any]:
+        """The site as it was made, in site coordinates (metres from the origin)."""
+        x0, y0, x1, y1 = self.building
+        return {
+            "crs": CRS,
+            "origin": list(SITE_ORIGIN),
+            "extent_m": [self.width_m, self.depth_m],
+            "building": {"polygon": [[x0, y0], [x1, y0], [x1, y1], [x0, y1]],
+                         "height_m": self.building_height_m},
+            "pond": {"centre": list(self.pond_centre), "radii": list(self.pond_radii),
+                     "water_level_m": self.water_level()},
+            "path_width_m": self.path_width_m,
+            "trees": [asdict(tree) for tree in self.trees],
+        }
+
+
+def _lawn_colour(rng: np.random.Generator, n: int, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    patch = 0.5 + 0.5 * np.sin(x * 0.7) * np.cos(y * 0.5)  # mown stripes and patches
+    base = np.stack([70 + 30 * patch, 125 + 35 * patch, 50 + 20 * patch], axis=1)
+    return base + rng.normal(0.0, 9.0, (n, 3))
+
+
+def generate(out_dir: str | Path, seed: int = 7, density_per_m2: float = 40.0) -> dict[str, Any]:
+    """Write the drone LiDAR cloud and the site truth into ``out_dir``; returns a summary."""
+    if not math.isfinite(density_per_m2) or density_per_m2 <= 0 or density_per_m2 > 2000:
+        raise ValueError(f"density {density_per_m2} points/m² is outside (0, 2000]")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    site = DemoSite()
+    rng = np.random.default_rng(seed)
+    n = int(round(site.width_m * site.depth_m * density_per_m2))
+    x = rng.uniform(0.0, site.width_m, n)
+    y = rng.uniform(0.0, site.depth_m, n)
+    z = site.ground_z(x, y)
+    colour = _lawn_colour(rng, n, x, y)
+    label = np.zeros(n, dtype=np.int8)  # 0 lawn, 1 path, 2 water, 3 roof, 4 canopy
+
+    path = site.path_distance(x, y) < site.path_width_m / 2
+    colour[path] = np.array([188, 172, 146]) + rng.normal(0.0, 8.0, (path.sum(), 3))
+    label[path] = 1
+
+    water = site.in_pond(x, y)
+    z[water] = site.water_level()
+    colour[water] = np.array([42, 68, 84]) + rng.normal(0.0, 5.0, (water.sum(), 3))
+    label[water] = 2
+
+    roof = site.in_building(x, y)
+    z[roof] = site.ground_z(x[roof], y[roof]).max() + site.building_height_m
+    colour[roof] = np.array([142, 72, 58]) + rng.normal(0.0, 6.0, (roof.sum(), 3))
+    label[roof] = 3
+
+    for tree in site.trees:
+        d2 = (x - tree.x) ** 2 + (y - tree.y) ** 2
+        # Most beams inside the drip line hit the crown; gaps let the rest reach the ground.
+        hit = (d2 < tree.crown_radius_m**2) & (rng.uniform(size=n) < 0.85) & ~roof
+        crown_base = site.ground_z(np.array([tree.x]), np.array([tree.y]))[0] + 0.45 * tree.height_m
+        depth = 0.55 * tree.height_m
+        z[hit] = crown_base + depth * np.sqrt(np.clip(1.0 - d2[hit] / tree.crown_radius_m**2, 0, 1))
+        shade = rng.uniform(0.75, 1.1, hit.sum())[:, None]
+        colour[hit] = np.array([52, 98, 40]) * shade + rng.normal(0.0, 6.0, (hit.sum(), 3))
+        label[hit] = 4
+
+    # Open water returns few echoes: keep one in seven.
+    keep = ~water | (rng.uniform(size=n) < 1.0 / 7.0)
+    x, y, z, colour, label = x[keep], y[keep], z[keep], colour[keep], label[keep]
+    z = z + rng.normal(0.0, 0.02, z.shape)  # ranging noise of a survey-grade drone LiDAR
+
+    points = np.stack([x, y, z], axis=1).astype(np.float32)
+    colors = np.clip(np.round(colour), 0, 255).astype(np.uint8)
+    cloud = _native.PointCloud(points, colors=colors, origin=SITE_ORIGIN)
+    lidar_path = out / "drone_lidar.ply"
+    options = _native.PlyWriteOptions()
+    options.comment = f"Verdant demo park, simulated drone LiDAR, seed {seed}, {CRS}"
+    _native.write_ply(cloud, str(lidar_path), options)
+
+    classes = ["lawn", "path", "water", "roof", "canopy"]
+    truth = site.truth() | {
+        "seed": seed,
+        "density_per_m2": density_per_m2,
+        "points_per_class": {name: int((label == i).sum()) for i, name in enumerate(classes)},
+    }
+    write_json(out / "site_truth.json", truth)
+    return {
+        "lidar": str(lidar_path),
+        "truth": str(out / "site_truth.json"),
+        "points": len(cloud),
+        "crs": CRS,
+        "origin": list(SITE_ORIGIN),
+        "seed": seed,
+        "points_per_class": truth["points_per_class"],
+    }
+
+
+def describe(summary: dict[str, Any]) -> str:
+    classes = ", ".join(f"{k} {v}" for k, v in summary["points_per_class"].items())
+    return f"{summary['lidar']}: {summary['points']} points ({classes}); {summary['crs']}"
+
+
+__all__ = ["DemoSite", "generate", "describe"]

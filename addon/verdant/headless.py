@@ -1,0 +1,99 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Headless entry: run a scene file's pipeline inside Blender, build the scene, render, save.
+
+    blender -b --factory-startup --python-exit-code 1 --python addon/verdant/headless.py \
+        -- SCENE.toml [--out DIR] [--json FILE]
+
+``bin/verdant render`` starts this. It runs the same verdant.core pipeline as ``bin/verdant
+run``, then imports its clouds through the add-on's operator, frames a bird's-eye camera,
+renders with Cycles on the CPU and saves the .blend beside the other outputs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+if __name__ == "__main__":
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import bpy  # noqa: E402
+
+import verdant  # noqa: E402
+from verdant import render, scan_objects  # noqa: E402
+from verdant.core import pipeline  # noqa: E402
+from verdant.core.errors import EXPECTED_ERRORS  # noqa: E402
+from verdant.core.files import write_json  # noqa: E402
+from verdant.core.scene import load_scene  # noqa: E402
+
+
+def render_scene(scene_path: str | Path, out_dir: str | Path | None = None) -> dict:
+    scene_file = load_scene(scene_path)
+    out = Path(out_dir) if out_dir is not None else scene_file.output_dir
+    report = pipeline.run(scene_file, out, log=print)
+    options = scene_file.section("render") if scene_file.has("render") else pipeline.render_defaults()
+
+    started = time.perf_counter()
+    print("[render] building the Blender scene")
+    bpy.ops.wm.read_homefile(use_empty=True)
+    scene = bpy.context.scene
+    for cloud in report["stages"].get("ingest", {}).get("clouds", []):
+        bpy.ops.verdant.import_scan(filepath=cloud["output"])
+    objects = scan_objects.scan_objects(scene)
+    if not objects:
+        raise ValueError(f"{scene_path}: the scene produced nothing to render")
+    low, high = render.world_bounds(objects)
+    render.add_birdseye_camera(scene, low, high)
+    render.add_sun(scene)
+    render.set_sky(scene)
+    settings = render.configure_cycles(scene, options["samples"], options["resolution_x"],
+                                       options["resolution_y"])
+    built = time.perf_counter()
+    print(f"[render] Cycles CPU, {options['samples']} samples, "
+          f"{options['resolution_x']}x{options['resolution_y']}")
+    png = render.render_still(scene, out / "render" / "birdseye.png")
+    rendered = time.perf_counter()
+    blend = render.save_blend(out / f"{scene_file.name}.blend")
+    report["render"] = {
+        **settings,
+        "images": {"birdseye": str(png)},
+        "blend": str(blend),
+        "objects": [obj.name for obj in objects],
+        "timings_ms": {
+            "build": round((built - started) * 1e3, 3),
+            "render": round((rendered - built) * 1e3, 3),
+            "save": round((time.perf_counter() - rendered) * 1e3, 3),
+        },
+    }
+    write_json(out / "report.json", report)
+    print(f"[render] {png}\n[render] {blend}")
+    return report
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="verdant render")
+    parser.add_argument("scene")
+    parser.add_argument("--out")
+    parser.add_argument("--json")
+    parser.add_argument("--debug", action="store_true")
+    args = parser.parse_args(argv)
+    verdant.register()
+    try:
+        report = render_scene(args.scene, args.out)
+        if args.json:
+            write_json(args.json, report)
+    except EXPECTED_ERRORS as error:
+        if args.debug:
+            raise
+        print(f"verdant: error: {' '.join(str(error).splitlines())}", file=sys.stderr)
+        return 1
+    finally:
+        verdant.unregister()
+    return 0
+
+
+if __name__ == "__main__":
+    arguments = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
+    sys.exit(main(arguments))
