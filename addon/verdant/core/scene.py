@@ -253,16 +253,32 @@ def load_scene(path: str | os.PathLike[str]) -> Scene:
     return scene
 
 
+def _toml_literal(value: Any) -> str:
+    if value is None:
+        return "(see meaning)"
+    if isinstance(value, bool):
+        return f"`{str(value).lower()}`"
+    if isinstance(value, str):
+        return f'`"{value}"`'
+    return f"`{value}`"
+
+
+def _number(value: float) -> str:
+    return f"{value:g}" if isinstance(value, float) else f"{value:,}"
+
+
 def describe_schema() -> str:
-    """The schema as Markdown, for docs/scene-file.md."""
+    """The schema as Markdown, for docs/scene-file.md (scripts/update_docs.py writes it there)."""
     lines: list[str] = []
     for section in SCHEMA.values():
         lines += [f"### [{section.name}]", "", section.doc, "", "| key | kind | default | meaning |",
                   "| --- | --- | --- | --- |"]
         for key in section.keys.values():
-            kind = key.kind if key.kind != CHOICE else " / ".join(key.choices)
-            default = "required" if key.default is REQUIRED else f"`{key.default!r}`"
+            kind = key.kind if key.kind != CHOICE else " / ".join(f"`{c}`" for c in key.choices)
+            if key.minimum is not None and key.maximum is not None:
+                kind += f" ({_number(key.minimum)} to {_number(key.maximum)})"
+            default = "required" if key.default is REQUIRED else _toml_literal(key.default)
             lines.append(f"| `{key.name}` | {kind} | {default} | {key.doc} |")
         lines.append("")
-    return "\n".join(lines)
+    return "\n".join(lines).rstrip() + "\n"
 
