@@ -30,12 +30,14 @@ class VIEW3D_PT_verdant_scan(bpy.types.Panel):
             return
         box = layout.box()
         for obj in scans:
-            row = box.row()
-            row.label(text=obj.name, icon="OUTLINER_OB_POINTCLOUD")
-            row.label(text=f"{len(obj.data.vertices):,} points")
+            split = box.split(factor=0.55)
+            split.label(text=obj.name, icon="OUTLINER_OB_POINTCLOUD")
+            split.label(text=f"{len(obj.data.vertices):,} pts")
         origin = scan_objects.site_origin(context.scene)
         if origin is not None:
-            layout.label(text="Site origin: " + ", ".join(f"{v:.3f}" for v in origin))
+            column = layout.column(align=True)
+            column.label(text="Site origin (float64):")
+            column.label(text="  ".join(f"{v:.2f}" for v in origin))
 
 
 CLASSES = (VIEW3D_PT_verdant_scan,)
