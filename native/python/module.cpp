@@ -197,9 +197,14 @@ PYBIND11_MODULE(_native, m) {
             return view(c.points.empty() ? nullptr : c.points.data()->data(), c.size(), 3, self);
           },
           [](PointCloud& c, py::handle a) {
-            set_points(c, a);
-            if (c.has_normals() && c.normals.size() != c.size()) c.normals.clear();
-            if (c.has_colors() && c.colors.size() != c.size()) c.colors.clear();
+            const auto rows = as_rows<float>(a, "points");
+            if ((c.has_normals() || c.has_colors()) &&
+                static_cast<std::size_t>(rows.shape(0)) != c.size()) {
+              throw std::invalid_argument(
+                  "new points would not match the cloud's normals or colours; set those to None "
+                  "first, or make a new PointCloud");
+            }
+            set_points(c, rows);
           },
           "(N, 3) float32 view of the points relative to origin (no copy)")
       .def_property(

@@ -105,3 +105,14 @@ def test_defaults_exposed_once():
     assert _native.ReadOptions().drop_non_finite is True
     assert _native.ReadOptions().format == "auto"
     assert _native.PlyWriteOptions().encoding == "binary_little_endian"
+
+
+def test_replacing_points_keeps_attributes_aligned():
+    cloud = make_cloud(5)
+    cloud.points = np.ones((5, 3), dtype=np.float32)  # same count: colours stay valid
+    assert cloud.colors.shape == (5, 3)
+    with pytest.raises(ValueError, match="set those to None first"):
+        cloud.points = np.ones((7, 3), dtype=np.float32)
+    cloud.colors = None
+    cloud.points = np.ones((7, 3), dtype=np.float32)
+    assert len(cloud) == 7 and cloud.colors is None

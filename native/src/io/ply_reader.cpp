@@ -399,9 +399,9 @@ class AsciiBody {
     }
   }
 
+  // The caller has checked the count with check_plausible before reserving for it.
   void read_vertices(const Element& element, const VertexLayout& layout, VertexSink& sink,
                      ProgressReporter& progress) {
-    check_plausible(element);
     std::array<double, kSlotCount> values{};
     for (std::uint64_t i = 0; i < element.count; ++i) {
       read_item(element, &layout, i, &values);
