@@ -35,6 +35,30 @@ py::array_t<T> view(T* data, std::size_t rows, std::size_t cols, py::handle owne
 }
 
 template <typename T>
+py::array_t<T> view1(std::vector<T>& values, py::handle owner) {
+  if (values.empty()) return py::array_t<T>(0);
+  return py::array_t<T>({static_cast<py::ssize_t>(values.size())},
+                        {static_cast<py::ssize_t>(sizeof(T))}, values.data(), owner);
+}
+
+// Replaces one per-point attribute from a 1-D array (None clears it).
+template <typename T>
+void set_values(std::vector<T>& values, const PointCloud& cloud, py::handle array,
+                const char* what) {
+  if (array.is_none()) {
+    values.clear();
+    return;
+  }
+  auto a = py::array_t<T, py::array::c_style | py::array::forcecast>::ensure(array);
+  if (!a || a.ndim() != 1) throw std::invalid_argument(std::string(what) + " must be a 1-D array");
+  if (static_cast<std::size_t>(a.shape(0)) != cloud.size()) {
+    throw std::invalid_argument(std::string(what) + " has " + std::to_string(a.shape(0)) +
+                                " values for " + std::to_string(cloud.size()) + " points");
+  }
+  values.assign(a.data(), a.data() + a.shape(0));
+}
+
+template <typename T>
 py::array_t<T, py::array::c_style | py::array::forcecast> as_rows(py::handle array,
                                                                   const char* what) {
   auto a = py::array_t<T, py::array::c_style | py::array::forcecast>::ensure(array);
@@ -198,11 +222,12 @@ PYBIND11_MODULE(_native, m) {
           },
           [](PointCloud& c, py::handle a) {
             const auto rows = as_rows<float>(a, "points");
-            if ((c.has_normals() || c.has_colors()) &&
-                static_cast<std::size_t>(rows.shape(0)) != c.size()) {
+            bool attributes = false;
+            c.for_each_attribute([&](const char*, const auto& v) { attributes |= !v.empty(); });
+            if (attributes && static_cast<std::size_t>(rows.shape(0)) != c.size()) {
               throw std::invalid_argument(
-                  "new points would not match the cloud's normals or colours; set those to None "
-                  "first, or make a new PointCloud");
+                  "new points would not match the cloud's other fields (normals, colours, ...); "
+                  "set those to None first, or make a new PointCloud");
             }
             set_points(c, rows);
           },
@@ -225,6 +250,87 @@ PYBIND11_MODULE(_native, m) {
           },
           [](PointCloud& c, py::handle a) { set_colors(c, a); },
           "(N, 3) uint8 view of the colours, or None")
+      .def_property(
+          "intensity",
+          [](py::object self) -> py::object {
+            auto& c = self.cast<PointCloud&>();
+            if (!c.has_intensity()) return py::none();
+            return view1(c.intensity, self);
+          },
+          [](PointCloud& c, py::handle a) { set_values(c.intensity, c, a, "intensity"); },
+          "(N,) uint16 view of the intensities, or None")
+      .def_property(
+          "classification",
+          [](py::object self) -> py::object {
+            auto& c = self.cast<PointCloud&>();
+            if (!c.has_classification()) return py::none();
+            return view1(c.classification, self);
+          },
+          [](PointCloud& c, py::handle a) { set_values(c.classification, c, a, "classification"); },
+          "(N,) uint8 view of the ASPRS classes (2 = ground), or None")
+      .def_property(
+          "return_number",
+          [](py::object self) -> py::object {
+            auto& c = self.cast<PointCloud&>();
+            if (c.return_number.empty()) return py::none();
+            return view1(c.return_number, self);
+          },
+          [](PointCloud& c, py::handle a) { set_values(c.return_number, c, a, "return_number"); })
+      .def_property(
+          "number_of_returns",
+          [](py::object self) -> py::object {
+            auto& c = self.cast<PointCloud&>();
+            if (c.number_of_returns.empty()) return py::none();
+            return view1(c.number_of_returns, self);
+          },
+          [](PointCloud& c, py::handle a) {
+            set_values(c.number_of_returns, c, a, "number_of_returns");
+          })
+      .def_property_readonly(
+          "scalar_fields",
+          [](py::object self) {
+            auto& c = self.cast<PointCloud&>();
+            py::dict fields;
+            for (auto& field : c.scalar_fields)
+              fields[py::str(field.name)] = view1(field.values, self);
+            return fields;
+          },
+          "dict of name -> (N,) float64 view of each extra per-point field")
+      .def(
+          "set_scalar_field",
+          [](PointCloud& c, const std::string& name, py::handle a) {
+            for (auto it = c.scalar_fields.begin(); it != c.scalar_fields.end(); ++it) {
+              if (it->name == name) {
+                if (a.is_none()) {
+                  c.scalar_fields.erase(it);
+                  return;
+                }
+                set_values(it->values, c, a, name.c_str());
+                return;
+              }
+            }
+            if (a.is_none()) return;
+            std::vector<double> values;
+            set_values(values, c, a, name.c_str());
+            c.add_scalar_field(name).values = std::move(values);
+          },
+          py::arg("name"), py::arg("values"), "Add or replace a scalar field; None removes it.")
+      .def_property(
+          "sensor_pose",
+          [](const PointCloud& c) -> py::object {
+            if (!c.sensor_pose) return py::none();
+            return py::cast(*c.sensor_pose);
+          },
+          [](PointCloud& c, py::handle a) {
+            if (a.is_none()) {
+              c.sensor_pose.reset();
+              return;
+            }
+            const auto m = a.cast<Eigen::Matrix4d>();
+            if (!m.allFinite()) throw std::invalid_argument("sensor pose must be finite");
+            c.sensor_pose = m;
+          },
+          "4x4 T_cloud_sensor in absolute coordinates, or None")
       .def_property_readonly("has_normals", &PointCloud::has_normals)
       .def_property_readonly("has_colors", &PointCloud::has_colors)
       .def(
@@ -235,8 +341,11 @@ PYBIND11_MODULE(_native, m) {
           },
           "(min, max) corners in absolute float64 coordinates")
       .def("__repr__", [](const PointCloud& c) {
-        return "<verdant PointCloud " + std::to_string(c.size()) + " points" +
-               (c.has_normals() ? ", normals" : "") + (c.has_colors() ? ", colours" : "") + ">";
+        std::string fields;
+        c.for_each_attribute([&](const char* name, const auto& v) {
+          if (!v.empty()) fields += std::string(", ") + name;
+        });
+        return "<verdant PointCloud " + std::to_string(c.size()) + " points" + fields + ">";
       });
 
   m.def(

@@ -116,3 +116,26 @@ def test_replacing_points_keeps_attributes_aligned():
     cloud.colors = None
     cloud.points = np.ones((7, 3), dtype=np.float32)
     assert len(cloud) == 7 and cloud.colors is None
+
+
+def test_las_like_fields_scalar_fields_and_sensor_pose(tmp_path):
+    cloud = make_cloud(3)
+    cloud.intensity = np.array([1, 2, 65535])
+    cloud.classification = np.array([2, 1, 2], dtype=np.uint8)
+    cloud.set_scalar_field("gps_time", np.array([1.5, 2.5, 3.5]))
+    pose = np.eye(4)
+    pose[:3, 3] = [1e6, 2e6, 10.0]
+    cloud.sensor_pose = pose
+    assert cloud.intensity.dtype == np.uint16 and cloud.intensity[2] == 65535
+    cloud.classification[1] = 6  # a view: writes go to the cloud
+    with pytest.raises(ValueError, match="2 values for 3 points"):
+        cloud.intensity = np.array([1, 2])
+    _native.write_ply(cloud, str(tmp_path / "c.ply"))
+    back, _ = _native.read_cloud(str(tmp_path / "c.ply"))
+    assert back.classification.tolist() == [2, 6, 2]
+    assert back.intensity.tolist() == [1, 2, 65535]
+    assert back.scalar_fields["gps_time"].tolist() == [1.5, 2.5, 3.5]
+    assert np.array_equal(back.sensor_pose, pose)
+    back.set_scalar_field("gps_time", None)
+    assert back.scalar_fields == {} and back.return_number is None
+    assert "classification" in repr(back)

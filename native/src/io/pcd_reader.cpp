@@ -7,6 +7,8 @@
 // size before allocating, and uses PCL's bounds-checked LZF decoder for compressed bodies.
 #include <pcl/io/lzf.h>
 
+#include <Eigen/Geometry>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -43,6 +45,8 @@ struct PcdHeader {
   Encoding encoding = Encoding::kAscii;
   std::size_t point_size = 0;
   std::size_t body_offset = 0;
+  // VIEWPOINT tx ty tz qw qx qy qz: where the sensor stood (PCL's sensor_origin/orientation).
+  std::optional<Eigen::Matrix4d> viewpoint;
 };
 
 [[noreturn]] void bad_header(std::size_t line, const std::string& what) {
@@ -130,6 +134,20 @@ PcdHeader parse_header(std::string_view data) {
       points = header_uint(words, line_number);
     } else if (key == "VIEWPOINT") {
       if (words.size() != 8) bad_header(line_number, "VIEWPOINT needs 7 numbers");
+      double v[7];
+      for (int k = 0; k < 7; ++k) {
+        const auto value = text::parse_double(words[static_cast<std::size_t>(k + 1)]);
+        if (!value || !std::isfinite(*value))
+          bad_header(line_number, "VIEWPOINT value is not a number");
+        v[k] = *value;
+      }
+      const Eigen::Quaterniond q(v[3], v[4], v[5], v[6]);
+      if (q.norm() < 1e-9) bad_header(line_number, "VIEWPOINT has a zero quaternion");
+      Eigen::Matrix4d pose = Eigen::Matrix4d::Identity();
+      pose.block<3, 3>(0, 0) = q.normalized().toRotationMatrix();
+      pose.block<3, 1>(0, 3) = Eigen::Vector3d(v[0], v[1], v[2]);
+      // The identity viewpoint is PCL's default for "unknown", so it says nothing.
+      if (!pose.isIdentity()) header.viewpoint = pose;
     } else if (key == "DATA") {
       if (words.size() != 2)
         bad_header(line_number, "expected 'DATA ascii|binary|binary_compressed'");
@@ -213,6 +231,8 @@ struct FieldIndex {
   const Field* ny = nullptr;
   const Field* nz = nullptr;
   const Field* rgb = nullptr;  // "rgb" or "rgba", packed 0x(AA)RRGGBB in 4 bytes
+  // Every other single-valued field (intensity, label, curvature, ...) becomes a scalar field.
+  std::vector<const Field*> extras;
 };
 
 FieldIndex index_fields(const PcdHeader& header, std::vector<std::string>& ignored) {
@@ -226,8 +246,12 @@ FieldIndex index_fields(const PcdHeader& header, std::vector<std::string>& ignor
     if (f.name == "normal_y") slot = &index.ny;
     if (f.name == "normal_z") slot = &index.nz;
     if (f.name == "rgb" || f.name == "rgba") slot = &index.rgb;
+    const bool repeated = std::any_of(index.extras.begin(), index.extras.end(),
+                                      [&](const Field* e) { return e->name == f.name; });
     if (slot != nullptr && *slot == nullptr && f.count == 1) {
       *slot = &f;
+    } else if (slot == nullptr && f.count == 1 && !f.padding() && !repeated) {
+      index.extras.push_back(&f);
     } else if (!f.padding()) {
       ignored.push_back(f.name);
     }
@@ -259,6 +283,26 @@ double load_float(const char* p, std::size_t size) {
   return v;
 }
 
+// Any PCD value (I, U or F of 1, 2, 4 or 8 bytes) as a double.
+double load_number(const char* p, const Field& f) {
+  if (f.type == 'F') return load_float(p, f.size);
+  auto load = [p](auto value) {
+    std::memcpy(&value, p, sizeof(value));
+    return static_cast<double>(value);
+  };
+  const bool is_signed = f.type == 'I';
+  switch (f.size) {
+    case 1:
+      return is_signed ? load(std::int8_t{}) : load(std::uint8_t{});
+    case 2:
+      return is_signed ? load(std::int16_t{}) : load(std::uint16_t{});
+    case 4:
+      return is_signed ? load(std::int32_t{}) : load(std::uint32_t{});
+    default:
+      return is_signed ? load(std::int64_t{}) : load(std::uint64_t{});
+  }
+}
+
 Rgb8 unpack_rgb(std::uint32_t packed) {
   return {static_cast<std::uint8_t>((packed >> 16) & 0xff),
           static_cast<std::uint8_t>((packed >> 8) & 0xff),
@@ -273,9 +317,12 @@ class CloudBuilder {
     cloud_.points.reserve(n);
     if (index.nx) cloud_.normals.reserve(n);
     if (index.rgb) cloud_.colors.reserve(n);
+    for (const Field* f : index.extras) cloud_.add_scalar_field(f->name).values.reserve(n);
   }
 
-  void add(double x, double y, double z, const Eigen::Vector3f& normal, std::uint32_t rgb) {
+  // `extras` holds one value per index.extras entry.
+  void add(double x, double y, double z, const Eigen::Vector3f& normal, std::uint32_t rgb,
+           const std::vector<double>& extras) {
     if (need_shift_ && !shift_ && std::isfinite(x) && std::isfinite(y) && std::isfinite(z)) {
       shift_ = Eigen::Vector3d(std::round(x), std::round(y), std::round(z));
     }
@@ -284,10 +331,13 @@ class CloudBuilder {
                                static_cast<float>(z - s.z()));
     if (index_.nx) cloud_.normals.push_back(normal);
     if (index_.rgb) cloud_.colors.push_back(unpack_rgb(rgb));
+    for (std::size_t j = 0; j < extras.size(); ++j)
+      cloud_.scalar_fields[j].values.push_back(extras[j]);
   }
 
-  PointCloud finish() {
+  PointCloud finish(const std::optional<Eigen::Matrix4d>& viewpoint) {
     cloud_.origin = shift_.value_or(Eigen::Vector3d::Zero());
+    cloud_.sensor_pose = viewpoint;
     return std::move(cloud_);
   }
 
@@ -308,6 +358,7 @@ PointCloud decode_records(const PcdHeader& header, const FieldIndex& index, Colu
   const auto n = static_cast<std::size_t>(header.points);
   CloudBuilder builder(index, n);
   Eigen::Vector3f normal = Eigen::Vector3f::Zero();
+  std::vector<double> extras(index.extras.size());
   for (std::size_t i = 0; i < n; ++i) {
     const double x = load_float(column(*index.x, i), index.x->size);
     const double y = load_float(column(*index.y, i), index.y->size);
@@ -320,10 +371,13 @@ PointCloud decode_records(const PcdHeader& header, const FieldIndex& index, Colu
     }
     std::uint32_t rgb = 0;
     if (index.rgb) std::memcpy(&rgb, column(*index.rgb, i), 4);
-    builder.add(x, y, z, normal, rgb);
+    for (std::size_t j = 0; j < index.extras.size(); ++j) {
+      extras[j] = load_number(column(*index.extras[j], i), *index.extras[j]);
+    }
+    builder.add(x, y, z, normal, rgb, extras);
     if (i % kProgressStride == 0) progress.update(static_cast<double>(i) / static_cast<double>(n));
   }
-  return builder.finish();
+  return builder.finish(header.viewpoint);
 }
 
 PointCloud decode_binary(std::string_view data, const PcdHeader& header, const FieldIndex& index,
@@ -366,7 +420,7 @@ PointCloud decode_compressed(std::string_view data, const PcdHeader& header,
     unpadded += f.bytes();
   }
   if (header.points == 0 && uncompressed_size == 0) {
-    return CloudBuilder(index, 0).finish();
+    return CloudBuilder(index, 0).finish(header.viewpoint);
   }
   if (unpadded == 0 || header.points > std::numeric_limits<std::uint32_t>::max() / unpadded ||
       uncompressed_size != header.points * unpadded) {
@@ -422,9 +476,12 @@ PointCloud decode_ascii(std::string_view data, const PcdHeader& header, const Fi
   const std::ptrdiff_t tx = token_of(index.x), ty = token_of(index.y), tz = token_of(index.z);
   const std::ptrdiff_t tnx = token_of(index.nx), tny = token_of(index.ny), tnz = token_of(index.nz);
   const std::ptrdiff_t trgb = token_of(index.rgb);
+  std::vector<std::ptrdiff_t> textras;
+  for (const Field* f : index.extras) textras.push_back(token_of(f));
 
   const auto n = static_cast<std::size_t>(header.points);
   CloudBuilder builder(index, n);
+  std::vector<double> extras(index.extras.size());
   std::vector<std::string_view> tokens;
   std::size_t pos = header.body_offset;
   std::size_t line_number = static_cast<std::size_t>(
@@ -479,7 +536,10 @@ PointCloud decode_ascii(std::string_view data, const PcdHeader& header, const Fi
         rgb = static_cast<std::uint32_t>(*v);
       }
     }
-    builder.add(number(tx, "x"), number(ty, "y"), number(tz, "z"), normal, rgb);
+    for (std::size_t j = 0; j < textras.size(); ++j) {
+      extras[j] = number(textras[j], index.extras[j]->name.c_str());
+    }
+    builder.add(number(tx, "x"), number(ty, "y"), number(tz, "z"), normal, rgb, extras);
     ++read;
     if (read % kProgressStride == 0)
       progress.update(static_cast<double>(read) / static_cast<double>(n));
@@ -488,7 +548,7 @@ PointCloud decode_ascii(std::string_view data, const PcdHeader& header, const Fi
     throw FormatError("truncated file: the header declares " + std::to_string(n) +
                       " points but the data holds " + std::to_string(read));
   }
-  return builder.finish();
+  return builder.finish(header.viewpoint);
 }
 
 ReadResult read_pcd_view(std::string_view data, const ReadOptions& options) {

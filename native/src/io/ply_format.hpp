@@ -50,7 +50,8 @@ struct Element {
 struct Header {
   PlyEncoding encoding = PlyEncoding::kAscii;
   std::vector<Element> elements;
-  std::optional<Eigen::Vector3d> origin;  // obj_info verdant_origin
+  std::optional<Eigen::Vector3d> origin;       // obj_info verdant_origin
+  std::optional<Eigen::Matrix4d> sensor_pose;  // obj_info verdant_sensor_pose (3x4, row-major)
   std::size_t body_offset = 0;            // first byte after the end_header line
 };
 
@@ -59,5 +60,6 @@ Header parse_header(std::string_view data);
 
 // The obj_info keyword Verdant writes and reads for the float64 origin (DESIGN.md).
 inline constexpr std::string_view kOriginKey = "verdant_origin";
+inline constexpr std::string_view kSensorPoseKey = "verdant_sensor_pose";
 
 }  // namespace verdant::io::ply

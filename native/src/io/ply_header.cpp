@@ -1,6 +1,8 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include <charconv>
+#include <cmath>
 #include <limits>
+#include <vector>
 
 #include "io/ply_format.hpp"
 #include "io/text.hpp"
@@ -116,20 +118,30 @@ Header parse_header(std::string_view data) {
       continue;
     }
     if (keyword == "obj_info") {
-      if (words.size() >= 2 && words[1] == kOriginKey) {
-        if (words.size() != 5) {
-          bad_line(line_number, "obj_info verdant_origin needs three numbers");
+      if (words.size() >= 2 && (words[1] == kOriginKey || words[1] == kSensorPoseKey)) {
+        const bool is_origin = words[1] == kOriginKey;
+        const std::size_t count = is_origin ? 3 : 12;
+        if (words.size() != 2 + count) {
+          bad_line(line_number, "obj_info " + std::string(words[1]) + " needs " +
+                                    std::to_string(count) + " numbers");
         }
-        Eigen::Vector3d origin;
-        for (int k = 0; k < 3; ++k) {
+        std::vector<double> numbers;
+        for (std::size_t k = 0; k < count; ++k) {
           const auto value = text::parse_double(words[2 + k]);
           if (!value || !std::isfinite(*value)) {
-            bad_line(line_number, "verdant_origin value '" + std::string(words[2 + k]) +
+            bad_line(line_number, std::string(words[1]) + " value '" + std::string(words[2 + k]) +
                                       "' is not a finite number");
           }
-          origin[k] = *value;
+          numbers.push_back(*value);
         }
-        header.origin = origin;
+        if (is_origin) {
+          header.origin = Eigen::Vector3d(numbers[0], numbers[1], numbers[2]);
+        } else {
+          Eigen::Matrix4d pose = Eigen::Matrix4d::Identity();
+          for (int r = 0; r < 3; ++r)
+            for (int c = 0; c < 4; ++c) pose(r, c) = numbers[static_cast<std::size_t>(4 * r + c)];
+          header.sensor_pose = pose;
+        }
       }
       continue;
     }

@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <optional>
 
 #include "io/ply_format.hpp"
@@ -24,9 +25,29 @@ using ply::Header;
 using ply::Property;
 using ply::Type;
 
-enum Slot : int { kX, kY, kZ, kNx, kNy, kNz, kR, kG, kB, kSlotCount, kNone = -1 };
+// Where a vertex property's value goes. Values past kSlotCount are scalar fields: slot
+// kSlotCount + j is the j-th extra property.
+enum Slot : int {
+  kX,
+  kY,
+  kZ,
+  kNx,
+  kNy,
+  kNz,
+  kR,
+  kG,
+  kB,
+  kIntensity,
+  kClass,
+  kReturn,
+  kReturns,
+  kSlotCount,
+  kNone = -1
+};
+using Values = std::vector<double>;
 
-Slot slot_of(const std::string& name) {
+Slot slot_of(const Property& property) {
+  const std::string& name = property.name;
   if (name == "x") return kX;
   if (name == "y") return kY;
   if (name == "z") return kZ;
@@ -36,6 +57,14 @@ Slot slot_of(const std::string& name) {
   if (name == "red" || name == "r" || name == "diffuse_red") return kR;
   if (name == "green" || name == "g" || name == "diffuse_green") return kG;
   if (name == "blue" || name == "b" || name == "diffuse_blue") return kB;
+  // Integer intensities and classes are the LAS-like fields; a float "intensity" (a scanner's
+  // reflectance in 0..1) is kept as a scalar field instead of being rounded away.
+  if (!ply::is_float(property.type)) {
+    if (name == "intensity") return kIntensity;
+    if (name == "classification" || name == "class") return kClass;
+    if (name == "return_number") return kReturn;
+    if (name == "number_of_returns") return kReturns;
+  }
   return kNone;
 }
 
@@ -77,24 +106,39 @@ double load(const char* p, Type type, bool swap) {
 // Where the vertex values go, and how colour values map to 0..255.
 struct VertexLayout {
   std::array<const Property*, kSlotCount> by_slot{};
-  std::vector<Slot> slot_of_property;  // one per property of the element
+  std::vector<int> slot_of_property;     // one per property of the element; kNone for lists
+  std::vector<std::string> extra_names;  // scalar fields, slot kSlotCount + j
   bool has_normals = false;
   bool has_colors = false;
   bool float_colors = false;
   bool coords_need_shift = false;  // float64 or integer coordinates: keep precision via origin
+  std::size_t value_count() const { return kSlotCount + extra_names.size(); }
 };
 
 VertexLayout make_layout(const Element& vertex, std::vector<std::string>& ignored) {
   VertexLayout layout;
   for (const auto& property : vertex.properties) {
-    Slot slot = property.is_list ? kNone : slot_of(property.name);
-    if (slot != kNone && layout.by_slot[slot] != nullptr) slot = kNone;  // a repeated name
-    layout.slot_of_property.push_back(slot);
-    if (slot == kNone) {
+    if (property.is_list) {
+      layout.slot_of_property.push_back(kNone);
       ignored.push_back("vertex." + property.name);
+      continue;
+    }
+    int slot = slot_of(property);
+    if (slot != kNone && layout.by_slot[slot] != nullptr) slot = kNone;  // a repeated name
+    if (slot == kNone) {
+      const bool repeated = std::find(layout.extra_names.begin(), layout.extra_names.end(),
+                                      property.name) != layout.extra_names.end();
+      if (repeated) {
+        layout.slot_of_property.push_back(kNone);
+        ignored.push_back("vertex." + property.name);
+        continue;
+      }
+      slot = static_cast<int>(kSlotCount + layout.extra_names.size());
+      layout.extra_names.push_back(property.name);
     } else {
       layout.by_slot[slot] = &property;
     }
+    layout.slot_of_property.push_back(slot);
   }
   for (Slot s : {kX, kY, kZ}) {
     if (layout.by_slot[s] == nullptr) {
@@ -115,6 +159,13 @@ VertexLayout make_layout(const Element& vertex, std::vector<std::string>& ignore
   return layout;
 }
 
+template <typename T>
+T clamp_to(double value) {
+  if (!std::isfinite(value)) return 0;
+  return static_cast<T>(
+      std::clamp(std::round(value), 0.0, static_cast<double>(std::numeric_limits<T>::max())));
+}
+
 std::uint8_t integer_color(double value, Type type) {
   if (type == Type::kUint16) value = value / 257.0;  // 65535 -> 255
   return static_cast<std::uint8_t>(std::clamp(std::lround(value), 0L, 255L));
@@ -125,6 +176,12 @@ class VertexSink {
  public:
   VertexSink(const VertexLayout& layout, std::size_t count) : layout_(layout) {
     points_.reserve(count);
+    if (layout.by_slot[kIntensity]) intensity_.reserve(count);
+    if (layout.by_slot[kClass]) classification_.reserve(count);
+    if (layout.by_slot[kReturn]) return_number_.reserve(count);
+    if (layout.by_slot[kReturns]) number_of_returns_.reserve(count);
+    extras_.resize(layout.extra_names.size());
+    for (auto& extra : extras_) extra.reserve(count);
     if (layout.has_normals) normals_.reserve(count);
     if (layout.has_colors) {
       if (layout.float_colors) {
@@ -135,7 +192,7 @@ class VertexSink {
     }
   }
 
-  void add(const std::array<double, kSlotCount>& v) {
+  void add(const Values& v) {
     if (layout_.coords_need_shift && !shift_ && std::isfinite(v[kX]) && std::isfinite(v[kY]) &&
         std::isfinite(v[kZ])) {
       // Survey coordinates in float64 (UTM northings of 10^6 m and more): move the first point
@@ -159,6 +216,13 @@ class VertexSink {
                            integer_color(v[kB], layout_.by_slot[kB]->type)});
       }
     }
+    if (layout_.by_slot[kIntensity]) intensity_.push_back(clamp_to<std::uint16_t>(v[kIntensity]));
+    if (layout_.by_slot[kClass]) classification_.push_back(clamp_to<std::uint8_t>(v[kClass]));
+    if (layout_.by_slot[kReturn]) return_number_.push_back(clamp_to<std::uint8_t>(v[kReturn]));
+    if (layout_.by_slot[kReturns]) {
+      number_of_returns_.push_back(clamp_to<std::uint8_t>(v[kReturns]));
+    }
+    for (std::size_t j = 0; j < extras_.size(); ++j) extras_[j].push_back(v[kSlotCount + j]);
   }
 
   PointCloud finish(const Eigen::Vector3d& header_origin) {
@@ -166,6 +230,13 @@ class VertexSink {
     cloud.origin = header_origin + shift_.value_or(Eigen::Vector3d::Zero());
     cloud.points = std::move(points_);
     cloud.normals = std::move(normals_);
+    cloud.intensity = std::move(intensity_);
+    cloud.classification = std::move(classification_);
+    cloud.return_number = std::move(return_number_);
+    cloud.number_of_returns = std::move(number_of_returns_);
+    for (std::size_t j = 0; j < extras_.size(); ++j) {
+      cloud.scalar_fields.push_back({layout_.extra_names[j], std::move(extras_[j])});
+    }
     if (layout_.float_colors) {
       // Float colour is 0..1 by convention, but some writers store 0..255 as float: decide from
       // the data, not from a guess per value.
@@ -195,6 +266,11 @@ class VertexSink {
   std::vector<Eigen::Vector3f> normals_;
   std::vector<Rgb8> colors_;
   std::vector<Eigen::Vector3f> float_colors_;
+  std::vector<std::uint16_t> intensity_;
+  std::vector<std::uint8_t> classification_;
+  std::vector<std::uint8_t> return_number_;
+  std::vector<std::uint8_t> number_of_returns_;
+  std::vector<std::vector<double>> extras_;
 };
 
 constexpr std::size_t kProgressStride = 1 << 16;
@@ -216,7 +292,7 @@ class BinaryBody {
 
   // Reads one item, storing slot values when `values` is given.
   void read_item(const Element& element, const VertexLayout* layout, std::uint64_t item,
-                 std::array<double, kSlotCount>* values) {
+                 Values* values) {
     for (std::size_t k = 0; k < element.properties.size(); ++k) {
       const Property& property = element.properties[k];
       if (property.is_list) {
@@ -236,8 +312,11 @@ class BinaryBody {
       const std::size_t size = ply::size_of(property.type);
       if (remaining() < size) truncated(element, item);
       if (values != nullptr) {
-        const Slot slot = layout->slot_of_property[k];
-        if (slot != kNone) (*values)[slot] = load(data_.data() + pos_, property.type, swap_);
+        const int slot = layout->slot_of_property[k];
+        if (slot != kNone) {
+          (*values)[static_cast<std::size_t>(slot)] =
+              load(data_.data() + pos_, property.type, swap_);
+        }
       }
       pos_ += size;
     }
@@ -272,7 +351,7 @@ class BinaryBody {
 
   void read_vertices(const Element& element, const VertexLayout& layout, VertexSink& sink,
                      ProgressReporter& progress) {
-    std::array<double, kSlotCount> values{};
+    Values values(layout.value_count(), 0.0);
     if (!element.has_lists()) {
       // Fixed stride: one bounds check for the whole element, then straight loads.
       const std::size_t stride = element.fixed_stride();
@@ -282,13 +361,14 @@ class BinaryBody {
       struct Field {
         std::size_t offset;
         Type type;
-        Slot slot;
+        std::size_t slot;
       };
       std::vector<Field> fields;
       std::size_t offset = 0;
       for (std::size_t k = 0; k < element.properties.size(); ++k) {
         if (layout.slot_of_property[k] != kNone) {
-          fields.push_back({offset, element.properties[k].type, layout.slot_of_property[k]});
+          fields.push_back({offset, element.properties[k].type,
+                            static_cast<std::size_t>(layout.slot_of_property[k])});
         }
         offset += ply::size_of(element.properties[k].type);
       }
@@ -362,7 +442,7 @@ class AsciiBody {
   }
 
   void read_item(const Element& element, const VertexLayout* layout, std::uint64_t item,
-                 std::array<double, kSlotCount>* values) {
+                 Values* values) {
     for (std::size_t k = 0; k < element.properties.size(); ++k) {
       const Property& property = element.properties[k];
       if (property.is_list) {
@@ -379,7 +459,7 @@ class AsciiBody {
       }
       const std::string_view value_token = token(element, item);
       if (values == nullptr) continue;
-      const Slot slot = layout->slot_of_property[k];
+      const int slot = layout->slot_of_property[k];
       if (slot == kNone) continue;
       const auto value = text::parse_double(value_token);
       if (!value) {
@@ -387,7 +467,7 @@ class AsciiBody {
                           std::string(value_token) + "' is not a number (property '" +
                           property.name + "' of vertex " + std::to_string(item) + ")");
       }
-      (*values)[slot] = *value;
+      (*values)[static_cast<std::size_t>(slot)] = *value;
     }
   }
 
@@ -402,7 +482,7 @@ class AsciiBody {
   // The caller has checked the count with check_plausible before reserving for it.
   void read_vertices(const Element& element, const VertexLayout& layout, VertexSink& sink,
                      ProgressReporter& progress) {
-    std::array<double, kSlotCount> values{};
+    Values values(layout.value_count(), 0.0);
     for (std::uint64_t i = 0; i < element.count; ++i) {
       read_item(element, &layout, i, &values);
       sink.add(values);
@@ -444,7 +524,9 @@ PointCloud read_body(Body& body, const Header& header, ReadReport& report,
     if (after) report.ignored.push_back(element.name);
     if (&element == vertex) after = true;
   }
-  return sink.finish(header.origin.value_or(Eigen::Vector3d::Zero()));
+  PointCloud cloud = sink.finish(header.origin.value_or(Eigen::Vector3d::Zero()));
+  cloud.sensor_pose = header.sensor_pose;
+  return cloud;
 }
 
 }  // namespace

@@ -52,6 +52,15 @@ void append_binary(std::string& out, T value, bool swap) {
   out.append(bytes, sizeof(T));
 }
 
+// The integer LAS-like attributes of point i, in header order.
+template <typename F>
+void for_each_integer_attribute(const PointCloud& cloud, std::size_t i, F&& f) {
+  if (cloud.has_intensity()) f(cloud.intensity[i]);
+  if (cloud.has_classification()) f(cloud.classification[i]);
+  if (!cloud.return_number.empty()) f(cloud.return_number[i]);
+  if (!cloud.number_of_returns.empty()) f(cloud.number_of_returns[i]);
+}
+
 std::string make_header(const PointCloud& cloud, const PlyWriteOptions& options, bool normals,
                         bool colors) {
   std::string header = "ply\nformat " + to_string(options.encoding) + " 1.0\n";
@@ -68,10 +77,33 @@ std::string make_header(const PointCloud& cloud, const PlyWriteOptions& options,
     header += ' ';
     append_number(header, cloud.origin[k]);
   }
-  header += "\nelement vertex " + std::to_string(cloud.size()) + "\n";
+  header += "\n";
+  if (cloud.sensor_pose) {
+    header += "obj_info ";
+    header += ply::kSensorPoseKey;
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 4; ++c) {
+        header += ' ';
+        append_number(header, (*cloud.sensor_pose)(r, c));
+      }
+    }
+    header += "\n";
+  }
+  header += "element vertex " + std::to_string(cloud.size()) + "\n";
   header += "property float x\nproperty float y\nproperty float z\n";
   if (normals) header += "property float nx\nproperty float ny\nproperty float nz\n";
   if (colors) header += "property uchar red\nproperty uchar green\nproperty uchar blue\n";
+  if (cloud.has_intensity()) header += "property ushort intensity\n";
+  if (cloud.has_classification()) header += "property uchar classification\n";
+  if (!cloud.return_number.empty()) header += "property uchar return_number\n";
+  if (!cloud.number_of_returns.empty()) header += "property uchar number_of_returns\n";
+  for (const auto& field : cloud.scalar_fields) {
+    if (field.name.find_first_of(" \t\r\n") != std::string::npos) {
+      throw std::invalid_argument("scalar field name '" + field.name +
+                                  "' has white space; PLY property names cannot");
+    }
+    header += "property double " + field.name + "\n";
+  }
   header += "end_header\n";
   return header;
 }
@@ -90,7 +122,7 @@ void write_ply(const PointCloud& cloud, const std::string& path, const PlyWriteO
   std::string buffer;
   const bool ascii = options.encoding == PlyEncoding::kAscii;
   const bool swap = options.encoding == PlyEncoding::kBinaryBigEndian;
-  buffer.reserve(kChunk * (ascii ? 96 : 27));
+  buffer.reserve(kChunk * (ascii ? 128 : 32));
   for (std::size_t start = 0; start < cloud.size(); start += kChunk) {
     buffer.clear();
     const std::size_t end = std::min(cloud.size(), start + kChunk);
@@ -114,6 +146,14 @@ void write_ply(const PointCloud& cloud, const std::string& path, const PlyWriteO
             append_number(buffer, channel);
           }
         }
+        for_each_integer_attribute(cloud, i, [&](auto value) {
+          buffer += ' ';
+          append_number(buffer, static_cast<unsigned>(value));
+        });
+        for (const auto& field : cloud.scalar_fields) {
+          buffer += ' ';
+          append_number(buffer, field.values[i]);
+        }
         buffer += '\n';
       } else {
         for (int k = 0; k < 3; ++k) append_binary(buffer, p[k], swap);
@@ -126,6 +166,9 @@ void write_ply(const PointCloud& cloud, const std::string& path, const PlyWriteO
           buffer += static_cast<char>(c.g);
           buffer += static_cast<char>(c.b);
         }
+        for_each_integer_attribute(cloud, i,
+                                   [&](auto value) { append_binary(buffer, value, swap); });
+        for (const auto& field : cloud.scalar_fields) append_binary(buffer, field.values[i], swap);
       }
     }
     file.write(buffer);

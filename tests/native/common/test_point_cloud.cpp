@@ -59,6 +59,33 @@ TEST(RemoveNonFinite, DropsPointsAndKeepsAttributesAligned) {
   EXPECT_EQ(cloud.normals[2], Eigen::Vector3f(1, 0, 0));
 }
 
+TEST(PointCloud, SelectKeepsEveryAttributeAligned) {
+  PointCloud cloud;
+  cloud.points = {{0, 0, 0}, {1, 1, 1}, {2, 2, 2}, {3, 3, 3}};
+  cloud.intensity = {10, 11, 12, 13};
+  cloud.classification = {1, 2, 1, 2};
+  cloud.add_scalar_field("t").values = {0.5, 1.5, 2.5, 3.5};
+  cloud.select({1, 3});
+  EXPECT_EQ(cloud.points, (std::vector<Eigen::Vector3f>{{1, 1, 1}, {3, 3, 3}}));
+  EXPECT_EQ(cloud.intensity, (std::vector<std::uint16_t>{11, 13}));
+  EXPECT_EQ(cloud.classification, (std::vector<std::uint8_t>{2, 2}));
+  EXPECT_EQ(cloud.scalar_field("t")->values, (std::vector<double>{1.5, 3.5}));
+  EXPECT_THROW(cloud.select({1, 0}), std::invalid_argument);
+  EXPECT_THROW(cloud.select({5}), std::invalid_argument);
+  EXPECT_THROW(cloud.add_scalar_field("t"), std::invalid_argument);
+}
+
+TEST(PointCloud, ScalarFieldsMustMatchThePointCount) {
+  PointCloud cloud;
+  cloud.points = {{0, 0, 0}, {1, 1, 1}};
+  cloud.add_scalar_field("empty");
+  EXPECT_THROW(cloud.check_consistent(), std::invalid_argument);
+  cloud.scalar_fields[0].values = {1.0, 2.0};
+  EXPECT_NO_THROW(cloud.check_consistent());
+  cloud.intensity = {1};
+  EXPECT_THROW(cloud.check_consistent(), std::invalid_argument);
+}
+
 TEST(RemoveNonFinite, AllNaNLeavesAnEmptyCloud) {
   PointCloud cloud;
   cloud.points.assign(100, Eigen::Vector3f(kNaN, kNaN, kNaN));

@@ -57,7 +57,30 @@ TEST(PcdReader, AsciiWithPackedFloatColourAndNormals) {
   EXPECT_EQ(result.cloud.points[1], Eigen::Vector3f(-1, -2, -3));
   EXPECT_EQ(result.cloud.colors[0], (Rgb8{200, 100, 50}));
   EXPECT_EQ(result.cloud.normals[0], Eigen::Vector3f(0, 0, 1));
-  EXPECT_EQ(result.report.ignored, (std::vector<std::string>{"curvature"}));
+  EXPECT_TRUE(result.report.ignored.empty());
+  ASSERT_NE(result.cloud.scalar_field("curvature"), nullptr);
+  EXPECT_EQ(result.cloud.scalar_field("curvature")->values, (std::vector<double>{0.5, 0.1}));
+  EXPECT_FALSE(result.cloud.sensor_pose.has_value());  // the identity VIEWPOINT says nothing
+}
+
+TEST(PcdReader, ViewpointAndExtraFieldsOfAnyType) {
+  std::string data =
+      "FIELDS x y z intensity label hist\nSIZE 4 4 4 4 2 4\nTYPE F F F F U F\n"
+      "COUNT 1 1 1 1 1 3\nWIDTH 1\nHEIGHT 1\nVIEWPOINT 1 2 3 0 1 0 0\nPOINTS 1\n"
+      "DATA binary\n";
+  const float xyz_i[4] = {1.0f, 2.0f, 3.0f, 0.75f};
+  data.append(reinterpret_cast<const char*>(xyz_i), sizeof(xyz_i));
+  const std::uint16_t label = 42;
+  data.append(reinterpret_cast<const char*>(&label), 2);
+  data.append(12, '\0');  // the three-valued histogram is read past
+  const auto result = read_text(data);
+  const PointCloud& c = result.cloud;
+  EXPECT_EQ(c.scalar_field("intensity")->values, (std::vector<double>{0.75}));
+  EXPECT_EQ(c.scalar_field("label")->values, (std::vector<double>{42.0}));
+  EXPECT_EQ(result.report.ignored, (std::vector<std::string>{"hist"}));
+  ASSERT_TRUE(c.sensor_pose.has_value());
+  EXPECT_EQ(c.sensor_pose->col(3), Eigen::Vector4d(1, 2, 3, 1));
+  EXPECT_NEAR((*c.sensor_pose)(1, 1), -1.0, 1e-12);  // 180 degrees about x
 }
 
 TEST(PcdReader, BinaryWithPaddingAndDoubleCoordinates) {

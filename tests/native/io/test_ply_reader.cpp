@@ -66,7 +66,33 @@ TEST(PlyReader, AsciiWithColourNormalsAndExtraElements) {
   EXPECT_EQ(c.origin, Eigen::Vector3d::Zero());
   EXPECT_EQ(result.report.encoding, "ascii");
   EXPECT_EQ(result.report.points_in_file, 3u);
-  EXPECT_EQ(result.report.ignored, (std::vector<std::string>{"vertex.confidence", "range_grid"}));
+  EXPECT_EQ(result.report.ignored, (std::vector<std::string>{"range_grid"}));
+  const ScalarField* confidence = c.scalar_field("confidence");
+  ASSERT_NE(confidence, nullptr);  // unknown scalar properties are kept, not dropped
+  EXPECT_EQ(confidence->values, (std::vector<double>{0.9, 0.1, 1.0}));  // as the text says
+}
+
+TEST(PlyReader, LasLikeAttributesAndSensorPose) {
+  const std::string text =
+      "ply\nformat ascii 1.0\n"
+      "obj_info verdant_sensor_pose 1 0 0 10 0 1 0 20 0 0 1 1.5\n"
+      "element vertex 2\n"
+      "property float x\nproperty float y\nproperty float z\n"
+      "property ushort intensity\nproperty uchar classification\n"
+      "property uchar return_number\nproperty uchar number_of_returns\n"
+      "property float reflectance\n"
+      "end_header\n"
+      "0 0 0 1200 2 1 2 0.5\n"
+      "1 1 1 70000 9 2 2 0.25\n";
+  const auto c = read_text(text).cloud;
+  EXPECT_EQ(c.intensity, (std::vector<std::uint16_t>{1200, 65535}));  // clamped to the type
+  EXPECT_EQ(c.classification, (std::vector<std::uint8_t>{asprs::kGround, asprs::kWater}));
+  EXPECT_EQ(c.return_number, (std::vector<std::uint8_t>{1, 2}));
+  EXPECT_EQ(c.number_of_returns, (std::vector<std::uint8_t>{2, 2}));
+  ASSERT_NE(c.scalar_field("reflectance"), nullptr);
+  EXPECT_EQ(c.scalar_field("reflectance")->values, (std::vector<double>{0.5, 0.25}));
+  ASSERT_TRUE(c.sensor_pose.has_value());
+  EXPECT_EQ(c.sensor_pose->col(3), Eigen::Vector4d(10, 20, 1.5, 1));
 }
 
 TEST(PlyReader, BinaryBigAndLittleEndianGiveTheSameCloud) {
@@ -268,8 +294,13 @@ TEST(PlyReaderRealData, ReferenceMeshVertices) {
   VERDANT_SHARED_FILE(path, "stanford-bunny-scans/bun_zipper.ply");
   const auto result = read_ply(path);
   EXPECT_EQ(result.cloud.size(), 35947u);  // SOURCE.md: 35947 vertices, 69451 faces
-  EXPECT_EQ(result.report.ignored,
-            (std::vector<std::string>{"vertex.confidence", "vertex.intensity", "face"}));
+  EXPECT_EQ(result.report.ignored, (std::vector<std::string>{"face"}));
+  // Float "intensity" is a reflectance, kept as a scalar field rather than rounded to integers.
+  EXPECT_FALSE(result.cloud.has_intensity());
+  ASSERT_NE(result.cloud.scalar_field("intensity"), nullptr);
+  ASSERT_NE(result.cloud.scalar_field("confidence"), nullptr);
+  EXPECT_FLOAT_EQ(static_cast<float>(result.cloud.scalar_field("confidence")->values[0]),
+                  0.850855f);
 }
 
 }  // namespace

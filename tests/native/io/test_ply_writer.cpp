@@ -26,7 +26,18 @@ PointCloud random_cloud(std::size_t n, unsigned seed) {
     cloud.colors.push_back({static_cast<std::uint8_t>(byte(rng)),
                             static_cast<std::uint8_t>(byte(rng)),
                             static_cast<std::uint8_t>(byte(rng))});
+    cloud.intensity.push_back(static_cast<std::uint16_t>(byte(rng) * 257));
+    cloud.classification.push_back(static_cast<std::uint8_t>(byte(rng) % 19));
+    cloud.return_number.push_back(1);
+    cloud.number_of_returns.push_back(static_cast<std::uint8_t>(1 + byte(rng) % 3));
   }
+  ScalarField& gps = cloud.add_scalar_field("gps_time");
+  for (std::size_t i = 0; i < n; ++i)
+    gps.values.push_back(1.0e9 + 0.123456789 * static_cast<double>(i));
+  Eigen::Matrix4d pose = Eigen::Matrix4d::Identity();
+  pose.block<3, 1>(0, 3) = Eigen::Vector3d(612340.125, 4512350.0625, 95.5);
+  pose(0, 1) = 0.25;
+  cloud.sensor_pose = pose;
   return cloud;
 }
 
@@ -45,6 +56,15 @@ TEST(PlyWriter, RoundTripsExactlyInEveryEncoding) {
     EXPECT_EQ(back.cloud.points, cloud.points);
     EXPECT_EQ(back.cloud.normals, cloud.normals);
     EXPECT_EQ(back.cloud.colors, cloud.colors);
+    EXPECT_EQ(back.cloud.intensity, cloud.intensity);
+    EXPECT_EQ(back.cloud.classification, cloud.classification);
+    EXPECT_EQ(back.cloud.return_number, cloud.return_number);
+    EXPECT_EQ(back.cloud.number_of_returns, cloud.number_of_returns);
+    ASSERT_EQ(back.cloud.scalar_fields.size(), 1u);
+    EXPECT_EQ(back.cloud.scalar_fields[0].name, "gps_time");
+    EXPECT_EQ(back.cloud.scalar_fields[0].values, cloud.scalar_fields[0].values);
+    EXPECT_EQ(back.cloud.sensor_pose, cloud.sensor_pose);
+    EXPECT_TRUE(back.report.ignored.empty());
   }
 }
 

@@ -4,6 +4,8 @@
 #include <Eigen/Core>
 #include <cstddef>
 #include <cstdint>
+#include <optional>
+#include <string>
 #include <vector>
 
 namespace verdant {
@@ -14,6 +16,26 @@ struct Rgb8 {
   std::uint8_t b = 0;
   bool operator==(const Rgb8& o) const { return r == o.r && g == o.g && b == o.b; }
 };
+
+// A named per-point value that has no field of its own (LAS extra bytes, PLY properties such
+// as a scanner's confidence), kept in float64 so scaled integers survive exactly.
+struct ScalarField {
+  std::string name;
+  std::vector<double> values;
+};
+
+// ASPRS classes (LAS 1.4 R15, table 17) that Verdant reads and writes.
+namespace asprs {
+inline constexpr std::uint8_t kNeverClassified = 0;
+inline constexpr std::uint8_t kUnclassified = 1;
+inline constexpr std::uint8_t kGround = 2;
+inline constexpr std::uint8_t kLowVegetation = 3;
+inline constexpr std::uint8_t kMediumVegetation = 4;
+inline constexpr std::uint8_t kHighVegetation = 5;
+inline constexpr std::uint8_t kBuilding = 6;
+inline constexpr std::uint8_t kLowPoint = 7;
+inline constexpr std::uint8_t kWater = 9;
+}  // namespace asprs
 
 // Axis-aligned box in absolute coordinates (origin applied), in float64.
 struct Bounds {
@@ -31,11 +53,29 @@ class PointCloud {
   std::vector<Eigen::Vector3f> points;
   std::vector<Eigen::Vector3f> normals;  // a zero vector marks a point whose normal is unknown
   std::vector<Rgb8> colors;
+  std::vector<std::uint16_t> intensity;
+  std::vector<std::uint8_t> classification;  // ASPRS codes (asprs::kGround, ...)
+  std::vector<std::uint8_t> return_number;
+  std::vector<std::uint8_t> number_of_returns;
+  std::vector<ScalarField> scalar_fields;
+  // Where the sensor stood, as T_cloud_sensor in absolute coordinates; known for RGB-D frames
+  // and PCD VIEWPOINTs, and used to orient normals toward the sensor.
+  std::optional<Eigen::Matrix4d> sensor_pose;
 
   std::size_t size() const { return points.size(); }
   bool empty() const { return points.empty(); }
   bool has_normals() const { return !normals.empty(); }
   bool has_colors() const { return !colors.empty(); }
+  bool has_intensity() const { return !intensity.empty(); }
+  bool has_classification() const { return !classification.empty(); }
+  bool has_returns() const { return !return_number.empty(); }
+
+  // nullptr when the cloud has no field of that name.
+  const ScalarField* scalar_field(const std::string& name) const;
+  ScalarField& add_scalar_field(const std::string& name);  // throws if the name exists
+
+  // Applies `keep` (ascending indices into the cloud) to every attribute at once.
+  void select(const std::vector<std::size_t>& keep);
 
   // Throws std::invalid_argument when an attribute's length differs from the point count.
   void check_consistent() const;
@@ -45,6 +85,24 @@ class PointCloud {
 
   // Reserves storage for n points and the attributes currently in use.
   void reserve(std::size_t n);
+
+  // Calls f(name, vector) for every per-point attribute vector other than the points, in a fixed
+  // order, so that filters keep every field aligned without naming each one.
+  template <typename F>
+  void for_each_attribute(F&& f) {
+    f("normals", normals);
+    f("colors", colors);
+    f("intensity", intensity);
+    f("classification", classification);
+    f("return_number", return_number);
+    f("number_of_returns", number_of_returns);
+    for (auto& field : scalar_fields) f(field.name.c_str(), field.values);
+  }
+  template <typename F>
+  void for_each_attribute(F&& f) const {
+    const_cast<PointCloud*>(this)->for_each_attribute(
+        [&](const char* name, const auto& values) { f(name, values); });
+  }
 };
 
 // Removes every point with a non-finite coordinate, keeping attributes aligned; a non-finite
