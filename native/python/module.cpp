@@ -326,9 +326,9 @@ PYBIND11_MODULE(_native, m) {
               c.sensor_pose.reset();
               return;
             }
-            const auto m = a.cast<Eigen::Matrix4d>();
-            if (!m.allFinite()) throw std::invalid_argument("sensor pose must be finite");
-            c.sensor_pose = m;
+            const auto pose = a.cast<Eigen::Matrix4d>();
+            if (!pose.allFinite()) throw std::invalid_argument("sensor pose must be finite");
+            c.sensor_pose = pose;
           },
           "4x4 T_cloud_sensor in absolute coordinates, or None")
       .def_property_readonly("has_normals", &PointCloud::has_normals)
