@@ -20,6 +20,8 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(MPI QUIET COMPONENTS C)
 find_package(PCL 1.12 REQUIRED COMPONENTS common io)
 find_package(Threads REQUIRED)
+find_package(OpenMP REQUIRED COMPONENTS CXX)
+find_package(PROJ 9 REQUIRED CONFIG)
 
 add_subdirectory(native)
 

@@ -4,6 +4,8 @@ add_library(verdant STATIC
   src/common/point_cloud.cpp
   src/common/progress.cpp
   src/io/cloud_io.cpp
+  src/io/crs.cpp
+  src/io/las_reader.cpp
   src/io/pcd_reader.cpp
   src/io/ply_header.cpp
   src/io/ply_reader.cpp
@@ -15,7 +17,7 @@ target_include_directories(verdant
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src
 )
 target_link_libraries(verdant
-  PUBLIC Eigen3::Eigen verdant_options Threads::Threads
-  PRIVATE ${PCL_IO_LIBRARIES} ${PCL_COMMON_LIBRARIES}
+  PUBLIC Eigen3::Eigen verdant_options Threads::Threads OpenMP::OpenMP_CXX
+  PRIVATE ${PCL_IO_LIBRARIES} ${PCL_COMMON_LIBRARIES} PROJ::proj
 )
 target_include_directories(verdant SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})

@@ -52,7 +52,8 @@ class VERDANT_OT_import_scan(bpy.types.Operator, ImportHelper):
                 progress=lambda fraction: window_manager.progress_update(int(fraction * 100)),
             )
             core_ingest.require_points(cloud, path, report)
-            units = core_ingest.convert_to_metres(cloud, settings.units)
+            placed = core_ingest.place_in_metres(cloud, report, settings.units)
+            units = placed["units"]
         except EXPECTED_ERRORS as error:
             self.report({"ERROR"}, str(error))
             return {"CANCELLED"}

@@ -10,6 +10,8 @@ from .core import ingest as core_ingest
 _ingest_defaults = core_ingest.default_options()
 
 _UNIT_LABELS = {
+    "auto": ("From the File", "Take the units from the file's coordinate system (LAS); converted "
+             "to metres"),
     "unknown": ("Unknown", "Keep coordinates as they are; their unit is not known"),
     "m": ("Metres", "Coordinates are in metres"),
     "ft": ("International feet", "Coordinates are in feet (0.3048 m); converted to metres"),

@@ -15,6 +15,7 @@
 #include "verdant/common/errors.hpp"
 #include "verdant/common/point_cloud.hpp"
 #include "verdant/io/cloud_io.hpp"
+#include "verdant/io/crs.hpp"
 
 namespace py = pybind11;
 using namespace verdant;
@@ -107,6 +108,21 @@ void set_colors(PointCloud& cloud, py::handle array) {
   std::memcpy(cloud.colors.data(), a.data(), n * sizeof(Rgb8));
 }
 
+py::object crs_dict(const io::CrsInfo& crs) {
+  if (!crs.known() && crs.horizontal_unit == "unknown") return py::none();
+  py::dict d;
+  d["definition"] = crs.definition.empty() ? py::object(py::none()) : py::str(crs.definition);
+  d["name"] = crs.name;
+  d["epsg"] = crs.epsg == 0 ? py::object(py::none()) : py::int_(crs.epsg);
+  d["source"] = crs.source;
+  d["horizontal_unit"] = crs.horizontal_unit;
+  d["horizontal_to_metres"] = crs.horizontal_to_metres;
+  d["vertical_unit"] = crs.vertical_unit;
+  d["vertical_to_metres"] = crs.vertical_to_metres;
+  d["geographic"] = crs.geographic;
+  return d;
+}
+
 py::dict report_dict(const io::ReadReport& r) {
   py::dict d;
   d["format"] = r.format;
@@ -117,6 +133,17 @@ py::dict report_dict(const io::ReadReport& r) {
   d["width"] = r.width;
   d["height"] = r.height;
   d["ignored"] = r.ignored;
+  d["warnings"] = r.warnings;
+  if (!r.version.empty()) d["version"] = r.version;
+  if (r.point_format >= 0) d["point_format"] = r.point_format;
+  if (r.header_bounds) {
+    py::dict b;
+    b["min"] = std::vector<double>(r.header_bounds->min.data(), r.header_bounds->min.data() + 3);
+    b["max"] = std::vector<double>(r.header_bounds->max.data(), r.header_bounds->max.data() + 3);
+    d["header_bounds"] = b;
+    d["header_points"] = r.header_points;
+  }
+  d["crs"] = crs_dict(r.crs);
   d["read_ms"] = r.read_ms;
   return d;
 }
@@ -141,7 +168,8 @@ io::CloudFormat format_from_string(const std::string& name) {
   if (name == "auto") return io::CloudFormat::kAuto;
   if (name == "ply") return io::CloudFormat::kPly;
   if (name == "pcd") return io::CloudFormat::kPcd;
-  throw std::invalid_argument("unknown cloud format '" + name + "'; use auto, ply or pcd");
+  if (name == "las") return io::CloudFormat::kLas;
+  throw std::invalid_argument("unknown cloud format '" + name + "'; use auto, ply, pcd or las");
 }
 
 std::string format_to_string(io::CloudFormat format) {
@@ -152,6 +180,8 @@ std::string format_to_string(io::CloudFormat format) {
       return "ply";
     case io::CloudFormat::kPcd:
       return "pcd";
+    case io::CloudFormat::kLas:
+      return "las";
   }
   return "auto";
 }
@@ -358,6 +388,38 @@ PYBIND11_MODULE(_native, m) {
         return d;
       },
       py::arg("cloud"), "Drop points with NaN/inf coordinates in place; returns the counts.");
+
+  m.def(
+      "scale_coordinates",
+      [](PointCloud& cloud, const Eigen::Vector3d& factors) { scale_coordinates(cloud, factors); },
+      py::arg("cloud"), py::arg("factors"),
+      "Multiply coordinates per axis in place (a unit conversion); normals stay unit length.");
+  m.def(
+      "describe_crs",
+      [](const std::string& definition) {
+        io::CrsInfo crs;
+        crs.definition = definition;
+        io::describe_crs(crs);
+        return crs_dict(crs);
+      },
+      py::arg("definition"), "Name, EPSG code and units of a CRS (EPSG:N or WKT), through PROJ.");
+  m.def(
+      "reproject",
+      [](PointCloud& cloud, const std::string& source, const std::string& target) {
+        io::ReprojectResult r;
+        {
+          py::gil_scoped_release release;
+          r = io::reproject(cloud, source, target);
+        }
+        py::dict d;
+        d["source"] = r.source;
+        d["target"] = r.target;
+        d["target_unit"] = r.target_unit;
+        d["target_to_metres"] = r.target_to_metres;
+        return d;
+      },
+      py::arg("cloud"), py::arg("source"), py::arg("target"),
+      "Reproject in place from one CRS to another through PROJ (float64 throughout).");
 
   py::class_<io::ReadOptions>(m, "ReadOptions")
       .def(py::init<>())

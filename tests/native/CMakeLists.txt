@@ -6,6 +6,7 @@ add_executable(verdant_tests
   common/test_point_cloud.cpp
   common/test_progress.cpp
   io/test_cloud_io.cpp
+  io/test_las_reader.cpp
   io/test_pcd_reader.cpp
   io/test_ply_reader.cpp
   io/test_ply_writer.cpp

@@ -56,7 +56,7 @@ def test_error_types_are_standard_python_types(tmp_path):
     with pytest.raises(_native.IoError, match="No such file"):
         _native.read_cloud(str(tmp_path / "missing.ply"))
     with pytest.raises(ValueError, match="unknown cloud format"):
-        _native.ReadOptions().format = "las"
+        _native.ReadOptions().format = "e57"
 
 
 def test_round_trip_keeps_origin_colour_and_points(tmp_path):

@@ -37,6 +37,8 @@ def _cmd_ingest(args: argparse.Namespace) -> int:
         "format": args.format,
         "drop_non_finite": not args.keep_non_finite,
         "units": args.units,
+        "crs": args.crs or "",
+        "source_crs": args.source_crs or "",
         "encoding": args.encoding,
     }
     report = ingest_stage.ingest_file(args.input, args.out, options)
@@ -133,12 +135,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ingest.add_argument("input", help="PLY or PCD file")
     ingest.add_argument("--out", required=True, metavar="CLOUD.ply", help="output PLY")
-    ingest.add_argument("--format", choices=("auto", "ply", "pcd"), default=defaults["format"],
+    ingest.add_argument("--format", choices=("auto", "ply", "pcd", "las"),
+                        default=defaults["format"],
                         help="input format (default: %(default)s, decided by the content)")
     ingest.add_argument("--units", choices=tuple(ingest_stage.UNITS_TO_METRES),
                         default=defaults["units"],
-                        help="units of the input; known units are converted to metres "
-                        "(default: %(default)s)")
+                        help="units of the input; auto takes them from the file's CRS; known "
+                        "units are converted to metres (default: %(default)s)")
+    ingest.add_argument("--crs", metavar="EPSG:N",
+                        help="reproject to this CRS through PROJ (EPSG code or WKT)")
+    ingest.add_argument("--source-crs", metavar="EPSG:N",
+                        help="the input's CRS, when the file does not say or says it wrongly")
     ingest.add_argument("--encoding", choices=("binary_little_endian", "binary_big_endian", "ascii"),
                         default=defaults["encoding"], help="output encoding (default: %(default)s)")
     ingest.add_argument("--keep-non-finite", action="store_true",

@@ -13,8 +13,10 @@ from .native import _native
 
 PointCloud = _native.PointCloud
 
-# Length of one unit in metres. "unknown" leaves coordinates as they are and says so.
+# Length of one unit in metres. "unknown" leaves coordinates as they are and says so; "auto"
+# takes the units from the file's CRS (LAS) and is "unknown" for files that carry none.
 UNITS_TO_METRES: dict[str, float | None] = {
+    "auto": None,
     "m": 1.0,
     "ft": 0.3048,
     "us-ft": 1200.0 / 3937.0,  # US survey foot
@@ -31,7 +33,9 @@ def default_options() -> dict[str, Any]:
     return {
         "format": read.format,
         "drop_non_finite": read.drop_non_finite,
-        "units": "unknown",
+        "units": "auto",
+        "crs": "",
+        "source_crs": "",
         "encoding": write.encoding,
     }
 
@@ -62,17 +66,73 @@ def read_cloud(
     return _native.read_cloud(os.fspath(path), options)
 
 
-def convert_to_metres(cloud: PointCloud, units: str) -> str:
-    """Scale a cloud given in ``units`` to metres in place; returns the units it is now in."""
+def place_in_metres(
+    cloud: PointCloud,
+    read_report: dict[str, Any],
+    units: str = "auto",
+    crs: str = "",
+    source_crs: str = "",
+) -> dict[str, Any]:
+    """Bring a cloud into metres (and into ``crs`` when one is given), in place.
+
+    ``units`` names the input's units, or "auto" to take them from the file's CRS. Returns what
+    was done: the units now (``m``, ``degree`` or ``unknown``), the source units, the CRS the
+    cloud is in now, and warnings.
+    """
     _check_units(units)
-    factor = UNITS_TO_METRES[units]
-    if factor is None:
-        return "unknown"
-    if factor != 1.0:
-        points = cloud.points  # a view: scaled in place, no copy
-        points *= factor
-        cloud.origin = cloud.origin * factor
-    return "m"
+    warnings: list[str] = []
+    file_crs = read_report.get("crs") or {}
+    source = source_crs or file_crs.get("definition") or ""
+    described = _native.describe_crs(source_crs) if source_crs else file_crs
+
+    horizontal: float | None
+    vertical: float | None
+    if units != "auto":
+        horizontal = vertical = UNITS_TO_METRES[units]
+        source_units = units
+    elif described and described.get("horizontal_to_metres", 0) > 0:
+        horizontal = described["horizontal_to_metres"]
+        source_units = described["horizontal_unit"]
+        vertical = described.get("vertical_to_metres") or None
+        if vertical is None:
+            vertical = horizontal
+            warnings.append(f"the CRS gives no vertical unit; heights taken to be in "
+                            f"{source_units} like the horizontal coordinates")
+    elif described and described.get("geographic"):
+        horizontal, vertical, source_units = None, None, "degree"
+    else:
+        horizontal = vertical = None
+        source_units = "unknown"
+
+    if crs:
+        if not source:
+            raise UsageError("cannot reproject: the input has no CRS; say what it is in with "
+                             "--source-crs (e.g. EPSG:2994)")
+        result = _native.reproject(cloud, source, crs)
+        # PROJ converts heights only between CRSs that both have a vertical axis; otherwise the
+        # heights are still in the source's vertical unit.
+        target = _native.describe_crs(crs)
+        if target.get("vertical_to_metres", 0) == 0 and vertical not in (None, 1.0):
+            _native.scale_coordinates(cloud, (1.0, 1.0, vertical))
+        now = "degree" if target.get("geographic") else (
+            "m" if result["target_to_metres"] == 1.0 else result["target_unit"])
+        return {"units": now, "source_units": source_units, "warnings": warnings,
+                "crs": {"definition": crs, "name": target.get("name"), "epsg": target.get("epsg")}}
+
+    if horizontal is not None:
+        if (horizontal, vertical) != (1.0, 1.0):
+            _native.scale_coordinates(cloud, (horizontal, horizontal, vertical))
+        now = "m"
+    else:
+        now = "degree" if source_units == "degree" else "unknown"
+        if now == "degree":
+            warnings.append("coordinates are geographic (degrees); reproject them with "
+                            "--crs EPSG:<a projected CRS in metres> to measure in metres")
+    crs_info = None
+    if source:
+        crs_info = {"definition": source, "name": (described or {}).get("name"),
+                    "epsg": (described or {}).get("epsg")}
+    return {"units": now, "source_units": source_units, "warnings": warnings, "crs": crs_info}
 
 
 def summary(cloud: PointCloud, units: str) -> dict[str, Any]:
@@ -127,7 +187,9 @@ def ingest_file(
     )
     read_done = time.perf_counter()
     require_points(cloud, input_path, read_report)
-    units = convert_to_metres(cloud, effective["units"])
+    placed = place_in_metres(cloud, read_report, effective["units"], effective["crs"],
+                             effective["source_crs"])
+    units = placed["units"]
 
     write_options = _native.PlyWriteOptions()
     write_options.encoding = effective["encoding"]
@@ -140,7 +202,9 @@ def ingest_file(
         {
             "input": os.fspath(input_path),
             "output": os.fspath(output_path),
-            "source_units": effective["units"],
+            "source_units": placed["source_units"],
+            "crs": placed["crs"],
+            "warnings": read_report.get("warnings", []) + placed["warnings"],
             "read": read_report,
             "options": effective,
             "timings_ms": {

@@ -17,7 +17,7 @@ from . import ingest as ingest_stage
 from .files import write_json
 from .native import _native
 from .errors import SceneError
-from .scene import BOOL, CHOICE, INPUT_FILES, INT, Key, Scene, define_section
+from .scene import BOOL, CHOICE, INPUT_FILES, INT, STR, Key, Scene, define_section
 
 Log = Callable[[str], None]
 
@@ -33,14 +33,18 @@ define_section(
     "ingest",
     "Scans to read. Each input is written to `ingest/<name>.ply` with its float64 origin.",
     [
-        Key("inputs", INPUT_FILES, doc="PLY or PCD files, relative to the scene file"),
+        Key("inputs", INPUT_FILES, doc="PLY, PCD or LAS files, relative to the scene file"),
         Key("format", CHOICE, _ingest_defaults["format"], "file format; auto reads the content",
-            choices=("auto", "ply", "pcd")),
+            choices=("auto", "ply", "pcd", "las")),
         Key("drop_non_finite", BOOL, _ingest_defaults["drop_non_finite"],
             "drop points with NaN or infinite coordinates"),
         Key("units", CHOICE, _ingest_defaults["units"],
-            "units of the input coordinates; known units are converted to metres",
-            choices=tuple(ingest_stage.UNITS_TO_METRES)),
+            "units of the input coordinates; auto takes them from the file's CRS; known units "
+            "are converted to metres", choices=tuple(ingest_stage.UNITS_TO_METRES)),
+        Key("crs", STR, _ingest_defaults["crs"],
+            "reproject to this CRS (EPSG:N or WKT) through PROJ; empty keeps the input's"),
+        Key("source_crs", STR, _ingest_defaults["source_crs"],
+            "the inputs' CRS when the files do not say; empty takes it from the files"),
         Key("encoding", CHOICE, _ingest_defaults["encoding"], "encoding of the written PLY",
             choices=("binary_little_endian", "binary_big_endian", "ascii")),
     ],
@@ -60,7 +64,7 @@ def _unique_names(paths: list[Path]) -> list[str]:
 
 def _run_ingest(scene: Scene, out_dir: Path, log: Log) -> dict[str, Any]:
     section = scene.section("ingest")
-    options = {key: section[key] for key in ("format", "drop_non_finite", "units", "encoding")}
+    options = {key: section[key] for key in _ingest_defaults}
     out_dir.mkdir(parents=True, exist_ok=True)
     write_json(out_dir / "options.json", scene.effective()["ingest"])
     clouds = []

@@ -110,4 +110,22 @@ NonFiniteReport remove_non_finite(PointCloud& cloud) {
   return report;
 }
 
+void scale_coordinates(PointCloud& cloud, const Eigen::Vector3d& factors) {
+  if (!factors.allFinite() || (factors.array() <= 0.0).any()) {
+    throw std::invalid_argument("unit factors must be finite and positive");
+  }
+  cloud.origin = cloud.origin.cwiseProduct(factors);
+  const Eigen::Vector3f f = factors.cast<float>();
+  for (auto& p : cloud.points) p = p.cwiseProduct(f);
+  if (factors.x() != factors.y() || factors.y() != factors.z()) {
+    const Eigen::Vector3f inverse = f.cwiseInverse();
+    for (auto& n : cloud.normals) {
+      if (n.squaredNorm() > 0.0f) n = n.cwiseProduct(inverse).normalized();
+    }
+  }
+  if (cloud.sensor_pose) {
+    cloud.sensor_pose->block<3, 1>(0, 3) = cloud.sensor_pose->block<3, 1>(0, 3).cwiseProduct(factors);
+  }
+}
+
 }  // namespace verdant

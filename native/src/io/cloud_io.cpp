@@ -25,21 +25,23 @@ std::string lower_extension(const std::string& path) {
 // The content decides, so that a PLY saved as ".txt" still reads; the extension is the fallback.
 CloudFormat sniff(std::string_view head, const std::string& path) {
   if (head.substr(0, 4) == "ply\n" || head.substr(0, 5) == "ply\r\n") return CloudFormat::kPly;
+  if (head.substr(0, 4) == "LASF") return CloudFormat::kLas;
   for (std::string_view key : {"# .PCD", "VERSION", "FIELDS"}) {
     if (head.substr(0, key.size()) == key) return CloudFormat::kPcd;
   }
   const std::string ext = lower_extension(path);
   if (ext == "ply") return CloudFormat::kPly;
   if (ext == "pcd") return CloudFormat::kPcd;
+  if (ext == "las") return CloudFormat::kLas;
   if (ext == "laz") {
     throw FormatError(path +
                       ": LAZ (compressed LAS) is not read yet; convert it to LAS first, e.g. "
                       "'laszip -i in.laz -o out.las' or 'pdal translate in.laz out.las'");
   }
-  throw FormatError(path + ": not a point-cloud format Verdant reads (PLY or PCD); " +
+  throw FormatError(path + ": not a point-cloud format Verdant reads (PLY, PCD or LAS); " +
                     (ext.empty() ? std::string("the file has no extension and its content ")
                                  : "'." + ext + "' files are not supported and the content ") +
-                    "does not look like PLY or PCD");
+                    "does not look like any of them");
 }
 
 }  // namespace
@@ -54,8 +56,18 @@ ReadResult read_cloud(const std::string& path, const ReadOptions& options) {
                                  : options.format;
   ReadResult result;
   try {
-    result = format == CloudFormat::kPly ? read_ply_buffer(file.data(), file.size(), options)
-                                         : read_pcd_buffer(file.data(), file.size(), options);
+    switch (format) {
+      case CloudFormat::kPly:
+        result = read_ply_buffer(file.data(), file.size(), options);
+        break;
+      case CloudFormat::kPcd:
+        result = read_pcd_buffer(file.data(), file.size(), options);
+        break;
+      case CloudFormat::kLas:
+      case CloudFormat::kAuto:
+        result = read_las_buffer(file.data(), file.size(), options);
+        break;
+    }
   } catch (const FormatError& e) {
     throw FormatError(path + ": " + e.what());
   }
@@ -68,6 +80,12 @@ ReadResult read_ply(const std::string& path, const ReadOptions& options) {
   ReadOptions ply = options;
   ply.format = CloudFormat::kPly;
   return read_cloud(path, ply);
+}
+
+ReadResult read_las(const std::string& path, const ReadOptions& options) {
+  ReadOptions las = options;
+  las.format = CloudFormat::kLas;
+  return read_cloud(path, las);
 }
 
 ReadResult read_pcd(const std::string& path, const ReadOptions& options) {

@@ -47,7 +47,7 @@ TEST(ReadCloud, ErrorsNameTheFileAndTheWayOut) {
   EXPECT_NE(empty.find("empty (0 bytes)"), std::string::npos) << empty;
   const std::string unknown = error_of(dir.write("scan.e57", "ASTM-E57 binary"));
   EXPECT_NE(unknown.find("'.e57' files are not supported"), std::string::npos) << unknown;
-  const std::string laz = error_of(dir.write("site.laz", "LASF\x01\x02"));
+  const std::string laz = error_of(dir.write("site.laz", "\x01\x02 compressed bytes"));
   EXPECT_NE(laz.find("convert it to LAS"), std::string::npos) << laz;
   const std::string truncated = error_of(dir.write("cut.ply", std::string(kPly).substr(0, 40)));
   EXPECT_NE(truncated.find("cut.ply: "), std::string::npos) << truncated;

@@ -78,3 +78,56 @@ def test_real_organized_kinect_pcd(tmp_path):
     assert report["read"]["dropped_non_finite"] == 640 * 480 - len(expected)
     assert report["has_color"] is True
     assert report["bounds"]["min"] == pytest.approx(expected.min(axis=0).tolist(), abs=1e-6)
+
+
+def test_autzen_feet_become_metres_from_its_wkt(tmp_path):
+    path = shared_file("pdal-autzen/autzen_trim.las")
+    report = ingest.ingest_file(path, tmp_path / "autzen.ply")
+    assert report["points"] == 110000
+    assert report["source_units"] == "ft" and report["units"] == "m"
+    header = report["read"]["header_bounds"]
+    # Heights in feet like the plan coordinates (the WKT has no vertical CRS; a warning says so).
+    assert report["bounds"]["min"] == pytest.approx([v * 0.3048 for v in header["min"]], abs=0.01)
+    assert report["bounds"]["max"] == pytest.approx([v * 0.3048 for v in header["max"]], abs=0.01)
+    assert any("no vertical unit" in w for w in report["warnings"])
+    back, _ = _native.read_cloud(str(tmp_path / "autzen.ply"))
+    assert back.classification is not None and back.intensity is not None
+    assert (back.classification == 2).sum() > 10000
+
+
+def test_units_given_by_the_user_win(tmp_path):
+    path = shared_file("pdal-autzen/autzen_trim.las")
+    report = ingest.ingest_file(path, tmp_path / "a.ply", {"units": "unknown"})
+    assert report["units"] == "unknown"
+    assert report["bounds"]["min"] == pytest.approx(report["read"]["header_bounds"]["min"], abs=0.01)
+
+
+def test_reprojection_through_proj(tmp_path):
+    path = shared_file("pdal-autzen/autzen_trim.las")
+    report = ingest.ingest_file(path, tmp_path / "utm.ply", {"crs": "EPSG:32610"})
+    assert report["units"] == "m" and report["crs"]["epsg"] == 32610
+    low, high = report["bounds"]["min"], report["bounds"]["max"]
+    # Autzen Stadium, Eugene, Oregon, in UTM 10N: about 494 km E, 4877 km N; heights in metres.
+    assert 493_000 < low[0] < high[0] < 496_000
+    assert 4_876_000 < low[1] < high[1] < 4_879_000
+    assert 120 < low[2] < high[2] < 160
+    with pytest.raises(errors.UsageError, match="no CRS"):
+        ingest.ingest_file(coloured_ply(tmp_path / "c.ply"), tmp_path / "x.ply",
+                           {"crs": "EPSG:32610"})
+    with pytest.raises(ValueError, match="PROJ cannot"):
+        ingest.ingest_file(path, tmp_path / "y.ply", {"crs": "EPSG:999999"})
+
+
+def test_topography_is_already_in_metres(tmp_path):
+    path = shared_file("lidr-extdata/Topography.las")
+    report = ingest.ingest_file(path, tmp_path / "t.ply")
+    assert report["units"] == "m" and report["source_units"] == "m"
+    assert report["crs"]["epsg"] == 2949
+    assert report["bounds"]["min"][2] == pytest.approx(report["read"]["header_bounds"]["min"][2],
+                                                      abs=1e-3)
+
+
+def test_laz_gets_a_way_out(tmp_path):
+    path = shared_file("lidr-extdata/Topography.laz")
+    with pytest.raises(errors.FormatError, match="convert it to LAS"):
+        ingest.ingest_file(path, tmp_path / "t.ply")

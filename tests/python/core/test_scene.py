@@ -25,7 +25,9 @@ def test_defaults_are_filled_and_paths_resolved(tmp_path):
         "inputs": [tmp_path / "scan.ply"],
         "format": "auto",
         "drop_non_finite": True,
-        "units": "unknown",
+        "units": "auto",
+        "crs": "",
+        "source_crs": "",
         "encoding": "binary_little_endian",
     }
     assert scene.section("scene")["seed"] == 0

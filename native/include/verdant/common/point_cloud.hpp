@@ -113,4 +113,10 @@ struct NonFiniteReport {
 };
 NonFiniteReport remove_non_finite(PointCloud& cloud);
 
+// Multiplies every coordinate (origin, points, sensor position) by `factors` per axis: a unit
+// conversion such as feet to metres, with a different factor for heights where the CRS says so.
+// Normals follow the inverse transpose and stay unit length. Throws std::invalid_argument for a
+// factor that is not finite and positive.
+void scale_coordinates(PointCloud& cloud, const Eigen::Vector3d& factors);
+
 }  // namespace verdant

@@ -3,15 +3,17 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "verdant/common/point_cloud.hpp"
 #include "verdant/common/progress.hpp"
+#include "verdant/io/crs.hpp"
 
 namespace verdant::io {
 
-enum class CloudFormat { kAuto, kPly, kPcd };
+enum class CloudFormat { kAuto, kPly, kPcd, kLas };
 
 enum class PlyEncoding { kAscii, kBinaryLittleEndian, kBinaryBigEndian };
 
@@ -34,6 +36,15 @@ struct ReadReport {
   std::uint32_t width = 0;
   std::uint32_t height = 0;
   std::vector<std::string> ignored;  // elements, properties and fields that were read past
+  // Oddities that did not stop the read (a VLR count that overruns the header, bounds in the
+  // header that disagree with the points): each says what was found and what was done.
+  std::vector<std::string> warnings;
+  std::string version;    // "1.2" for LAS; empty for formats without versions
+  int point_format = -1;  // LAS point data record format
+  std::optional<Bounds> header_bounds;  // LAS header min/max, as stored
+  std::uint64_t header_points = 0;      // LAS header point count
+  std::optional<Bounds> exact_bounds;   // LAS: the points' bounds in float64, before the origin
+  CrsInfo crs;
   double read_ms = 0.0;
 };
 
@@ -42,7 +53,8 @@ struct ReadResult {
   ReadReport report;
 };
 
-// Reads a PLY or PCD file; with format kAuto the content decides (magic), then the extension.
+// Reads a PLY, PCD or LAS file; with format kAuto the content decides (magic), then the
+// extension.
 // Throws IoError when the file cannot be read and FormatError when its content is malformed;
 // both messages name the file and say what to do.
 ReadResult read_cloud(const std::string& path, const ReadOptions& options = {});
@@ -58,6 +70,15 @@ ReadResult read_ply_buffer(const char* data, std::size_t size, const ReadOptions
 // size before anything is allocated; compressed bodies are expanded by PCL's LZF decoder.
 ReadResult read_pcd(const std::string& path, const ReadOptions& options = {});
 ReadResult read_pcd_buffer(const char* data, std::size_t size, const ReadOptions& options = {});
+
+// LAS 1.0-1.4, point formats 0-10 (the waveform packets of 4, 5, 9 and 10 are read past):
+// coordinates as X * scale + offset in float64, kept exact through the origin; intensity,
+// classification, return number and count, 16-bit colour (scaled to 8 bits; files that store
+// 0-255 in 16 bits are detected), extra bytes as scalar fields with their scale and offset, and
+// the CRS from the GeoTIFF keys or the OGC WKT record. LAZ files are refused with a message
+// saying how to convert them.
+ReadResult read_las(const std::string& path, const ReadOptions& options = {});
+ReadResult read_las_buffer(const char* data, std::size_t size, const ReadOptions& options = {});
 
 struct PlyWriteOptions {
   PlyEncoding encoding = PlyEncoding::kBinaryLittleEndian;
