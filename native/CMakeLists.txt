@@ -10,6 +10,7 @@ add_library(verdant STATIC
   src/io/ply_header.cpp
   src/io/ply_reader.cpp
   src/io/ply_writer.cpp
+  src/io/text_reader.cpp
 )
 add_library(verdant::verdant ALIAS verdant)
 target_include_directories(verdant

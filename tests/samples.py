@@ -40,7 +40,7 @@ def bad_files(directory: Path) -> dict[str, Path]:
         "wrong_header": directory / "wrong_header.ply",
         "directory": directory / "a_directory.ply",
         "all_nan": directory / "all_nan.pcd",
-        "unknown_format": directory / "notes.txt",
+        "unknown_format": directory / "notes.odt",
     }
     files["empty"].write_bytes(b"")
     files["truncated"].write_bytes(good[:-7])

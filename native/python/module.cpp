@@ -169,7 +169,8 @@ io::CloudFormat format_from_string(const std::string& name) {
   if (name == "ply") return io::CloudFormat::kPly;
   if (name == "pcd") return io::CloudFormat::kPcd;
   if (name == "las") return io::CloudFormat::kLas;
-  throw std::invalid_argument("unknown cloud format '" + name + "'; use auto, ply, pcd or las");
+  if (name == "text") return io::CloudFormat::kText;
+  throw std::invalid_argument("unknown cloud format '" + name + "'; use auto, ply, pcd, las or text");
 }
 
 std::string format_to_string(io::CloudFormat format) {
@@ -182,6 +183,8 @@ std::string format_to_string(io::CloudFormat format) {
       return "pcd";
     case io::CloudFormat::kLas:
       return "las";
+    case io::CloudFormat::kText:
+      return "text";
   }
   return "auto";
 }
@@ -424,6 +427,21 @@ PYBIND11_MODULE(_native, m) {
   py::class_<io::ReadOptions>(m, "ReadOptions")
       .def(py::init<>())
       .def_readwrite("drop_non_finite", &io::ReadOptions::drop_non_finite)
+      .def_readwrite("columns", &io::ReadOptions::columns)
+      .def_property(
+          "delimiter",
+          [](const io::ReadOptions& o) {
+            return o.delimiter == '\0' ? std::string("auto") : std::string(1, o.delimiter);
+          },
+          [](io::ReadOptions& o, const std::string& d) {
+            if (d == "auto") {
+              o.delimiter = '\0';
+            } else if (d.size() == 1 && std::string(",; \t").find(d[0]) != std::string::npos) {
+              o.delimiter = d[0] == '\t' ? ' ' : d[0];
+            } else {
+              throw std::invalid_argument("delimiter must be auto, ',', ';', ' ' or a tab");
+            }
+          })
       .def_property(
           "format", [](const io::ReadOptions& o) { return format_to_string(o.format); },
           [](io::ReadOptions& o, const std::string& s) { o.format = format_from_string(s); })

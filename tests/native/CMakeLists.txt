@@ -10,6 +10,7 @@ add_executable(verdant_tests
   io/test_pcd_reader.cpp
   io/test_ply_reader.cpp
   io/test_ply_writer.cpp
+  io/test_text_reader.cpp
 )
 target_include_directories(verdant_tests PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}

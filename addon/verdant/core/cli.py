@@ -35,6 +35,7 @@ def _write_report(args: argparse.Namespace, report: dict[str, Any]) -> None:
 def _cmd_ingest(args: argparse.Namespace) -> int:
     options = {
         "format": args.format,
+        "columns": args.columns or "",
         "drop_non_finite": not args.keep_non_finite,
         "units": args.units,
         "crs": args.crs or "",
@@ -133,11 +134,15 @@ def build_parser() -> argparse.ArgumentParser:
         description="Read one point cloud, drop non-finite points, convert known units to "
         "metres and write a PLY that keeps the float64 origin.",
     )
-    ingest.add_argument("input", help="PLY or PCD file")
+    ingest.add_argument("input", help="PLY, PCD, LAS or text (XYZ/CSV/TXT/PTS) file")
     ingest.add_argument("--out", required=True, metavar="CLOUD.ply", help="output PLY")
-    ingest.add_argument("--format", choices=("auto", "ply", "pcd", "las"),
+    ingest.add_argument("--format", choices=("auto", "ply", "pcd", "las", "text"),
                         default=defaults["format"],
-                        help="input format (default: %(default)s, decided by the content)")
+                        help="input format (default: %(default)s, decided by the content, then "
+                        "the extension)")
+    ingest.add_argument("--columns", metavar="SPEC",
+                        help="columns of a text cloud, e.g. x,y,z,intensity,r,g,b ('_' skips "
+                        "one); default: the header line, or the usual layouts")
     ingest.add_argument("--units", choices=tuple(ingest_stage.UNITS_TO_METRES),
                         default=defaults["units"],
                         help="units of the input; auto takes them from the file's CRS; known "

@@ -32,6 +32,7 @@ def default_options() -> dict[str, Any]:
     write = _native.PlyWriteOptions()
     return {
         "format": read.format,
+        "columns": read.columns,
         "drop_non_finite": read.drop_non_finite,
         "units": "auto",
         "crs": "",
@@ -49,16 +50,20 @@ def read_cloud(
     path: str | os.PathLike[str],
     *,
     format: str = "auto",
+    columns: str = "",
     drop_non_finite: bool | None = None,
     progress: Progress | None = None,
 ) -> tuple[PointCloud, dict[str, Any]]:
-    """Read a PLY or PCD file. Returns the cloud and the reader's report.
+    """Read a PLY, PCD, LAS or text (XYZ/CSV) file. Returns the cloud and the reader's report.
+
+    ``columns`` names the columns of a text file (see ``ReadOptions.columns``).
 
     Raises ``FormatError`` (a ``ValueError``) for malformed content and ``IoError`` (an
     ``OSError``) when the file cannot be read; both name the file.
     """
     options = _native.ReadOptions()
     options.format = format
+    options.columns = columns
     if drop_non_finite is not None:
         options.drop_non_finite = drop_non_finite
     if progress is not None:
@@ -182,6 +187,7 @@ def ingest_file(
     cloud, read_report = read_cloud(
         input_path,
         format=effective["format"],
+        columns=effective["columns"],
         drop_non_finite=effective["drop_non_finite"],
         progress=progress,
     )

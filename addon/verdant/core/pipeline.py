@@ -33,9 +33,13 @@ define_section(
     "ingest",
     "Scans to read. Each input is written to `ingest/<name>.ply` with its float64 origin.",
     [
-        Key("inputs", INPUT_FILES, doc="PLY, PCD or LAS files, relative to the scene file"),
+        Key("inputs", INPUT_FILES,
+            doc="PLY, PCD, LAS or text (XYZ/CSV) files, relative to the scene file"),
         Key("format", CHOICE, _ingest_defaults["format"], "file format; auto reads the content",
-            choices=("auto", "ply", "pcd", "las")),
+            choices=("auto", "ply", "pcd", "las", "text")),
+        Key("columns", STR, _ingest_defaults["columns"],
+            "columns of text inputs, e.g. \"x,y,z,r,g,b\"; empty: their header or the usual "
+            "layouts"),
         Key("drop_non_finite", BOOL, _ingest_defaults["drop_non_finite"],
             "drop points with NaN or infinite coordinates"),
         Key("units", CHOICE, _ingest_defaults["units"],

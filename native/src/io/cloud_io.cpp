@@ -33,12 +33,16 @@ CloudFormat sniff(std::string_view head, const std::string& path) {
   if (ext == "ply") return CloudFormat::kPly;
   if (ext == "pcd") return CloudFormat::kPcd;
   if (ext == "las") return CloudFormat::kLas;
+  for (const char* text : {"xyz", "csv", "txt", "pts", "asc", "neu"}) {
+    if (ext == text) return CloudFormat::kText;
+  }
   if (ext == "laz") {
     throw FormatError(path +
                       ": LAZ (compressed LAS) is not read yet; convert it to LAS first, e.g. "
                       "'laszip -i in.laz -o out.las' or 'pdal translate in.laz out.las'");
   }
-  throw FormatError(path + ": not a point-cloud format Verdant reads (PLY, PCD or LAS); " +
+  throw FormatError(path + ": not a point-cloud format Verdant reads (PLY, PCD, LAS, or XYZ/CSV/TXT "
+                    "text); " +
                     (ext.empty() ? std::string("the file has no extension and its content ")
                                  : "'." + ext + "' files are not supported and the content ") +
                     "does not look like any of them");
@@ -67,6 +71,9 @@ ReadResult read_cloud(const std::string& path, const ReadOptions& options) {
       case CloudFormat::kAuto:
         result = read_las_buffer(file.data(), file.size(), options);
         break;
+      case CloudFormat::kText:
+        result = read_text_buffer(file.data(), file.size(), options);
+        break;
     }
   } catch (const FormatError& e) {
     throw FormatError(path + ": " + e.what());
@@ -86,6 +93,12 @@ ReadResult read_las(const std::string& path, const ReadOptions& options) {
   ReadOptions las = options;
   las.format = CloudFormat::kLas;
   return read_cloud(path, las);
+}
+
+ReadResult read_text(const std::string& path, const ReadOptions& options) {
+  ReadOptions text = options;
+  text.format = CloudFormat::kText;
+  return read_cloud(path, text);
 }
 
 ReadResult read_pcd(const std::string& path, const ReadOptions& options) {

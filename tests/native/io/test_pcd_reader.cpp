@@ -17,13 +17,13 @@ namespace {
 
 using test::TempDir;
 
-ReadResult read_text(const std::string& text, const ReadOptions& options = {}) {
+ReadResult parse(const std::string& text, const ReadOptions& options = {}) {
   return read_pcd_buffer(text.data(), text.size(), options);
 }
 
 std::string error_of(const std::string& text) {
   try {
-    read_text(text);
+    parse(text);
   } catch (const FormatError& e) {
     return e.what();
   }
@@ -52,7 +52,7 @@ TEST(PcdReader, AsciiWithPackedFloatColourAndNormals) {
                                   "4 4 4 4 4 4 4 4", "F F F F F F F F", 2, 1, "ascii") +
                            "1 2 3 " + rgb_text + " 0 0 1 0.5\n-1 -2 -3 " + rgb_text +
                            " 1 0 0 0.1\n";
-  const auto result = read_text(text);
+  const auto result = parse(text);
   ASSERT_EQ(result.cloud.size(), 2u);
   EXPECT_EQ(result.cloud.points[1], Eigen::Vector3f(-1, -2, -3));
   EXPECT_EQ(result.cloud.colors[0], (Rgb8{200, 100, 50}));
@@ -73,7 +73,7 @@ TEST(PcdReader, ViewpointAndExtraFieldsOfAnyType) {
   const std::uint16_t label = 42;
   data.append(reinterpret_cast<const char*>(&label), 2);
   data.append(12, '\0');  // the three-valued histogram is read past
-  const auto result = read_text(data);
+  const auto result = parse(data);
   const PointCloud& c = result.cloud;
   EXPECT_EQ(c.scalar_field("intensity")->values, (std::vector<double>{0.75}));
   EXPECT_EQ(c.scalar_field("label")->values, (std::vector<double>{42.0}));
@@ -92,7 +92,7 @@ TEST(PcdReader, BinaryWithPaddingAndDoubleCoordinates) {
     const std::uint32_t rgba = 0xff000000u | packed(1, 2, 3 + static_cast<std::uint8_t>(i));
     data.append(reinterpret_cast<const char*>(&rgba), 4);
   }
-  const auto c = read_text(data).cloud;
+  const auto c = parse(data).cloud;
   ASSERT_EQ(c.size(), 2u);
   EXPECT_EQ(c.origin, Eigen::Vector3d(700001.0, 5300003.0, 10.0));  // std::round: half away from 0
   for (int i = 0; i < 2; ++i) {
@@ -149,13 +149,13 @@ TEST(PcdReader, ReadsWhatPclWritesInEveryEncoding) {
 }
 
 TEST(PcdReader, DegenerateInputs) {
-  EXPECT_TRUE(read_text(header("x y z", "4 4 4", "F F F", 0, 1, "ascii")).cloud.empty());
+  EXPECT_TRUE(parse(header("x y z", "4 4 4", "F F F", 0, 1, "ascii")).cloud.empty());
   const auto nan =
-      read_text(header("x y z", "4 4 4", "F F F", 2, 1, "ascii") + "nan nan nan\nnan 0 0\n");
+      parse(header("x y z", "4 4 4", "F F F", 2, 1, "ascii") + "nan nan nan\nnan 0 0\n");
   EXPECT_TRUE(nan.cloud.empty());
   EXPECT_EQ(nan.report.dropped_non_finite, 2u);
   // PCD 0.5: no COUNT, no HEIGHT.
-  const auto old = read_text(
+  const auto old = parse(
       "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 3\nPOINTS 3\n"
       "DATA ascii\n0 0 0\n1 0 0\n0 1 0\n");
   EXPECT_EQ(old.cloud.size(), 3u);

@@ -13,13 +13,13 @@
 namespace verdant::io {
 namespace {
 
-ReadResult read_text(const std::string& text, const ReadOptions& options = {}) {
+ReadResult parse(const std::string& text, const ReadOptions& options = {}) {
   return read_ply_buffer(text.data(), text.size(), options);
 }
 
 std::string error_of(const std::string& text) {
   try {
-    read_text(text);
+    parse(text);
   } catch (const FormatError& e) {
     return e.what();
   }
@@ -52,7 +52,7 @@ TEST(PlyReader, AsciiWithColourNormalsAndExtraElements) {
       "1e-3 +2 3.25 1 0 0 1 2 3 0.1\n"
       "-7 8 9 0 1 0 10 20 30 1\n"
       "0\n1 0\n1 2\n0\n";
-  const auto result = read_text(text);
+  const auto result = parse(text);
   const PointCloud& c = result.cloud;
   ASSERT_EQ(c.size(), 3u);
   EXPECT_EQ(c.points[0], Eigen::Vector3f(0.5f, 1.5f, -2.0f));
@@ -84,7 +84,7 @@ TEST(PlyReader, LasLikeAttributesAndSensorPose) {
       "end_header\n"
       "0 0 0 1200 2 1 2 0.5\n"
       "1 1 1 70000 9 2 2 0.25\n";
-  const auto c = read_text(text).cloud;
+  const auto c = parse(text).cloud;
   EXPECT_EQ(c.intensity, (std::vector<std::uint16_t>{1200, 65535}));  // clamped to the type
   EXPECT_EQ(c.classification, (std::vector<std::uint8_t>{asprs::kGround, asprs::kWater}));
   EXPECT_EQ(c.return_number, (std::vector<std::uint8_t>{1, 2}));
@@ -118,7 +118,7 @@ TEST(PlyReader, BinaryBigAndLittleEndianGiveTheSameCloud) {
       for (std::uint16_t channel : {std::uint16_t{65535}, std::uint16_t{32896}, std::uint16_t{0}})
         put<std::uint16_t>(data, channel, big);
     }
-    const auto result = read_text(data);
+    const auto result = parse(data);
     const PointCloud& c = result.cloud;
     ASSERT_EQ(c.size(), 2u) << big;
     // The first point moves to a whole-number origin; float32 offsets keep the millimetres.
@@ -138,7 +138,7 @@ TEST(PlyReader, VerdantOriginIsApplied) {
       "ply\nformat ascii 1.0\nobj_info verdant_origin 500000.25 4000000.5 -3\n"
       "element vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n"
       "1 2 3\n";
-  const auto c = read_text(text).cloud;
+  const auto c = parse(text).cloud;
   EXPECT_EQ(c.origin, Eigen::Vector3d(500000.25, 4000000.5, -3.0));
   EXPECT_EQ(c.points[0], Eigen::Vector3f(1, 2, 3));
 }
@@ -148,10 +148,10 @@ TEST(PlyReader, FloatColoursInZeroToOneAndZeroTo255) {
       "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\n"
       "property float z\nproperty float red\nproperty float green\nproperty float blue\n"
       "end_header\n";
-  const auto unit = read_text(head + "0 0 0 1 0.5 0\n1 1 1 0 0 0.25\n").cloud;
+  const auto unit = parse(head + "0 0 0 1 0.5 0\n1 1 1 0 0 0.25\n").cloud;
   EXPECT_EQ(unit.colors[0], (Rgb8{255, 128, 0}));
   EXPECT_EQ(unit.colors[1], (Rgb8{0, 0, 64}));
-  const auto bytes = read_text(head + "0 0 0 255 128 0\n1 1 1 0 0 64\n").cloud;
+  const auto bytes = parse(head + "0 0 0 255 128 0\n1 1 1 0 0 64\n").cloud;
   EXPECT_EQ(bytes.colors[0], (Rgb8{255, 128, 0}));
   EXPECT_EQ(bytes.colors[1], (Rgb8{0, 0, 64}));
 }
@@ -160,29 +160,29 @@ TEST(PlyReader, NonFinitePointsAreDroppedUnlessKept) {
   const std::string text =
       "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
       "property float z\nend_header\n1 2 3\nnan 0 0\n0 inf 0\n4 5 6\n";
-  const auto dropped = read_text(text);
+  const auto dropped = parse(text);
   EXPECT_EQ(dropped.cloud.size(), 2u);
   EXPECT_EQ(dropped.report.dropped_non_finite, 2u);
   EXPECT_EQ(dropped.report.points_in_file, 4u);
   EXPECT_EQ(dropped.cloud.points[1], Eigen::Vector3f(4, 5, 6));
   ReadOptions keep;
   keep.drop_non_finite = false;
-  EXPECT_EQ(read_text(text, keep).cloud.size(), 4u);
+  EXPECT_EQ(parse(text, keep).cloud.size(), 4u);
 }
 
 TEST(PlyReader, DegenerateInputs) {
   const std::string head =
       "ply\nformat binary_little_endian 1.0\nelement vertex 0\nproperty float x\n"
       "property float y\nproperty float z\nend_header\n";
-  EXPECT_TRUE(read_text(head).cloud.empty());
+  EXPECT_TRUE(parse(head).cloud.empty());
   const std::string all_nan =
       "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\n"
       "property float z\nend_header\nnan nan nan\nNaN 1 2\n";
-  EXPECT_TRUE(read_text(all_nan).cloud.empty());
+  EXPECT_TRUE(parse(all_nan).cloud.empty());
   const std::string three =
       "ply\r\nformat ascii 1.0\r\nelement vertex 3\r\nproperty float x\r\nproperty float y\r\n"
       "property float z\r\nend_header\r\n0 0 0\r\n1 0 0\r\n0 1 0\r\n";
-  EXPECT_EQ(read_text(three).cloud.size(), 3u);
+  EXPECT_EQ(parse(three).cloud.size(), 3u);
 }
 
 TEST(PlyReader, MalformedFilesGiveClearErrors) {
@@ -250,10 +250,10 @@ TEST(PlyReader, ProgressIsReportedAndCanCancel) {
     last = f;
     return true;
   };
-  EXPECT_EQ(read_text(text, options).cloud.size(), 200000u);
+  EXPECT_EQ(parse(text, options).cloud.size(), 200000u);
   EXPECT_EQ(last, 1.0);
   options.progress = [](double) { return false; };
-  EXPECT_THROW(read_text(text, options), Cancelled);
+  EXPECT_THROW(parse(text, options), Cancelled);
 }
 
 // Reads an ASCII Stanford scan with plain iostreams, independently of the reader under test.

@@ -24,6 +24,7 @@ def test_defaults_are_filled_and_paths_resolved(tmp_path):
     assert scene.section("ingest") == {
         "inputs": [tmp_path / "scan.ply"],
         "format": "auto",
+        "columns": "",
         "drop_non_finite": True,
         "units": "auto",
         "crs": "",

@@ -13,7 +13,7 @@
 
 namespace verdant::io {
 
-enum class CloudFormat { kAuto, kPly, kPcd, kLas };
+enum class CloudFormat { kAuto, kPly, kPcd, kLas, kText };
 
 enum class PlyEncoding { kAscii, kBinaryLittleEndian, kBinaryBigEndian };
 
@@ -22,6 +22,12 @@ struct ReadOptions {
   // Keep them only when the grid of an organized cloud matters more than clean geometry.
   bool drop_non_finite = true;
   CloudFormat format = CloudFormat::kAuto;
+  // Text clouds (XYZ, CSV, TXT, PTS): the column names, comma- or space-separated (x y z, nx ny
+  // nz, r g b or red green blue, intensity, classification, "_" to skip; any other name becomes a
+  // scalar field). Empty: a header line names them, or the usual layouts of 3, 4, 6 or 7 values
+  // are assumed and the report says so.
+  std::string columns;
+  char delimiter = '\0';  // '\0' detects ',' or ';' or white space from the first data line
   ProgressCallback progress;
 };
 
@@ -79,6 +85,9 @@ ReadResult read_pcd_buffer(const char* data, std::size_t size, const ReadOptions
 // saying how to convert them.
 ReadResult read_las(const std::string& path, const ReadOptions& options = {});
 ReadResult read_las_buffer(const char* data, std::size_t size, const ReadOptions& options = {});
+
+ReadResult read_text(const std::string& path, const ReadOptions& options = {});
+ReadResult read_text_buffer(const char* data, std::size_t size, const ReadOptions& options = {});
 
 struct PlyWriteOptions {
   PlyEncoding encoding = PlyEncoding::kBinaryLittleEndian;
