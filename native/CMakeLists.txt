@@ -1,8 +1,10 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 add_library(verdant STATIC
   src/common/file.cpp
+  src/common/kdtree.cpp
   src/common/point_cloud.cpp
   src/common/progress.cpp
+  src/common/spatial_order.cpp
   src/io/cloud_io.cpp
   src/io/crs.cpp
   src/io/las_reader.cpp
@@ -11,6 +13,8 @@ add_library(verdant STATIC
   src/io/ply_reader.cpp
   src/io/ply_writer.cpp
   src/io/text_reader.cpp
+  src/preprocess/normals.cpp
+  src/preprocess/voxel_grid.cpp
 )
 add_library(verdant::verdant ALIAS verdant)
 target_include_directories(verdant

@@ -16,6 +16,8 @@
 #include "verdant/common/point_cloud.hpp"
 #include "verdant/io/cloud_io.hpp"
 #include "verdant/io/crs.hpp"
+#include "verdant/preprocess/normals.hpp"
+#include "verdant/preprocess/voxel_grid.hpp"
 
 namespace py = pybind11;
 using namespace verdant;
@@ -35,16 +37,16 @@ py::array_t<T> view(T* data, std::size_t rows, std::size_t cols, py::handle owne
       owner);
 }
 
-template <typename T>
-py::array_t<T> view1(std::vector<T>& values, py::handle owner) {
+template <typename T, typename A>
+py::array_t<T> view1(std::vector<T, A>& values, py::handle owner) {
   if (values.empty()) return py::array_t<T>(0);
   return py::array_t<T>({static_cast<py::ssize_t>(values.size())},
                         {static_cast<py::ssize_t>(sizeof(T))}, values.data(), owner);
 }
 
 // Replaces one per-point attribute from a 1-D array (None clears it).
-template <typename T>
-void set_values(std::vector<T>& values, const PointCloud& cloud, py::handle array,
+template <typename T, typename A>
+void set_values(std::vector<T, A>& values, const PointCloud& cloud, py::handle array,
                 const char* what) {
   if (array.is_none()) {
     values.clear();
@@ -170,7 +172,8 @@ io::CloudFormat format_from_string(const std::string& name) {
   if (name == "pcd") return io::CloudFormat::kPcd;
   if (name == "las") return io::CloudFormat::kLas;
   if (name == "text") return io::CloudFormat::kText;
-  throw std::invalid_argument("unknown cloud format '" + name + "'; use auto, ply, pcd, las or text");
+  throw std::invalid_argument("unknown cloud format '" + name +
+                              "'; use auto, ply, pcd, las or text");
 }
 
 std::string format_to_string(io::CloudFormat format) {
@@ -343,7 +346,7 @@ PYBIND11_MODULE(_native, m) {
               }
             }
             if (a.is_none()) return;
-            std::vector<double> values;
+            Buffer<double> values;
             set_values(values, c, a, name.c_str());
             c.add_scalar_field(name).values = std::move(values);
           },
@@ -473,6 +476,70 @@ PYBIND11_MODULE(_native, m) {
       },
       py::arg("path"), py::arg("options") = io::ReadOptions(),
       "Read a PLY or PCD file; returns (PointCloud, report dict).");
+
+  py::class_<preprocess::VoxelGridOptions>(m, "VoxelGridOptions")
+      .def(py::init<>())
+      .def_readwrite("voxel_size_m", &preprocess::VoxelGridOptions::voxel_size_m)
+      .def_readwrite("min_points_per_voxel", &preprocess::VoxelGridOptions::min_points_per_voxel);
+
+  m.def(
+      "voxel_grid",
+      [](const PointCloud& cloud, const preprocess::VoxelGridOptions& options,
+         const py::object& progress) {
+        const ProgressCallback callback = wrap_progress(progress);
+        preprocess::VoxelGridResult r;
+        {
+          py::gil_scoped_release release;
+          r = preprocess::voxel_grid(cloud, options, callback);
+        }
+        py::dict d;
+        d["input_points"] = r.input_points;
+        d["voxels"] = r.voxels;
+        d["dropped_voxels"] = r.dropped_voxels;
+        d["elapsed_ms"] = r.elapsed_ms;
+        return py::make_tuple(std::move(r.cloud), d);
+      },
+      py::arg("cloud"), py::arg("options") = preprocess::VoxelGridOptions(),
+      py::arg("progress") = py::none(),
+      "Voxel-grid downsampling: one centroid per occupied voxel; returns (cloud, report).");
+
+  py::enum_<preprocess::NormalOrientation>(m, "NormalOrientation")
+      .value("auto", preprocess::NormalOrientation::kAuto)
+      .value("none", preprocess::NormalOrientation::kNone)
+      .value("sensor", preprocess::NormalOrientation::kTowardSensor)
+      .value("up", preprocess::NormalOrientation::kUp)
+      .value("propagate", preprocess::NormalOrientation::kPropagate);
+  py::enum_<preprocess::PcaCentre>(m, "PcaCentre")
+      .value("centroid", preprocess::PcaCentre::kCentroid)
+      .value("query_point", preprocess::PcaCentre::kQueryPoint);
+  py::class_<preprocess::NormalOptions>(m, "NormalOptions")
+      .def(py::init<>())
+      .def_readwrite("k_neighbours", &preprocess::NormalOptions::k_neighbours)
+      .def_readwrite("max_radius_m", &preprocess::NormalOptions::max_radius_m)
+      .def_readwrite("orientation", &preprocess::NormalOptions::orientation)
+      .def_readwrite("up", &preprocess::NormalOptions::up)
+      .def_readwrite("centre", &preprocess::NormalOptions::centre)
+      .def_readwrite("store_curvature", &preprocess::NormalOptions::store_curvature);
+  m.def(
+      "estimate_normals",
+      [](PointCloud& cloud, const preprocess::NormalOptions& options, const py::object& progress) {
+        const ProgressCallback callback = wrap_progress(progress);
+        preprocess::NormalResult r;
+        {
+          py::gil_scoped_release release;
+          r = preprocess::estimate_normals(cloud, options, callback);
+        }
+        py::dict d;
+        d["estimated"] = r.estimated;
+        d["degenerate"] = r.degenerate;
+        d["flipped"] = r.flipped;
+        d["orientation"] = r.orientation;
+        d["components"] = r.components;
+        d["elapsed_ms"] = r.elapsed_ms;
+        return d;
+      },
+      py::arg("cloud"), py::arg("options") = preprocess::NormalOptions(),
+      py::arg("progress") = py::none(), "PCA normals (paper Eq. 7), in place; returns a report.");
 
   m.def(
       "write_ply",

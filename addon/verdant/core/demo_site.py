@@ -151,6 +151,12 @@ def generate(out_dir: str | Path, seed: int = 7, density_per_m2: float = 40.0) -
     # Open water returns few echoes: keep one in seven.
     keep = ~water | (rng.uniform(size=n) < 1.0 / 7.0)
     x, y, z, colour, label = x[keep], y[keep], z[keep], colour[keep], label[keep]
+    # A LiDAR file lists its points in the order they were measured: scan line after scan line
+    # (0.25 m apart along the flight), each swept across the site, alternating direction.
+    line = np.floor(y / 0.25).astype(np.int64)
+    across = np.where(line % 2 == 0, x, -x)
+    order = np.lexsort((across, line))
+    x, y, z, colour, label = x[order], y[order], z[order], colour[order], label[order]
     z = z + rng.normal(0.0, 0.02, z.shape)  # ranging noise of a survey-grade drone LiDAR
 
     points = np.stack([x, y, z], axis=1).astype(np.float32)

@@ -70,8 +70,8 @@ void PointCloud::reserve(std::size_t n) {
 
 namespace {
 
-template <typename T>
-void gather(std::vector<T>& values, const std::vector<std::size_t>& keep) {
+template <typename T, typename A>
+void gather(std::vector<T, A>& values, const std::vector<std::size_t>& keep) {
   if (values.empty()) return;
   // keep is ascending, so an in-place forward compaction never overwrites a value it still needs.
   for (std::size_t k = 0; k < keep.size(); ++k) values[k] = values[keep[k]];
@@ -124,7 +124,8 @@ void scale_coordinates(PointCloud& cloud, const Eigen::Vector3d& factors) {
     }
   }
   if (cloud.sensor_pose) {
-    cloud.sensor_pose->block<3, 1>(0, 3) = cloud.sensor_pose->block<3, 1>(0, 3).cwiseProduct(factors);
+    cloud.sensor_pose->block<3, 1>(0, 3) =
+        cloud.sensor_pose->block<3, 1>(0, 3).cwiseProduct(factors);
   }
 }
 

@@ -41,7 +41,8 @@ CloudFormat sniff(std::string_view head, const std::string& path) {
                       ": LAZ (compressed LAS) is not read yet; convert it to LAS first, e.g. "
                       "'laszip -i in.laz -o out.las' or 'pdal translate in.laz out.las'");
   }
-  throw FormatError(path + ": not a point-cloud format Verdant reads (PLY, PCD, LAS, or XYZ/CSV/TXT "
+  throw FormatError(path +
+                    ": not a point-cloud format Verdant reads (PLY, PCD, LAS, or XYZ/CSV/TXT "
                     "text); " +
                     (ext.empty() ? std::string("the file has no extension and its content ")
                                  : "'." + ext + "' files are not supported and the content ") +

@@ -7,8 +7,8 @@
 #include <cmath>
 #include <cstdlib>
 #include <memory>
-#include <tuple>
 #include <stdexcept>
+#include <tuple>
 #include <vector>
 
 #include "verdant/common/errors.hpp"
@@ -146,7 +146,8 @@ void describe_crs(CrsInfo& crs) {
 ReprojectResult reproject(PointCloud& cloud, const std::string& source, const std::string& target) {
   if (source.empty()) {
     throw std::invalid_argument(
-        "the cloud has no CRS to reproject from; give the source CRS (e.g. --source-crs EPSG:2994)");
+        "the cloud has no CRS to reproject from; give the source CRS (e.g. --source-crs "
+        "EPSG:2994)");
   }
   if (target.empty()) throw std::invalid_argument("no target CRS given (e.g. EPSG:32610)");
   cloud.check_consistent();
@@ -168,11 +169,11 @@ ReprojectResult reproject(PointCloud& cloud, const std::string& source, const st
     z[i] = cloud.origin.z() + cloud.points[i].z();
   }
   proj_errno_reset(transform.get());
-  proj_trans_generic(transform.get(), PJ_FWD, x.data(), sizeof(double), n, y.data(),
-                     sizeof(double), n, z.data(), sizeof(double), n, nullptr, 0, 0);
+  proj_trans_generic(transform.get(), PJ_FWD, x.data(), sizeof(double), n, y.data(), sizeof(double),
+                     n, z.data(), sizeof(double), n, nullptr, 0, 0);
   for (std::size_t i = 0; i < n; ++i) {
-    if (!std::isfinite(x[i]) || !std::isfinite(y[i]) || !std::isfinite(z[i]) ||
-        x[i] == HUGE_VAL || y[i] == HUGE_VAL) {
+    if (!std::isfinite(x[i]) || !std::isfinite(y[i]) || !std::isfinite(z[i]) || x[i] == HUGE_VAL ||
+        y[i] == HUGE_VAL) {
       throw Error("PROJ could not transform point " + std::to_string(i) + " from " +
                   source.substr(0, 80) + " to " + target.substr(0, 80) +
                   " (is it outside the target CRS's area of use?)");

@@ -14,6 +14,7 @@
 #include <tuple>
 
 #include "verdant/common/errors.hpp"
+#include "verdant/common/memory.hpp"
 #include "verdant/common/parallel.hpp"
 #include "verdant/io/cloud_io.hpp"
 #include "verdant/io/crs.hpp"
@@ -187,7 +188,8 @@ std::vector<Record> read_vlrs(const char* data, std::size_t size, const LasHeade
     r.data = data + pos + kVlrHeader;
     if (pos + kVlrHeader + r.size > h.point_offset) {
       warnings.push_back("variable length record " + std::to_string(i) + " (" + r.user + " " +
-                         std::to_string(r.id) + ") runs past the start of the point data; it and "
+                         std::to_string(r.id) +
+                         ") runs past the start of the point data; it and "
                          "the rest were ignored");
       break;
     }
@@ -249,7 +251,7 @@ void read_geokeys(const Record& r, CrsInfo& crs, std::vector<std::string>& warni
     if (id == 4099) vertical_units = value;
   }
   crs.source = "GeoTIFF keys";
-  const int code = projected != 0 && projected != 32767 ? projected
+  const int code = projected != 0 && projected != 32767     ? projected
                    : geographic != 0 && geographic != 32767 ? geographic
                                                             : 0;
   if (code != 0) crs.definition = "EPSG:" + std::to_string(code);
@@ -269,8 +271,9 @@ std::vector<ExtraDimension> read_extra_bytes(const Record& r, std::size_t extra_
   std::vector<ExtraDimension> dims;
   constexpr std::size_t kDescriptor = 192;
   if (r.size % kDescriptor != 0) {
-    warnings.push_back("the extra bytes record is not a whole number of descriptors; the extra "
-                       "bytes were read past");
+    warnings.push_back(
+        "the extra bytes record is not a whole number of descriptors; the extra "
+        "bytes were read past");
     return dims;
   }
   std::size_t offset = 0;
@@ -304,8 +307,9 @@ std::vector<ExtraDimension> read_extra_bytes(const Record& r, std::size_t extra_
       if (!name.empty()) dims.push_back(dim);
     }
     if (offset > extra_size) {
-      warnings.push_back("the extra bytes descriptors describe more bytes than the records hold; "
-                         "the extra bytes were read past");
+      warnings.push_back(
+          "the extra bytes descriptors describe more bytes than the records hold; "
+          "the extra bytes were read past");
       return {};
     }
   }
@@ -375,7 +379,8 @@ ReadResult read_las_buffer(const char* data, std::size_t size, const ReadOptions
   for (const Record& r : records) {
     if (r.user == "LASF_Projection" && r.id == 34735) read_geokeys(r, report.crs, report.warnings);
     if (r.user == "LASF_Projection" && r.id == 2112) wkt = fixed_string(r.data, r.size);
-    if (r.user == "LASF_Spec" && r.id == 4) extras = read_extra_bytes(r, extra_size, report.warnings);
+    if (r.user == "LASF_Spec" && r.id == 4)
+      extras = read_extra_bytes(r, extra_size, report.warnings);
     if (r.user == "laszip encoded") {
       bad("this LAS file carries a LASzip record, so its points are compressed (LAZ); convert it "
           "to LAS first, e.g. 'laszip -i in.laz -o out.las' or 'pdal translate in.laz out.las'");
@@ -413,17 +418,19 @@ ReadResult read_las_buffer(const char* data, std::size_t size, const ReadOptions
     // coordinates keep their millimetres in float32.
     Eigen::Vector3d first;
     for (int k = 0; k < 3; ++k) {
-      first[k] = get<std::int32_t>(body, 4 * static_cast<std::size_t>(k)) * h.scale[k] + h.offset[k];
+      first[k] =
+          get<std::int32_t>(body, 4 * static_cast<std::size_t>(k)) * h.scale[k] + h.offset[k];
     }
     cloud.origin = first.array().round();
   }
-  cloud.points.resize(n);
-  cloud.intensity.resize(n);
-  cloud.classification.resize(n);
-  cloud.return_number.resize(n);
-  cloud.number_of_returns.resize(n);
-  std::vector<std::uint16_t> rgb16(rgb != 0 ? 3 * n : 0);
-  for (const auto& dim : extras) cloud.add_scalar_field(dim.name).values.resize(n);
+  resize_huge(cloud.points, n);
+  resize_huge(cloud.intensity, n);
+  resize_huge(cloud.classification, n);
+  resize_huge(cloud.return_number, n);
+  resize_huge(cloud.number_of_returns, n);
+  std::vector<std::uint16_t> rgb16;
+  resize_huge(rgb16, rgb != 0 ? 3 * n : 0);
+  for (const auto& dim : extras) resize_huge(cloud.add_scalar_field(dim.name).values, n);
 
   ProgressReporter progress(options.progress);
   const Eigen::Vector3d origin = cloud.origin;
@@ -438,8 +445,8 @@ ReadResult read_las_buffer(const char* data, std::size_t size, const ReadOptions
           const char* p = body + i * stride;
           for (int k = 0; k < 3; ++k) {
             // In float64 first: scale * X + offset, less the origin, then to float32.
-            const double v = get<std::int32_t>(p, 4 * static_cast<std::size_t>(k)) * h.scale[k] +
-                             h.offset[k];
+            const double v =
+                get<std::int32_t>(p, 4 * static_cast<std::size_t>(k)) * h.scale[k] + h.offset[k];
             local.min[k] = std::min(local.min[k], v);
             local.max[k] = std::max(local.max[k], v);
             cloud.points[i][k] = static_cast<float>(v - origin[k]);
@@ -456,7 +463,8 @@ ReadResult read_las_buffer(const char* data, std::size_t size, const ReadOptions
             cloud.classification[i] = static_cast<unsigned char>(p[15]) & 0x1f;
           }
           if (rgb != 0) {
-            for (std::size_t c = 0; c < 3; ++c) rgb16[3 * i + c] = get<std::uint16_t>(p, rgb + 2 * c);
+            for (std::size_t c = 0; c < 3; ++c)
+              rgb16[3 * i + c] = get<std::uint16_t>(p, rgb + 2 * c);
           }
           const char* extra = p + kBaseRecordLength[h.format];
           for (std::size_t j = 0; j < extras.size(); ++j) {
@@ -474,9 +482,10 @@ ReadResult read_las_buffer(const char* data, std::size_t size, const ReadOptions
   if (rgb != 0) {
     // The specification says 16-bit colour, but many writers store 0-255: scale only when a
     // value above 255 shows the file really uses the 16-bit range.
-    const std::uint16_t max_value = rgb16.empty() ? 0 : *std::max_element(rgb16.begin(), rgb16.end());
+    const std::uint16_t max_value =
+        rgb16.empty() ? 0 : *std::max_element(rgb16.begin(), rgb16.end());
     const int shift = max_value > 255 ? 8 : 0;
-    cloud.colors.resize(n);
+    resize_huge(cloud.colors, n);
     for (std::size_t i = 0; i < n; ++i) {
       cloud.colors[i] = {static_cast<std::uint8_t>(rgb16[3 * i] >> shift),
                          static_cast<std::uint8_t>(rgb16[3 * i + 1] >> shift),
@@ -489,13 +498,15 @@ ReadResult read_las_buffer(const char* data, std::size_t size, const ReadOptions
     const Eigen::Vector3d tolerance = h.scale.cwiseAbs() + Eigen::Vector3d::Constant(1e-9);
     if (((exact.min - h.bounds.min).cwiseAbs() - tolerance).maxCoeff() > 0.0 ||
         ((exact.max - h.bounds.max).cwiseAbs() - tolerance).maxCoeff() > 0.0) {
-      report.warnings.push_back("the header's bounds disagree with the points' bounds; the points "
-                                "were kept as they are");
+      report.warnings.push_back(
+          "the header's bounds disagree with the points' bounds; the points "
+          "were kept as they are");
     }
     report.exact_bounds = exact;
   }
   report.points_in_file = n;
-  report.width = static_cast<std::uint32_t>(std::min<std::size_t>(n, std::numeric_limits<std::uint32_t>::max()));
+  report.width = static_cast<std::uint32_t>(
+      std::min<std::size_t>(n, std::numeric_limits<std::uint32_t>::max()));
   report.height = 1;
   if (options.drop_non_finite) {
     const auto removed = remove_non_finite(cloud);

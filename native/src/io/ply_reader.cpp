@@ -12,6 +12,7 @@
 #include "io/ply_format.hpp"
 #include "io/text.hpp"
 #include "verdant/common/errors.hpp"
+#include "verdant/common/memory.hpp"
 #include "verdant/io/cloud_io.hpp"
 
 static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__,
@@ -175,19 +176,19 @@ std::uint8_t integer_color(double value, Type type) {
 class VertexSink {
  public:
   VertexSink(const VertexLayout& layout, std::size_t count) : layout_(layout) {
-    points_.reserve(count);
-    if (layout.by_slot[kIntensity]) intensity_.reserve(count);
-    if (layout.by_slot[kClass]) classification_.reserve(count);
-    if (layout.by_slot[kReturn]) return_number_.reserve(count);
-    if (layout.by_slot[kReturns]) number_of_returns_.reserve(count);
+    reserve_huge(points_, count);
+    if (layout.by_slot[kIntensity]) reserve_huge(intensity_, count);
+    if (layout.by_slot[kClass]) reserve_huge(classification_, count);
+    if (layout.by_slot[kReturn]) reserve_huge(return_number_, count);
+    if (layout.by_slot[kReturns]) reserve_huge(number_of_returns_, count);
     extras_.resize(layout.extra_names.size());
-    for (auto& extra : extras_) extra.reserve(count);
-    if (layout.has_normals) normals_.reserve(count);
+    for (auto& extra : extras_) reserve_huge(extra, count);
+    if (layout.has_normals) reserve_huge(normals_, count);
     if (layout.has_colors) {
       if (layout.float_colors) {
-        float_colors_.reserve(count);
+        reserve_huge(float_colors_, count);
       } else {
-        colors_.reserve(count);
+        reserve_huge(colors_, count);
       }
     }
   }
@@ -262,15 +263,15 @@ class VertexSink {
  private:
   const VertexLayout& layout_;
   std::optional<Eigen::Vector3d> shift_;
-  std::vector<Eigen::Vector3f> points_;
-  std::vector<Eigen::Vector3f> normals_;
-  std::vector<Rgb8> colors_;
-  std::vector<Eigen::Vector3f> float_colors_;
-  std::vector<std::uint16_t> intensity_;
-  std::vector<std::uint8_t> classification_;
-  std::vector<std::uint8_t> return_number_;
-  std::vector<std::uint8_t> number_of_returns_;
-  std::vector<std::vector<double>> extras_;
+  Buffer<Eigen::Vector3f> points_;
+  Buffer<Eigen::Vector3f> normals_;
+  Buffer<Rgb8> colors_;
+  Buffer<Eigen::Vector3f> float_colors_;
+  Buffer<std::uint16_t> intensity_;
+  Buffer<std::uint8_t> classification_;
+  Buffer<std::uint8_t> return_number_;
+  Buffer<std::uint8_t> number_of_returns_;
+  std::vector<Buffer<double>> extras_;
 };
 
 constexpr std::size_t kProgressStride = 1 << 16;

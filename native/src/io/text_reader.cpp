@@ -111,7 +111,8 @@ void split(std::string_view line, char delimiter, std::vector<std::string_view>&
   std::size_t start = 0;
   while (true) {
     const std::size_t end = line.find(delimiter, start);
-    std::string_view token = line.substr(start, end == std::string_view::npos ? line.npos : end - start);
+    std::string_view token =
+        line.substr(start, end == std::string_view::npos ? line.npos : end - start);
     while (!token.empty() && text::is_space(token.front())) token.remove_prefix(1);
     while (!token.empty() && text::is_space(token.back())) token.remove_suffix(1);
     out.push_back(token);
@@ -142,7 +143,8 @@ struct Chunk {
 };
 
 std::size_t line_number_at(std::string_view data, std::size_t offset) {
-  return 1 + static_cast<std::size_t>(std::count(data.begin(), data.begin() + static_cast<std::ptrdiff_t>(offset), '\n'));
+  return 1 + static_cast<std::size_t>(std::count(
+                 data.begin(), data.begin() + static_cast<std::ptrdiff_t>(offset), '\n'));
 }
 
 }  // namespace
@@ -306,8 +308,8 @@ ReadResult read_text_buffer(const char* data_ptr, std::size_t size, const ReadOp
                                         static_cast<float>(v[kB]));
             }
             if (layout.has(kIntensity)) {
-              chunk.intensity.push_back(static_cast<std::uint16_t>(
-                  std::clamp(std::isfinite(v[kIntensity]) ? std::round(v[kIntensity]) : 0.0, 0.0, 65535.0)));
+              chunk.intensity.push_back(static_cast<std::uint16_t>(std::clamp(
+                  std::isfinite(v[kIntensity]) ? std::round(v[kIntensity]) : 0.0, 0.0, 65535.0)));
             }
             if (layout.has(kClass)) {
               chunk.classification.push_back(static_cast<std::uint8_t>(
@@ -339,7 +341,8 @@ ReadResult read_text_buffer(const char* data_ptr, std::size_t size, const ReadOp
     }
   }
   // Colour in 0..1 (floats) or 0..255, decided from the data; 16-bit colour above 255.
-  const float color_scale = color_max <= 1.0f ? 255.0f : (color_max > 255.0f ? 255.0f / 65535.0f : 1.0f);
+  const float color_scale =
+      color_max <= 1.0f ? 255.0f : (color_max > 255.0f ? 255.0f / 65535.0f : 1.0f);
   for (std::size_t j = 0; j < layout.names.size(); ++j) {
     if (layout.column[j] == kKnown) cloud.add_scalar_field(layout.names[j]).values.reserve(n);
   }
@@ -363,7 +366,8 @@ ReadResult read_text_buffer(const char* data_ptr, std::size_t size, const ReadOp
     chunk = Chunk{};
   }
   report.points_in_file = n;
-  report.width = static_cast<std::uint32_t>(std::min<std::size_t>(n, std::numeric_limits<std::uint32_t>::max()));
+  report.width = static_cast<std::uint32_t>(
+      std::min<std::size_t>(n, std::numeric_limits<std::uint32_t>::max()));
   report.height = 1;
   if (options.drop_non_finite) {
     const auto removed = remove_non_finite(cloud);

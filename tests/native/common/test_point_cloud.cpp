@@ -66,10 +66,10 @@ TEST(PointCloud, SelectKeepsEveryAttributeAligned) {
   cloud.classification = {1, 2, 1, 2};
   cloud.add_scalar_field("t").values = {0.5, 1.5, 2.5, 3.5};
   cloud.select({1, 3});
-  EXPECT_EQ(cloud.points, (std::vector<Eigen::Vector3f>{{1, 1, 1}, {3, 3, 3}}));
-  EXPECT_EQ(cloud.intensity, (std::vector<std::uint16_t>{11, 13}));
-  EXPECT_EQ(cloud.classification, (std::vector<std::uint8_t>{2, 2}));
-  EXPECT_EQ(cloud.scalar_field("t")->values, (std::vector<double>{1.5, 3.5}));
+  EXPECT_EQ(cloud.points, (Buffer<Eigen::Vector3f>{{1, 1, 1}, {3, 3, 3}}));
+  EXPECT_EQ(cloud.intensity, (Buffer<std::uint16_t>{11, 13}));
+  EXPECT_EQ(cloud.classification, (Buffer<std::uint8_t>{2, 2}));
+  EXPECT_EQ(cloud.scalar_field("t")->values, (Buffer<double>{1.5, 3.5}));
   EXPECT_THROW(cloud.select({1, 0}), std::invalid_argument);
   EXPECT_THROW(cloud.select({5}), std::invalid_argument);
   EXPECT_THROW(cloud.add_scalar_field("t"), std::invalid_argument);

@@ -43,7 +43,7 @@ std::string vlr(const std::string& user, std::uint16_t id, const std::string& pa
 
 std::string geokeys(std::uint16_t projected_epsg, std::uint16_t linear_unit) {
   std::string keys;
-  const std::vector<std::uint16_t> words = {1, 1, 0, 2,  // directory header: 2 keys
+  const std::vector<std::uint16_t> words = {1,    1, 0, 2,  // directory header: 2 keys
                                             3072, 0, 1, projected_epsg,
                                             3076, 0, 1, linear_unit};
   for (std::uint16_t v : words) append(keys, v);
@@ -81,7 +81,8 @@ std::string make_las(int minor, int format, const std::vector<TestPoint>& points
   put<std::uint32_t>(h, 100, vlr_count);
   h[104] = static_cast<char>(format);
   put<std::uint16_t>(h, 105, static_cast<std::uint16_t>(record));
-  put<std::uint32_t>(h, 107, minor >= 4 && format >= 6 ? 0u : static_cast<std::uint32_t>(points.size()));
+  put<std::uint32_t>(h, 107,
+                     minor >= 4 && format >= 6 ? 0u : static_cast<std::uint32_t>(points.size()));
   Eigen::Vector3d lo = Eigen::Vector3d::Constant(HUGE_VAL), hi = -lo;
   for (const auto& p : points) {
     lo = lo.cwiseMin(Eigen::Vector3d(p.x, p.y, p.z));
@@ -148,7 +149,7 @@ TEST(LasReader, EveryVersionAndPointFormatKnownAnswer) {
   const Eigen::Vector3d scale(0.001, 0.001, 0.001), offset(600000, 4500000, 0);
   for (int minor = 0; minor <= 4; ++minor) {
     for (int format = 0; format <= 10; ++format) {
-      if (format >= 6 && minor < 4) continue;  // formats 6-10 are LAS 1.4
+      if (format >= 6 && minor < 4) continue;                   // formats 6-10 are LAS 1.4
       if ((format == 4 || format == 5) && minor < 3) continue;  // waveforms came with 1.3
       SCOPED_TRACE("LAS 1." + std::to_string(minor) + " format " + std::to_string(format));
       const auto result = read_bytes(make_las(minor, format, points, scale, offset));
@@ -168,8 +169,8 @@ TEST(LasReader, EveryVersionAndPointFormatKnownAnswer) {
         EXPECT_EQ(c.number_of_returns[i], p.number_of_returns);
         EXPECT_EQ(c.classification[i], p.classification);
       }
-      const bool has_rgb = format == 2 || format == 3 || format == 5 || format == 7 ||
-                           format == 8 || format == 10;
+      const bool has_rgb =
+          format == 2 || format == 3 || format == 5 || format == 7 || format == 8 || format == 10;
       ASSERT_EQ(c.has_colors(), has_rgb);
       if (has_rgb) {
         // 16-bit colour (values above 255 present): the top byte is kept.
@@ -188,8 +189,8 @@ TEST(LasReader, EightBitColourInSixteenBitsIsNotDarkened) {
 }
 
 TEST(LasReader, ExtraBytesAndGeoKeys) {
-  const auto data = make_las(4, 7, survey_points(), {0.001, 0.001, 0.001}, {0, 0, 0}, true,
-                             geokeys(2994, 9002));
+  const auto data =
+      make_las(4, 7, survey_points(), {0.001, 0.001, 0.001}, {0, 0, 0}, true, geokeys(2994, 9002));
   const auto result = read_bytes(data);
   const ScalarField* hag = result.cloud.scalar_field("height_above_ground");
   ASSERT_NE(hag, nullptr);
@@ -208,7 +209,8 @@ TEST(LasReader, DegenerateAndMalformedHeaders) {
   EXPECT_TRUE(read_bytes(make_las(2, 1, {}, scale, offset)).cloud.empty());
   const std::string good = make_las(2, 3, points, scale, offset);
   EXPECT_NE(error_of("").find("empty"), std::string::npos);
-  EXPECT_NE(error_of("LASX" + good.substr(4)).find("does not start with 'LASF'"), std::string::npos);
+  EXPECT_NE(error_of("LASX" + good.substr(4)).find("does not start with 'LASF'"),
+            std::string::npos);
   EXPECT_NE(error_of(good.substr(0, 100)).find("truncated LAS header"), std::string::npos);
   EXPECT_NE(error_of(good.substr(0, good.size() - 5)).find("truncated file"), std::string::npos);
   std::string version = good;
@@ -249,8 +251,8 @@ TEST(LasReader, VlrCountsThatOverrunTheHeaderAreWarnedNotFatal) {
 TEST(LasReader, CorruptedFilesNeverCrash) {
   // Mutations of a valid file at random positions: each read either succeeds or throws a
   // FormatError, never anything worse (the fuzz target does this at scale).
-  const std::string good = make_las(4, 8, survey_points(), {0.001, 0.001, 0.001}, {0, 0, 0},
-                                    true, geokeys(32633, 9001));
+  const std::string good =
+      make_las(4, 8, survey_points(), {0.001, 0.001, 0.001}, {0, 0, 0}, true, geokeys(32633, 9001));
   std::mt19937 rng(5);
   std::uniform_int_distribution<std::size_t> where(0, good.size() - 1);
   std::uniform_int_distribution<int> byte(0, 255);
@@ -284,7 +286,8 @@ TEST(LasReaderRealData, PdalSamplesMatchTheirHeaders) {
     if (result.cloud.empty()) continue;
     const bool spurious = name == "spurious.las";  // one point outside the header's box
     bool warned = false;
-    for (const auto& w : result.report.warnings) warned |= w.find("bounds disagree") != std::string::npos;
+    for (const auto& w : result.report.warnings)
+      warned |= w.find("bounds disagree") != std::string::npos;
     EXPECT_EQ(warned, spurious);
     if (!spurious) {
       for (int k = 0; k < 3; ++k) {

@@ -59,7 +59,7 @@ TEST(PcdReader, AsciiWithPackedFloatColourAndNormals) {
   EXPECT_EQ(result.cloud.normals[0], Eigen::Vector3f(0, 0, 1));
   EXPECT_TRUE(result.report.ignored.empty());
   ASSERT_NE(result.cloud.scalar_field("curvature"), nullptr);
-  EXPECT_EQ(result.cloud.scalar_field("curvature")->values, (std::vector<double>{0.5, 0.1}));
+  EXPECT_EQ(result.cloud.scalar_field("curvature")->values, (Buffer<double>{0.5, 0.1}));
   EXPECT_FALSE(result.cloud.sensor_pose.has_value());  // the identity VIEWPOINT says nothing
 }
 
@@ -75,8 +75,8 @@ TEST(PcdReader, ViewpointAndExtraFieldsOfAnyType) {
   data.append(12, '\0');  // the three-valued histogram is read past
   const auto result = parse(data);
   const PointCloud& c = result.cloud;
-  EXPECT_EQ(c.scalar_field("intensity")->values, (std::vector<double>{0.75}));
-  EXPECT_EQ(c.scalar_field("label")->values, (std::vector<double>{42.0}));
+  EXPECT_EQ(c.scalar_field("intensity")->values, (Buffer<double>{0.75}));
+  EXPECT_EQ(c.scalar_field("label")->values, (Buffer<double>{42.0}));
   EXPECT_EQ(result.report.ignored, (std::vector<std::string>{"hist"}));
   ASSERT_TRUE(c.sensor_pose.has_value());
   EXPECT_EQ(c.sensor_pose->col(3), Eigen::Vector4d(1, 2, 3, 1));

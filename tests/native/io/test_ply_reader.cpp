@@ -69,7 +69,7 @@ TEST(PlyReader, AsciiWithColourNormalsAndExtraElements) {
   EXPECT_EQ(result.report.ignored, (std::vector<std::string>{"range_grid"}));
   const ScalarField* confidence = c.scalar_field("confidence");
   ASSERT_NE(confidence, nullptr);  // unknown scalar properties are kept, not dropped
-  EXPECT_EQ(confidence->values, (std::vector<double>{0.9, 0.1, 1.0}));  // as the text says
+  EXPECT_EQ(confidence->values, (Buffer<double>{0.9, 0.1, 1.0}));  // as the text says
 }
 
 TEST(PlyReader, LasLikeAttributesAndSensorPose) {
@@ -85,12 +85,12 @@ TEST(PlyReader, LasLikeAttributesAndSensorPose) {
       "0 0 0 1200 2 1 2 0.5\n"
       "1 1 1 70000 9 2 2 0.25\n";
   const auto c = parse(text).cloud;
-  EXPECT_EQ(c.intensity, (std::vector<std::uint16_t>{1200, 65535}));  // clamped to the type
-  EXPECT_EQ(c.classification, (std::vector<std::uint8_t>{asprs::kGround, asprs::kWater}));
-  EXPECT_EQ(c.return_number, (std::vector<std::uint8_t>{1, 2}));
-  EXPECT_EQ(c.number_of_returns, (std::vector<std::uint8_t>{2, 2}));
+  EXPECT_EQ(c.intensity, (Buffer<std::uint16_t>{1200, 65535}));  // clamped to the type
+  EXPECT_EQ(c.classification, (Buffer<std::uint8_t>{asprs::kGround, asprs::kWater}));
+  EXPECT_EQ(c.return_number, (Buffer<std::uint8_t>{1, 2}));
+  EXPECT_EQ(c.number_of_returns, (Buffer<std::uint8_t>{2, 2}));
   ASSERT_NE(c.scalar_field("reflectance"), nullptr);
-  EXPECT_EQ(c.scalar_field("reflectance")->values, (std::vector<double>{0.5, 0.25}));
+  EXPECT_EQ(c.scalar_field("reflectance")->values, (Buffer<double>{0.5, 0.25}));
   ASSERT_TRUE(c.sensor_pose.has_value());
   EXPECT_EQ(c.sensor_pose->col(3), Eigen::Vector4d(10, 20, 1.5, 1));
 }

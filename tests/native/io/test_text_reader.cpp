@@ -33,10 +33,10 @@ TEST(TextReader, CsvHeaderNamesTheColumns) {
   EXPECT_EQ(r.report.encoding, "csv");
   EXPECT_EQ(c.origin, Eigen::Vector3d(512345, 4512346, 10));  // survey coordinates stay exact
   EXPECT_DOUBLE_EQ(c.origin.x() + c.points[1].x(), 512346.125);
-  EXPECT_EQ(c.intensity, (std::vector<std::uint16_t>{300, 400}));
+  EXPECT_EQ(c.intensity, (Buffer<std::uint16_t>{300, 400}));
   EXPECT_EQ(c.colors[0], (Rgb8{255, 128, 0}));
   ASSERT_NE(c.scalar_field("height"), nullptr);
-  EXPECT_EQ(c.scalar_field("height")->values, (std::vector<double>{1.5, 2.5}));
+  EXPECT_EQ(c.scalar_field("height")->values, (Buffer<double>{1.5, 2.5}));
   EXPECT_TRUE(r.report.warnings.empty());
 }
 
@@ -55,7 +55,7 @@ TEST(TextReader, UsualLayoutsAreAssumedAndReported) {
   EXPECT_NE(r.report.warnings[0].find("x,y,z,r,g,b"), std::string::npos);
   const auto pts = parse("2\n1 2 3 100\n4 5 6 200\n");  // Leica PTS: a point count first
   EXPECT_EQ(pts.cloud.size(), 2u);
-  EXPECT_EQ(pts.cloud.intensity, (std::vector<std::uint16_t>{100, 200}));
+  EXPECT_EQ(pts.cloud.intensity, (Buffer<std::uint16_t>{100, 200}));
 }
 
 TEST(TextReader, ManyLinesAcrossParallelChunks) {
@@ -73,7 +73,8 @@ TEST(TextReader, DegenerateAndBadInput) {
   EXPECT_NE(error_of("").find("empty"), std::string::npos);
   EXPECT_NE(error_of("# only\n# comments\n").find("no data lines"), std::string::npos);
   EXPECT_NE(error_of("1 2 3 4 5\n").find("say which columns"), std::string::npos);
-  EXPECT_NE(error_of("1 2 3\n4 five 6\n").find("line 2: 'five' is not a number"), std::string::npos);
+  EXPECT_NE(error_of("1 2 3\n4 five 6\n").find("line 2: 'five' is not a number"),
+            std::string::npos);
   EXPECT_NE(error_of("1 2 3\n4 5\n").find("line 2 has 2 values"), std::string::npos);
   EXPECT_NE(error_of("a,b,c\n1,2,3\n").find("header line does not name"), std::string::npos);
   EXPECT_NE(error_of("1 2 3\n", "x,x,z").find("named twice"), std::string::npos);

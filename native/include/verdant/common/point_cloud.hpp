@@ -8,7 +8,14 @@
 #include <string>
 #include <vector>
 
+#include "verdant/common/memory.hpp"
+
 namespace verdant {
+
+// Per-point storage. Clouds run to hundreds of millions of points, so their arrays live on huge
+// pages (see memory.hpp); otherwise a std::vector.
+template <typename T>
+using Buffer = std::vector<T, HugePageAllocator<T>>;
 
 struct Rgb8 {
   std::uint8_t r = 0;
@@ -21,7 +28,7 @@ struct Rgb8 {
 // as a scanner's confidence), kept in float64 so scaled integers survive exactly.
 struct ScalarField {
   std::string name;
-  std::vector<double> values;
+  Buffer<double> values;
 };
 
 // ASPRS classes (LAS 1.4 R15, table 17) that Verdant reads and writes.
@@ -50,13 +57,13 @@ struct Bounds {
 class PointCloud {
  public:
   Eigen::Vector3d origin = Eigen::Vector3d::Zero();
-  std::vector<Eigen::Vector3f> points;
-  std::vector<Eigen::Vector3f> normals;  // a zero vector marks a point whose normal is unknown
-  std::vector<Rgb8> colors;
-  std::vector<std::uint16_t> intensity;
-  std::vector<std::uint8_t> classification;  // ASPRS codes (asprs::kGround, ...)
-  std::vector<std::uint8_t> return_number;
-  std::vector<std::uint8_t> number_of_returns;
+  Buffer<Eigen::Vector3f> points;
+  Buffer<Eigen::Vector3f> normals;  // a zero vector marks a point whose normal is unknown
+  Buffer<Rgb8> colors;
+  Buffer<std::uint16_t> intensity;
+  Buffer<std::uint8_t> classification;  // ASPRS codes (asprs::kGround, ...)
+  Buffer<std::uint8_t> return_number;
+  Buffer<std::uint8_t> number_of_returns;
   std::vector<ScalarField> scalar_fields;
   // Where the sensor stood, as T_cloud_sensor in absolute coordinates; known for RGB-D frames
   // and PCD VIEWPOINTs, and used to orient normals toward the sensor.

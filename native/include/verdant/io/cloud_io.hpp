@@ -45,8 +45,8 @@ struct ReadReport {
   // Oddities that did not stop the read (a VLR count that overruns the header, bounds in the
   // header that disagree with the points): each says what was found and what was done.
   std::vector<std::string> warnings;
-  std::string version;    // "1.2" for LAS; empty for formats without versions
-  int point_format = -1;  // LAS point data record format
+  std::string version;                  // "1.2" for LAS; empty for formats without versions
+  int point_format = -1;                // LAS point data record format
   std::optional<Bounds> header_bounds;  // LAS header min/max, as stored
   std::uint64_t header_points = 0;      // LAS header point count
   std::optional<Bounds> exact_bounds;   // LAS: the points' bounds in float64, before the origin

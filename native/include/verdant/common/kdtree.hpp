@@ -1,0 +1,45 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#pragma once
+
+#include <Eigen/Core>
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <utility>
+#include <vector>
+
+namespace verdant {
+
+// A static 3-D KD-tree over float points (nanoflann underneath; the header keeps it out of the
+// public API). The tree refers to `points` and must not outlive them. Queries are const and
+// safe from many threads at once.
+class KdTree {
+ public:
+  KdTree(const Eigen::Vector3f* points, std::size_t count, std::size_t leaf_size = 16);
+  template <typename A>
+  explicit KdTree(const std::vector<Eigen::Vector3f, A>& points, std::size_t leaf_size = 16)
+      : KdTree(points.data(), points.size(), leaf_size) {}
+  ~KdTree();
+  KdTree(const KdTree&) = delete;
+  KdTree& operator=(const KdTree&) = delete;
+
+  std::size_t size() const;
+
+  // The k nearest points to `query` (the query itself included when it is a tree point), sorted
+  // by distance. Writes min(k, size()) entries and returns how many.
+  std::size_t knn(const Eigen::Vector3f& query, std::size_t k, std::uint32_t* indices,
+                  float* squared_distances) const;
+
+  // Every point within `radius` of `query`, sorted by distance when `sorted`.
+  void radius(const Eigen::Vector3f& query, float radius,
+              std::vector<std::pair<std::uint32_t, float>>& out, bool sorted = true) const;
+
+  // Index and squared distance of the nearest point; the tree must not be empty.
+  std::pair<std::uint32_t, float> nearest(const Eigen::Vector3f& query) const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace verdant

@@ -1,0 +1,71 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include "verdant/common/kdtree.hpp"
+
+#include <nanoflann.hpp>
+#include <stdexcept>
+
+namespace verdant {
+
+struct PointAdaptor {
+  const Eigen::Vector3f* points;
+  std::size_t count;
+  std::size_t kdtree_get_point_count() const { return count; }
+  float kdtree_get_pt(std::size_t i, std::size_t dim) const {
+    return points[i][static_cast<int>(dim)];
+  }
+  template <class Box>
+  bool kdtree_get_bbox(Box&) const {
+    return false;
+  }
+};
+
+using Index = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, PointAdaptor>,
+                                                  PointAdaptor, 3, std::uint32_t>;
+
+struct KdTree::Impl {
+  PointAdaptor adaptor;
+  Index index;
+  Impl(const Eigen::Vector3f* points, std::size_t count, std::size_t leaf)
+      : adaptor{points, count}, index(3, adaptor, nanoflann::KDTreeSingleIndexAdaptorParams(leaf)) {
+    if (count >= std::numeric_limits<std::uint32_t>::max()) {
+      throw std::invalid_argument("the KD-tree holds at most 4 billion points");
+    }
+    index.buildIndex();
+  }
+};
+
+KdTree::KdTree(const Eigen::Vector3f* points, std::size_t count, std::size_t leaf_size)
+    : impl_(std::make_unique<Impl>(points, count, leaf_size)) {}
+
+KdTree::~KdTree() = default;
+
+std::size_t KdTree::size() const { return impl_->adaptor.count; }
+
+std::size_t KdTree::knn(const Eigen::Vector3f& query, std::size_t k, std::uint32_t* indices,
+                        float* squared_distances) const {
+  if (k == 0 || size() == 0) return 0;
+  nanoflann::KNNResultSet<float, std::uint32_t> result(k);
+  result.init(indices, squared_distances);
+  impl_->index.findNeighbors(result, query.data(), nanoflann::SearchParams());
+  return result.size();
+}
+
+void KdTree::radius(const Eigen::Vector3f& query, float radius,
+                    std::vector<std::pair<std::uint32_t, float>>& out, bool sorted) const {
+  out.clear();
+  if (size() == 0) return;
+  nanoflann::SearchParams params;
+  params.sorted = sorted;
+  // nanoflann takes the squared radius for the L2 metric.
+  impl_->index.radiusSearch(query.data(), radius * radius, out, params);
+}
+
+std::pair<std::uint32_t, float> KdTree::nearest(const Eigen::Vector3f& query) const {
+  if (size() == 0) throw std::logic_error("nearest() on an empty KD-tree");
+  std::uint32_t index = 0;
+  float distance = 0.0f;
+  knn(query, 1, &index, &distance);
+  return {index, distance};
+}
+
+}  // namespace verdant

@@ -1,0 +1,228 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include "verdant/preprocess/normals.hpp"
+
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <queue>
+#include <stdexcept>
+
+#include "verdant/common/kdtree.hpp"
+#include "verdant/common/memory.hpp"
+#include "verdant/common/parallel.hpp"
+#include "verdant/common/spatial_order.hpp"
+
+namespace verdant::preprocess {
+namespace {
+
+// Consistent orientation by propagation along a minimum spanning tree of the k-nearest-neighbour
+// graph with edge cost 1 - |n_i . n_j| (Hoppe et al. 1992, "Surface reconstruction from
+// unorganized points"): neighbours with parallel normals are visited first, so flips do not
+// jump across sharp edges. Each connected piece starts from its highest point, oriented up.
+std::size_t propagate(PointCloud& cloud, const ScratchVector<std::uint32_t>& neighbours,
+                      std::size_t k, const Eigen::Vector3f& up, std::size_t& components) {
+  const std::size_t n = cloud.size();
+  std::vector<std::uint8_t> visited(n, 0);
+  std::vector<std::uint32_t> order(n);
+  for (std::size_t i = 0; i < n; ++i) order[i] = static_cast<std::uint32_t>(i);
+  std::sort(order.begin(), order.end(), [&](std::uint32_t a, std::uint32_t b) {
+    return cloud.points[a].dot(up) > cloud.points[b].dot(up);
+  });
+  using Edge = std::pair<float, std::uint32_t>;  // cost, target; the source's normal is settled
+  std::priority_queue<Edge, std::vector<Edge>, std::greater<>> queue;
+  std::vector<std::uint32_t> parent(n, 0);
+  std::size_t flipped = 0;
+  components = 0;
+  for (std::uint32_t seed : order) {
+    if (visited[seed] || cloud.normals[seed].squaredNorm() == 0.0f) continue;
+    ++components;
+    if (cloud.normals[seed].dot(up) < 0.0f) {
+      cloud.normals[seed] = -cloud.normals[seed];
+      ++flipped;
+    }
+    visited[seed] = 1;
+    auto push_neighbours = [&](std::uint32_t i) {
+      const Eigen::Vector3f& ni = cloud.normals[i];
+      for (std::size_t j = 0; j < k; ++j) {
+        const std::uint32_t t = neighbours[i * k + j];
+        if (t == i || visited[t] || cloud.normals[t].squaredNorm() == 0.0f) continue;
+        parent[t] = i;
+        queue.push({1.0f - std::abs(ni.dot(cloud.normals[t])), t});
+      }
+    };
+    push_neighbours(seed);
+    while (!queue.empty()) {
+      const auto [cost, t] = queue.top();
+      queue.pop();
+      if (visited[t]) continue;
+      visited[t] = 1;
+      // The cheapest edge into t may be older than the latest parent written; orient t against
+      // whichever visited neighbour holds the most parallel normal.
+      std::uint32_t best = parent[t];
+      float best_dot = std::abs(cloud.normals[best].dot(cloud.normals[t]));
+      for (std::size_t j = 0; j < k; ++j) {
+        const std::uint32_t s = neighbours[t * k + j];
+        if (s == t || !visited[s] || s == t) continue;
+        const float d = std::abs(cloud.normals[s].dot(cloud.normals[t]));
+        if (d > best_dot && cloud.normals[s].squaredNorm() > 0.0f) {
+          best = s;
+          best_dot = d;
+        }
+      }
+      if (cloud.normals[best].dot(cloud.normals[t]) < 0.0f) {
+        cloud.normals[t] = -cloud.normals[t];
+        ++flipped;
+      }
+      (void)cost;
+      push_neighbours(t);
+    }
+  }
+  return flipped;
+}
+
+}  // namespace
+
+NormalResult estimate_normals(PointCloud& cloud, const NormalOptions& options,
+                              const ProgressCallback& progress_callback) {
+  const auto start = std::chrono::steady_clock::now();
+  cloud.check_consistent();
+  if (options.k_neighbours < 3) {
+    throw std::invalid_argument("normals need at least 3 neighbours (k_neighbours >= 3)");
+  }
+  if (!std::isfinite(options.max_radius_m) || options.max_radius_m < 0.0) {
+    throw std::invalid_argument("max_radius_m must be finite and not negative");
+  }
+  NormalOrientation orientation = options.orientation;
+  if (orientation == NormalOrientation::kAuto) {
+    orientation =
+        cloud.sensor_pose ? NormalOrientation::kTowardSensor : NormalOrientation::kPropagate;
+  }
+  if (orientation == NormalOrientation::kTowardSensor && !cloud.sensor_pose) {
+    throw std::invalid_argument(
+        "the cloud has no sensor pose to orient the normals toward; use "
+        "orientation 'up' or 'propagate'");
+  }
+  if (orientation == NormalOrientation::kUp &&
+      (!options.up.allFinite() || options.up.norm() == 0.0)) {
+    throw std::invalid_argument("the 'up' direction must be a finite non-zero vector");
+  }
+  for (const auto& p : cloud.points) {
+    if (!p.allFinite())
+      throw std::invalid_argument("the cloud has non-finite points; remove them first");
+  }
+  NormalResult result;
+  const std::size_t n = cloud.size();
+  cloud.normals.assign(n, Eigen::Vector3f::Zero());
+  if (n == 0) return result;
+  const std::size_t k = std::min(options.k_neighbours, n);
+  const bool keep_neighbours = orientation == NormalOrientation::kPropagate;
+  ScratchVector<std::uint32_t> neighbours(keep_neighbours ? n * k : 0);
+  Buffer<double> curvature(options.store_curvature ? n : 0, 0.0);
+  // Work in Morton order: the tree's leaves and consecutive queries then touch nearby memory,
+  // which more than halves the time on clouds stored in scan or random order.
+  const std::vector<std::uint32_t> order = morton_order(cloud.points);
+  ScratchVector<Eigen::Vector3f> sorted(n);
+  for (std::size_t s = 0; s < n; ++s) sorted[s] = cloud.points[order[s]];
+  const KdTree tree(sorted, 32);  // leaf size 32: measured fastest for k of 8-32
+  const float max_sq = static_cast<float>(options.max_radius_m * options.max_radius_m);
+  ProgressReporter progress(progress_callback);
+  std::vector<std::uint8_t> degenerate(n, 0);
+
+  parallel_for(
+      n, 2048,
+      [&](std::size_t begin, std::size_t end) {
+        std::vector<std::uint32_t> idx(k);
+        std::vector<float> dist(k);
+        for (std::size_t s = begin; s < end; ++s) {
+          const std::size_t i = order[s];
+          std::size_t found = tree.knn(sorted[s], k, idx.data(), dist.data());
+          if (max_sq > 0.0f) {
+            while (found > 0 && dist[found - 1] > max_sq) --found;
+          }
+          for (std::size_t j = 0; j < found; ++j) idx[j] = order[idx[j]];  // back to cloud indices
+          if (keep_neighbours) {
+            for (std::size_t j = 0; j < k; ++j) {
+              neighbours[i * k + j] = j < found ? idx[j] : static_cast<std::uint32_t>(i);
+            }
+          }
+          if (found < 3) {
+            degenerate[i] = 1;
+            continue;
+          }
+          // Eq. 7 in double, relative to the query point for conditioning.
+          const Eigen::Vector3d p0 = cloud.points[i].cast<double>();
+          Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+          Eigen::Matrix3d second = Eigen::Matrix3d::Zero();
+          for (std::size_t j = 0; j < found; ++j) {
+            const Eigen::Vector3d d = cloud.points[idx[j]].cast<double>() - p0;
+            mean += d;
+            second.noalias() += d * d.transpose();
+          }
+          mean /= static_cast<double>(found);
+          Eigen::Matrix3d covariance = second / static_cast<double>(found);
+          if (options.centre == PcaCentre::kCentroid) covariance -= mean * mean.transpose();
+          Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver;
+          solver.computeDirect(covariance);
+          const Eigen::Vector3d lambda = solver.eigenvalues();  // ascending
+          const double total = lambda.sum();
+          // A line (or a single repeated point) has no plane and so no normal.
+          if (!(total > 0.0) || lambda[1] <= 1e-12 * total) {
+            degenerate[i] = 1;
+            continue;
+          }
+          cloud.normals[i] = solver.eigenvectors().col(0).normalized().cast<float>();
+          if (options.store_curvature) curvature[i] = std::max(0.0, lambda[0]) / total;
+        }
+      },
+      &progress);
+
+  for (auto d : degenerate) result.degenerate += d;
+  result.estimated = n - result.degenerate;
+
+  switch (orientation) {
+    case NormalOrientation::kTowardSensor: {
+      const Eigen::Vector3f sensor =
+          (cloud.sensor_pose->block<3, 1>(0, 3) - cloud.origin).cast<float>();
+      for (std::size_t i = 0; i < n; ++i) {
+        if (cloud.normals[i].dot(sensor - cloud.points[i]) < 0.0f) {
+          cloud.normals[i] = -cloud.normals[i];
+          ++result.flipped;
+        }
+      }
+      result.orientation = "sensor";
+      break;
+    }
+    case NormalOrientation::kUp: {
+      const Eigen::Vector3f up = options.up.normalized().cast<float>();
+      for (auto& normal : cloud.normals) {
+        if (normal.dot(up) < 0.0f) {
+          normal = -normal;
+          ++result.flipped;
+        }
+      }
+      result.orientation = "up";
+      break;
+    }
+    case NormalOrientation::kPropagate:
+      result.flipped =
+          propagate(cloud, neighbours, k, options.up.normalized().cast<float>(), result.components);
+      result.orientation = "propagate";
+      break;
+    default:
+      result.orientation = "none";
+  }
+  if (options.store_curvature) {
+    ScalarField* existing = nullptr;
+    for (auto& f : cloud.scalar_fields)
+      if (f.name == "curvature") existing = &f;
+    if (existing == nullptr) existing = &cloud.add_scalar_field("curvature");
+    existing->values = std::move(curvature);
+  }
+  progress.finish();
+  result.elapsed_ms =
+      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  return result;
+}
+
+}  // namespace verdant::preprocess

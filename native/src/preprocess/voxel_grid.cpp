@@ -1,0 +1,226 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// Voxel grid: keys in parallel, one LSD radix sort of (key, index) over only the bits the grid
+// needs, then the runs of equal keys reduced in parallel. No hash map and no comparison sort,
+// which is where PCL's VoxelGrid (std::sort) and Open3D (unordered_map) spend their time.
+#include "verdant/preprocess/voxel_grid.hpp"
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+#include "verdant/common/memory.hpp"
+#include "verdant/common/parallel.hpp"
+
+namespace verdant::preprocess {
+namespace {
+
+constexpr int kAxisBits = 21;  // three axes in one 63-bit key
+constexpr std::uint64_t kAxisLimit = std::uint64_t{1} << kAxisBits;
+
+// LSD radix sort of 64-bit words on bits [low, low + bits), 11 bits a pass (2048 buckets stay
+// in L1). Stable, so equal keys keep their input order.
+void radix_sort(ScratchVector<std::uint64_t>& words, int low, int bits) {
+  constexpr int kDigit = 11;
+  constexpr std::size_t kBuckets = std::size_t{1} << kDigit;
+  ScratchVector<std::uint64_t> scratch(words.size());
+  for (int shift = low; shift < low + bits; shift += kDigit) {
+    std::array<std::size_t, kBuckets> count{};
+    for (const std::uint64_t w : words) ++count[(w >> shift) & (kBuckets - 1)];
+    std::size_t sum = 0;
+    for (auto& c : count) {
+      const std::size_t n = c;
+      c = sum;
+      sum += n;
+    }
+    for (const std::uint64_t w : words) scratch[count[(w >> shift) & (kBuckets - 1)]++] = w;
+    words.swap(scratch);
+  }
+}
+
+int bits_for(std::uint64_t n) {
+  int bits = 0;
+  while ((std::uint64_t{1} << bits) < n) ++bits;
+  return std::max(bits, 1);
+}
+
+}  // namespace
+
+VoxelGridResult voxel_grid(const PointCloud& cloud, const VoxelGridOptions& options,
+                           const ProgressCallback& progress_callback) {
+  const auto start = std::chrono::steady_clock::now();
+  cloud.check_consistent();
+  const double v = options.voxel_size_m;
+  if (!std::isfinite(v) || v <= 0.0) {
+    throw std::invalid_argument("voxel size must be finite and positive, got " + std::to_string(v));
+  }
+  if (options.min_points_per_voxel == 0) {
+    throw std::invalid_argument("min_points_per_voxel must be at least 1");
+  }
+  VoxelGridResult result;
+  result.input_points = cloud.size();
+  result.cloud.origin = cloud.origin;
+  result.cloud.sensor_pose = cloud.sensor_pose;
+  if (cloud.empty()) return result;
+  if (cloud.size() >= std::numeric_limits<std::uint32_t>::max()) {
+    throw std::invalid_argument("voxel_grid takes at most 4 billion points");
+  }
+
+  Eigen::Vector3f lo = cloud.points.front();
+  Eigen::Vector3f hi = lo;
+  for (const auto& p : cloud.points) {
+    if (!p.allFinite()) {
+      throw std::invalid_argument("the cloud has non-finite points; remove them first");
+    }
+    lo = lo.cwiseMin(p);
+    hi = hi.cwiseMax(p);
+  }
+  std::array<std::uint64_t, 3> dims{};
+  for (int k = 0; k < 3; ++k) {
+    const double cells = std::floor((static_cast<double>(hi[k]) - lo[k]) / v) + 1.0;
+    if (cells > static_cast<double>(kAxisLimit)) {
+      throw std::invalid_argument(
+          "voxel size " + std::to_string(v) + " is too small for the cloud's extent of " +
+          std::to_string(static_cast<double>(hi[k]) - lo[k]) + " along " +
+          std::string(1, "xyz"[k]) + " (it would make " +
+          std::to_string(static_cast<long long>(cells)) +
+          " voxels; at most 2097152); use a larger voxel or crop the cloud");
+    }
+    dims[static_cast<std::size_t>(k)] = static_cast<std::uint64_t>(cells);
+  }
+  const int bx = bits_for(dims[0]), by = bits_for(dims[1]), bz = bits_for(dims[2]);
+
+  ProgressReporter progress(progress_callback);
+  const std::size_t n = cloud.size();
+  const int key_bits = bx + by + bz;
+  const int index_bits = bits_for(n);
+  // One 64-bit word per point, the voxel key above the point index: half the memory traffic of
+  // (key, index) pairs. A grid of more than 2^(64 - index bits) voxels does not fit.
+  if (key_bits + index_bits > 64) {
+    throw std::invalid_argument("voxel size " + std::to_string(v) + " makes a grid of 2^" +
+                                std::to_string(key_bits) + " voxels for " + std::to_string(n) +
+                                " points, more than one pass can key; use a larger "
+                                "voxel or split the cloud into tiles");
+  }
+  const std::uint64_t index_mask = (std::uint64_t{1} << index_bits) - 1;
+  ScratchVector<std::uint64_t> words(n);
+  const double inv = 1.0 / v;
+  parallel_for(n, 1 << 16, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t i = begin; i < end; ++i) {
+      const Eigen::Vector3f& p = cloud.points[i];
+      auto cell = [&](int k) {
+        const auto c = static_cast<std::uint64_t>((static_cast<double>(p[k]) - lo[k]) * inv);
+        return std::min<std::uint64_t>(c, dims[static_cast<std::size_t>(k)] - 1);
+      };
+      const std::uint64_t key = (cell(0) << (by + bz)) | (cell(1) << bz) | cell(2);
+      words[i] = (key << index_bits) | i;
+    }
+  });
+  progress.update(0.3);
+  radix_sort(words, index_bits, key_bits);
+  progress.update(0.6);
+
+  // Runs of equal keys are the voxels; only those with enough points are kept.
+  ScratchVector<std::uint32_t> runs;  // (start, end) of each kept run
+  runs.reserve(2 * n);
+  std::size_t run_begin = 0;
+  for (std::size_t i = 1; i <= n; ++i) {
+    if (i == n || (words[i] >> index_bits) != (words[i - 1] >> index_bits)) {
+      ++result.voxels;
+      if (i - run_begin >= options.min_points_per_voxel) {
+        runs.push_back(static_cast<std::uint32_t>(run_begin));
+        runs.push_back(static_cast<std::uint32_t>(i));
+      }
+      run_begin = i;
+    }
+  }
+  const std::size_t m = runs.size() / 2;
+  result.dropped_voxels = result.voxels - m;
+  auto index_at = [&](std::size_t j) { return static_cast<std::uint32_t>(words[j] & index_mask); };
+
+  PointCloud& out = result.cloud;
+  resize_huge(out.points, m);
+  if (cloud.has_normals()) resize_huge(out.normals, m);
+  if (cloud.has_colors()) resize_huge(out.colors, m);
+  if (cloud.has_intensity()) resize_huge(out.intensity, m);
+  if (cloud.has_classification()) resize_huge(out.classification, m);
+  if (!cloud.return_number.empty()) resize_huge(out.return_number, m);
+  if (!cloud.number_of_returns.empty()) resize_huge(out.number_of_returns, m);
+  for (const auto& field : cloud.scalar_fields) {
+    out.scalar_fields.push_back({field.name, {}});
+    resize_huge(out.scalar_fields.back().values, m);
+  }
+
+  parallel_for(m, 4096, [&](std::size_t begin, std::size_t end) {
+    std::array<std::uint32_t, 256> class_count{};
+    for (std::size_t o = begin; o < end; ++o) {
+      // On clouds in random order every point is a cache miss; fetch a few voxels ahead.
+      constexpr std::size_t kAhead = 16;
+      if (o + kAhead < end) {
+        const std::uint32_t ahead = index_at(runs[2 * (o + kAhead)]);
+        __builtin_prefetch(&cloud.points[ahead]);
+        if (cloud.has_colors()) __builtin_prefetch(&cloud.colors[ahead]);
+      }
+      const std::size_t a = runs[2 * o], b = runs[2 * o + 1];
+      const double count = static_cast<double>(b - a);
+      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+      for (std::size_t j = a; j < b; ++j) sum += cloud.points[index_at(j)].cast<double>();
+      out.points[o] = (sum / count).cast<float>();
+      const std::uint32_t first = index_at(a);
+      if (cloud.has_normals()) {
+        Eigen::Vector3f normal = Eigen::Vector3f::Zero();
+        for (std::size_t j = a; j < b; ++j) normal += cloud.normals[index_at(j)];
+        const float norm = normal.norm();
+        out.normals[o] = norm > 0.0f ? Eigen::Vector3f(normal / norm) : Eigen::Vector3f::Zero();
+      }
+      if (cloud.has_colors()) {
+        std::array<double, 3> c{};
+        for (std::size_t j = a; j < b; ++j) {
+          const Rgb8& rgb = cloud.colors[index_at(j)];
+          c[0] += rgb.r;
+          c[1] += rgb.g;
+          c[2] += rgb.b;
+        }
+        // Means of bytes are in [0, 255]: adding 0.5 and truncating rounds them.
+        out.colors[o] = {static_cast<std::uint8_t>(c[0] / count + 0.5),
+                         static_cast<std::uint8_t>(c[1] / count + 0.5),
+                         static_cast<std::uint8_t>(c[2] / count + 0.5)};
+      }
+      if (cloud.has_intensity()) {
+        double s = 0.0;
+        for (std::size_t j = a; j < b; ++j) s += cloud.intensity[index_at(j)];
+        out.intensity[o] = static_cast<std::uint16_t>(s / count + 0.5);
+      }
+      if (cloud.has_classification()) {
+        // The most frequent class; ties go to the smaller code, so the result is deterministic.
+        for (std::size_t j = a; j < b; ++j) ++class_count[cloud.classification[index_at(j)]];
+        std::uint8_t best = 0;
+        for (std::size_t j = a; j < b; ++j) {
+          const std::uint8_t c = cloud.classification[index_at(j)];
+          if (class_count[c] > class_count[best] ||
+              (class_count[c] == class_count[best] && c < best)) {
+            best = c;
+          }
+        }
+        out.classification[o] = best;
+        for (std::size_t j = a; j < b; ++j) class_count[cloud.classification[index_at(j)]] = 0;
+      }
+      if (!cloud.return_number.empty()) out.return_number[o] = cloud.return_number[first];
+      if (!cloud.number_of_returns.empty())
+        out.number_of_returns[o] = cloud.number_of_returns[first];
+      for (std::size_t f = 0; f < cloud.scalar_fields.size(); ++f) {
+        double s = 0.0;
+        for (std::size_t j = a; j < b; ++j) s += cloud.scalar_fields[f].values[index_at(j)];
+        out.scalar_fields[f].values[o] = s / count;
+      }
+    }
+  });
+  progress.finish();
+  result.elapsed_ms =
+      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  return result;
+}
+
+}  // namespace verdant::preprocess

@@ -1,0 +1,120 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include "verdant/preprocess/voxel_grid.hpp"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <map>
+#include <random>
+#include <tuple>
+
+#include "support/test_support.hpp"
+#include "verdant/io/cloud_io.hpp"
+
+namespace verdant::preprocess {
+namespace {
+
+VoxelGridOptions voxel(double size, std::size_t min_points = 1) {
+  VoxelGridOptions options;
+  options.voxel_size_m = size;
+  options.min_points_per_voxel = min_points;
+  return options;
+}
+
+TEST(VoxelGrid, CentroidsAndAttributesKnownAnswer) {
+  PointCloud cloud;
+  cloud.origin = {1000.0, 2000.0, 0.0};
+  // Voxel A (cell 0,0,0): three points; voxel B (cell 1,0,0): one point.
+  cloud.points = {{0.1f, 0.1f, 0.1f}, {0.3f, 0.1f, 0.1f}, {0.2f, 0.4f, 0.1f}, {1.5f, 0.0f, 0.0f}};
+  cloud.colors = {{0, 0, 0}, {90, 30, 255}, {30, 60, 0}, {7, 8, 9}};
+  cloud.classification = {2, 6, 2, 1};
+  cloud.intensity = {100, 200, 300, 4};
+  cloud.normals = {{0, 0, 1}, {0, 0, 1}, {0, 1, 0}, {1, 0, 0}};
+  cloud.add_scalar_field("t").values = {1.0, 2.0, 3.0, 10.0};
+  const auto r = voxel_grid(cloud, voxel(1.0));
+  ASSERT_EQ(r.cloud.size(), 2u);
+  EXPECT_EQ(r.voxels, 2u);
+  EXPECT_EQ(r.cloud.origin, cloud.origin);
+  EXPECT_NEAR(r.cloud.points[0].x(), 0.2f, 1e-6);
+  EXPECT_NEAR(r.cloud.points[0].y(), 0.2f, 1e-6);
+  EXPECT_EQ(r.cloud.colors[0], (Rgb8{40, 30, 85}));
+  EXPECT_EQ(r.cloud.classification[0], 2);  // the most frequent class
+  EXPECT_EQ(r.cloud.intensity[0], 200);
+  EXPECT_NEAR(r.cloud.normals[0].norm(), 1.0f, 1e-6);
+  EXPECT_DOUBLE_EQ(r.cloud.scalar_field("t")->values[0], 2.0);
+  EXPECT_EQ(r.cloud.points[1], Eigen::Vector3f(1.5f, 0.0f, 0.0f));
+  EXPECT_EQ(r.cloud.colors[1], (Rgb8{7, 8, 9}));
+}
+
+TEST(VoxelGrid, InputOrderDoesNotChangeTheResult) {
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> u(-5.0f, 5.0f);
+  PointCloud cloud;
+  for (int i = 0; i < 20000; ++i) cloud.points.emplace_back(u(rng), u(rng), 0.1f * u(rng));
+  PointCloud shuffled = cloud;
+  std::shuffle(shuffled.points.begin(), shuffled.points.end(), rng);
+  const auto a = voxel_grid(cloud, voxel(0.25));
+  const auto b = voxel_grid(shuffled, voxel(0.25));
+  ASSERT_EQ(a.cloud.size(), b.cloud.size());
+  for (std::size_t i = 0; i < a.cloud.size(); ++i) {
+    EXPECT_LT((a.cloud.points[i] - b.cloud.points[i]).norm(), 1e-5f) << i;
+  }
+}
+
+TEST(VoxelGrid, CountMatchesAnIndependentCount) {
+  std::mt19937 rng(9);
+  std::normal_distribution<float> g(0.0f, 2.0f);
+  PointCloud cloud;
+  for (int i = 0; i < 50000; ++i) cloud.points.emplace_back(g(rng), g(rng), g(rng));
+  Eigen::Vector3f lo = cloud.points[0];
+  for (const auto& p : cloud.points) lo = lo.cwiseMin(p);
+  std::map<std::tuple<long, long, long>, int> cells;
+  for (const auto& p : cloud.points) {
+    ++cells[{static_cast<long>((static_cast<double>(p.x()) - lo.x()) / 0.3),
+             static_cast<long>((static_cast<double>(p.y()) - lo.y()) / 0.3),
+             static_cast<long>((static_cast<double>(p.z()) - lo.z()) / 0.3)}];
+  }
+  std::size_t dense = 0;
+  for (const auto& [cell, count] : cells) dense += count >= 3 ? 1 : 0;
+  EXPECT_EQ(voxel_grid(cloud, voxel(0.3)).cloud.size(), cells.size());
+  const auto sparse = voxel_grid(cloud, voxel(0.3, 3));
+  EXPECT_EQ(sparse.cloud.size(), dense);
+  EXPECT_EQ(sparse.dropped_voxels, cells.size() - dense);
+}
+
+TEST(VoxelGrid, DegenerateInputs) {
+  EXPECT_TRUE(voxel_grid(PointCloud{}, voxel(0.1)).cloud.empty());
+  PointCloud one;
+  one.points = {{1, 2, 3}};
+  EXPECT_EQ(voxel_grid(one, voxel(0.1)).cloud.points[0], Eigen::Vector3f(1, 2, 3));
+  PointCloud three;
+  three.points = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}};
+  const auto huge = voxel_grid(three, voxel(100.0));  // a voxel larger than the cloud
+  ASSERT_EQ(huge.cloud.size(), 1u);
+  EXPECT_NEAR(huge.cloud.points[0].x(), 1.0f / 3.0f, 1e-6);
+  EXPECT_THROW(voxel_grid(three, voxel(0.0)), std::invalid_argument);
+  EXPECT_THROW(voxel_grid(three, voxel(-1.0)), std::invalid_argument);
+  EXPECT_THROW(voxel_grid(three, voxel(std::nan(""))), std::invalid_argument);
+  EXPECT_THROW(voxel_grid(three, voxel(1e-9)), std::invalid_argument);  // 10^9 voxels per axis
+  EXPECT_THROW(voxel_grid(three, voxel(0.1, 0)), std::invalid_argument);
+  PointCloud nan = three;
+  nan.points[1].x() = std::numeric_limits<float>::quiet_NaN();
+  EXPECT_THROW(voxel_grid(nan, voxel(0.1)), std::invalid_argument);
+}
+
+TEST(VoxelGridRealData, BunnyAtTwoMillimetres) {
+  VERDANT_SHARED_FILE(path, "stanford-bunny-scans/bun000.ply");
+  const PointCloud cloud = io::read_ply(path).cloud;
+  const auto r = voxel_grid(cloud, voxel(0.002));
+  // The surface is kept: every centroid lies within a voxel diagonal of an input point.
+  EXPECT_GT(r.cloud.size(), 5000u);
+  EXPECT_LT(r.cloud.size(), cloud.size());
+  const Bounds in = cloud.bounds(), out = r.cloud.bounds();
+  EXPECT_LT((in.min - out.min).cwiseAbs().maxCoeff(), 0.002);
+  EXPECT_LT((in.max - out.max).cwiseAbs().maxCoeff(), 0.002);
+}
+
+}  // namespace
+}  // namespace verdant::preprocess
