@@ -13,6 +13,8 @@ add_library(verdant STATIC
   src/io/ply_reader.cpp
   src/io/ply_writer.cpp
   src/io/text_reader.cpp
+  src/preprocess/filters.cpp
+  src/preprocess/ground_filter.cpp
   src/preprocess/normals.cpp
   src/preprocess/voxel_grid.cpp
 )

@@ -16,6 +16,8 @@
 #include "verdant/common/point_cloud.hpp"
 #include "verdant/io/cloud_io.hpp"
 #include "verdant/io/crs.hpp"
+#include "verdant/preprocess/filters.hpp"
+#include "verdant/preprocess/ground_filter.hpp"
 #include "verdant/preprocess/normals.hpp"
 #include "verdant/preprocess/voxel_grid.hpp"
 
@@ -540,6 +542,110 @@ PYBIND11_MODULE(_native, m) {
       },
       py::arg("cloud"), py::arg("options") = preprocess::NormalOptions(),
       py::arg("progress") = py::none(), "PCA normals (paper Eq. 7), in place; returns a report.");
+
+  py::class_<preprocess::GroundFilterOptions>(m, "GroundFilterOptions")
+      .def(py::init<>())
+      .def_readwrite("cell_m", &preprocess::GroundFilterOptions::cell_m)
+      .def_readwrite("slope", &preprocess::GroundFilterOptions::slope)
+      .def_readwrite("max_window_m", &preprocess::GroundFilterOptions::max_window_m)
+      .def_readwrite("elevation_threshold_m",
+                     &preprocess::GroundFilterOptions::elevation_threshold_m)
+      .def_readwrite("elevation_scalar", &preprocess::GroundFilterOptions::elevation_scalar);
+  m.def(
+      "ground_filter",
+      [](const PointCloud& cloud, const preprocess::GroundFilterOptions& options,
+         const py::object& progress) {
+        const ProgressCallback callback = wrap_progress(progress);
+        preprocess::GroundFilterResult r;
+        {
+          py::gil_scoped_release release;
+          r = preprocess::ground_filter(cloud, options, callback);
+        }
+        py::dict d;
+        d["ground"] =
+            py::array_t<std::uint8_t>(static_cast<py::ssize_t>(r.ground.size()), r.ground.data());
+        d["ground_points"] = r.ground_points;
+        d["non_ground_points"] = r.non_ground_points;
+        d["dem"] = py::array_t<float>(
+            {static_cast<py::ssize_t>(r.height), static_cast<py::ssize_t>(r.width)}, r.dem.data());
+        d["grid_origin"] = std::vector<double>{r.grid_origin.x(), r.grid_origin.y()};
+        d["cell_m"] = r.cell_m;
+        d["elapsed_ms"] = r.elapsed_ms;
+        return d;
+      },
+      py::arg("cloud"), py::arg("options") = preprocess::GroundFilterOptions(),
+      py::arg("progress") = py::none(),
+      "SMRF ground filter (Pingel et al. 2013): per-point ground mask, the DEM it used.");
+
+  py::class_<preprocess::StatisticalOutlierOptions>(m, "StatisticalOutlierOptions")
+      .def(py::init<>())
+      .def_readwrite("k_neighbours", &preprocess::StatisticalOutlierOptions::k_neighbours)
+      .def_readwrite("std_ratio", &preprocess::StatisticalOutlierOptions::std_ratio);
+  py::class_<preprocess::RadiusOutlierOptions>(m, "RadiusOutlierOptions")
+      .def(py::init<>())
+      .def_readwrite("radius_m", &preprocess::RadiusOutlierOptions::radius_m)
+      .def_readwrite("min_neighbours", &preprocess::RadiusOutlierOptions::min_neighbours);
+  auto filter_dict = [](const preprocess::FilterResult& r) {
+    py::dict d;
+    d["keep"] = py::array_t<std::uint8_t>(static_cast<py::ssize_t>(r.keep.size()), r.keep.data());
+    d["kept"] = r.kept;
+    d["removed"] = r.removed;
+    d["elapsed_ms"] = r.elapsed_ms;
+    return d;
+  };
+  m.def(
+      "statistical_outliers",
+      [filter_dict](const PointCloud& cloud, const preprocess::StatisticalOutlierOptions& options) {
+        preprocess::FilterResult r;
+        {
+          py::gil_scoped_release release;
+          r = preprocess::statistical_outliers(cloud, options);
+        }
+        return filter_dict(r);
+      },
+      py::arg("cloud"), py::arg("options") = preprocess::StatisticalOutlierOptions(),
+      "Statistical outlier removal; returns the keep mask and counts (apply with apply_mask).");
+  m.def(
+      "radius_outliers",
+      [filter_dict](const PointCloud& cloud, const preprocess::RadiusOutlierOptions& options) {
+        preprocess::FilterResult r;
+        {
+          py::gil_scoped_release release;
+          r = preprocess::radius_outliers(cloud, options);
+        }
+        return filter_dict(r);
+      },
+      py::arg("cloud"), py::arg("options") = preprocess::RadiusOutlierOptions(),
+      "Radius outlier removal; returns the keep mask and counts.");
+  m.def(
+      "crop_box",
+      [filter_dict](const PointCloud& cloud, const Eigen::Vector3d& lo, const Eigen::Vector3d& hi) {
+        return filter_dict(preprocess::crop_box(cloud, {lo, hi}));
+      },
+      py::arg("cloud"), py::arg("min"), py::arg("max"),
+      "Mask of the points inside an axis-aligned box (absolute coordinates).");
+  m.def(
+      "crop_polygon",
+      [filter_dict](const PointCloud& cloud, const std::vector<std::vector<Eigen::Vector2d>>& rings,
+                    double z_min, double z_max) {
+        preprocess::CropPolygon polygon;
+        polygon.rings = rings;
+        polygon.z_min = z_min;
+        polygon.z_max = z_max;
+        return filter_dict(preprocess::crop_polygon(cloud, polygon));
+      },
+      py::arg("cloud"), py::arg("rings"),
+      py::arg("z_min") = -std::numeric_limits<double>::infinity(),
+      py::arg("z_max") = std::numeric_limits<double>::infinity(),
+      "Mask of the points inside a polygon (x-y, absolute; further rings are holes).");
+  m.def(
+      "apply_mask",
+      [](PointCloud& cloud,
+         const py::array_t<std::uint8_t, py::array::c_style | py::array::forcecast>& keep) {
+        std::vector<std::uint8_t> mask(keep.data(), keep.data() + keep.size());
+        preprocess::apply_mask(cloud, mask);
+      },
+      py::arg("cloud"), py::arg("keep"), "Keep the points whose mask entry is non-zero, in place.");
 
   m.def(
       "write_ply",

@@ -11,6 +11,8 @@ add_executable(verdant_tests
   io/test_ply_reader.cpp
   io/test_ply_writer.cpp
   io/test_text_reader.cpp
+  preprocess/test_filters.cpp
+  preprocess/test_ground_filter.cpp
   preprocess/test_normals.cpp
   preprocess/test_voxel_grid.cpp
 )
@@ -26,5 +28,5 @@ target_compile_definitions(verdant_tests PRIVATE
 gtest_discover_tests(verdant_tests DISCOVERY_TIMEOUT 60)
 # PCL is the independent oracle for the PCD tests (it writes files that Verdant reads back).
 target_include_directories(verdant_tests SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
-target_link_libraries(verdant_tests PRIVATE ${PCL_IO_LIBRARIES} ${PCL_FEATURES_LIBRARIES}
+target_link_libraries(verdant_tests PRIVATE ${PCL_IO_LIBRARIES} ${PCL_FEATURES_LIBRARIES} ${PCL_FILTERS_LIBRARIES}
   ${PCL_COMMON_LIBRARIES})
