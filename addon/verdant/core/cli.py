@@ -18,7 +18,7 @@ from typing import Any, Callable, Sequence
 
 from . import demo_site
 from . import ingest as ingest_stage
-from . import pipeline
+from . import pipeline, preprocess
 from .errors import EXPECTED_ERRORS, UsageError, VerdantError
 from .files import write_json
 from .native import _native
@@ -40,6 +40,13 @@ def _cmd_ingest(args: argparse.Namespace) -> int:
         "units": args.units,
         "crs": args.crs or "",
         "source_crs": args.source_crs or "",
+        "crop_box": args.crop_box or [],
+        "outliers": args.outliers,
+        "voxel_size_m": args.voxel_size,
+        "normals": args.normals,
+        "normal_neighbours": args.normal_neighbours,
+        "normal_orientation": args.normal_orientation,
+        "ground": args.ground,
         "encoding": args.encoding,
     }
     report = ingest_stage.ingest_file(args.input, args.out, options)
@@ -115,6 +122,20 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _numbers(count: int) -> Callable[[str], list[float]]:
+    def parse(text: str) -> list[float]:
+        try:
+            values = [float(v) for v in text.split(",")]
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {count} comma-separated numbers") from None
+        if len(values) != count:
+            raise argparse.ArgumentTypeError(f"expected {count} comma-separated numbers, got "
+                                             f"{len(values)}")
+        return values
+
+    return parse
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog=PROG,
@@ -155,6 +176,23 @@ def build_parser() -> argparse.ArgumentParser:
                         default=defaults["encoding"], help="output encoding (default: %(default)s)")
     ingest.add_argument("--keep-non-finite", action="store_true",
                         help="keep points with NaN/inf coordinates (default: drop them)")
+    prep = ingest.add_argument_group("preprocessing (in this order)")
+    prep.add_argument("--crop-box", type=_numbers(6), metavar="XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX",
+                      help="keep the points inside this box (absolute coordinates, metres)")
+    prep.add_argument("--outliers", choices=preprocess.OUTLIER_METHODS,
+                      default=defaults["outliers"], help="outlier removal (default: %(default)s)")
+    prep.add_argument("--voxel-size", type=float, default=defaults["voxel_size_m"], metavar="M",
+                      help="voxel-grid downsampling; 0 keeps every point (default: %(default)s)")
+    prep.add_argument("--normals", choices=preprocess.NORMAL_MODES, default=defaults["normals"],
+                      help="keep the file's normals or estimate them (default: %(default)s)")
+    prep.add_argument("--normal-neighbours", type=int, default=defaults["normal_neighbours"],
+                      metavar="K", help="k of the PCA normals (default: %(default)s)")
+    prep.add_argument("--normal-orientation", choices=preprocess.ORIENTATIONS,
+                      default=defaults["normal_orientation"],
+                      help="which way normals face (default: %(default)s)")
+    prep.add_argument("--ground", choices=preprocess.GROUND_MODES, default=defaults["ground"],
+                      help="keep the file's classes or label ground with SMRF "
+                      "(default: %(default)s)")
     ingest.set_defaults(handler=_cmd_ingest)
 
     run = commands.add_parser(

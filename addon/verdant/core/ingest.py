@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
+from . import preprocess
 from .errors import EmptyInputError, UsageError
 from .native import _native
 
@@ -37,6 +38,7 @@ def default_options() -> dict[str, Any]:
         "units": "auto",
         "crs": "",
         "source_crs": "",
+        **preprocess.default_options(),
         "encoding": write.encoding,
     }
 
@@ -182,6 +184,7 @@ def ingest_file(
         raise UsageError(f"unknown ingest option(s): {', '.join(sorted(unknown))}")
     effective.update(options or {})
     _check_units(effective["units"])
+    preprocess.check_options(effective)
 
     started = time.perf_counter()
     cloud, read_report = read_cloud(
@@ -196,6 +199,14 @@ def ingest_file(
     placed = place_in_metres(cloud, read_report, effective["units"], effective["crs"],
                              effective["source_crs"])
     units = placed["units"]
+    points_read = len(cloud)
+    prepared = preprocess.run(cloud, effective, progress)
+    cloud = prepared["cloud"]
+    if len(cloud) == 0:
+        raise EmptyInputError(
+            f"{os.fspath(input_path)}: no points left after preprocessing: the crop box or the "
+            f"outlier filter removed all {points_read}; check them against the cloud's bounds")
+    prepared_done = time.perf_counter()
 
     write_options = _native.PlyWriteOptions()
     write_options.encoding = effective["encoding"]
@@ -212,10 +223,12 @@ def ingest_file(
             "crs": placed["crs"],
             "warnings": read_report.get("warnings", []) + placed["warnings"],
             "read": read_report,
+            "preprocess": prepared["steps"],
             "options": effective,
             "timings_ms": {
                 "read": round((read_done - started) * 1e3, 3),
-                "write": round((finished - read_done) * 1e3, 3),
+                "preprocess": round((prepared_done - read_done) * 1e3, 3),
+                "write": round((finished - prepared_done) * 1e3, 3),
                 "total": round((finished - started) * 1e3, 3),
             },
         }

@@ -17,7 +17,8 @@ from . import ingest as ingest_stage
 from .files import write_json
 from .native import _native
 from .errors import SceneError
-from .scene import BOOL, CHOICE, INPUT_FILES, INT, STR, Key, Scene, define_section
+from . import preprocess
+from .scene import BOOL, CHOICE, FLOAT, FLOATS, INPUT_FILES, INT, STR, Key, Scene, define_section
 
 Log = Callable[[str], None]
 
@@ -49,6 +50,34 @@ define_section(
             "reproject to this CRS (EPSG:N or WKT) through PROJ; empty keeps the input's"),
         Key("source_crs", STR, _ingest_defaults["source_crs"],
             "the inputs' CRS when the files do not say; empty takes it from the files"),
+        Key("crop_box", FLOATS, _ingest_defaults["crop_box"],
+            "keep only points inside [xmin, ymin, zmin, xmax, ymax, zmax] (absolute, after unit "
+            "conversion); empty keeps all"),
+        Key("outliers", CHOICE, _ingest_defaults["outliers"],
+            "outlier removal: statistical (mean k-neighbour distance) or radius",
+            choices=preprocess.OUTLIER_METHODS),
+        Key("outlier_neighbours", INT, _ingest_defaults["outlier_neighbours"],
+            "k of the statistical filter", minimum=1, maximum=1000),
+        Key("outlier_std_ratio", FLOAT, _ingest_defaults["outlier_std_ratio"],
+            "the statistical filter removes points beyond mean + ratio * std", minimum=0,
+            maximum=100),
+        Key("outlier_radius_m", FLOAT, _ingest_defaults["outlier_radius_m"],
+            "radius of the radius filter", minimum=1e-9, maximum=1e6),
+        Key("outlier_min_neighbours", INT, _ingest_defaults["outlier_min_neighbours"],
+            "neighbours the radius filter asks for", minimum=1, maximum=1000),
+        Key("voxel_size_m", FLOAT, _ingest_defaults["voxel_size_m"],
+            "voxel-grid downsampling to one centroid per voxel; 0 keeps every point", minimum=0,
+            maximum=1e6),
+        Key("normals", CHOICE, _ingest_defaults["normals"],
+            "keep the file's normals, or estimate them by PCA (Eq. 7)", choices=preprocess.NORMAL_MODES),
+        Key("normal_neighbours", INT, _ingest_defaults["normal_neighbours"],
+            "k of the PCA normals", minimum=3, maximum=1000),
+        Key("normal_orientation", CHOICE, _ingest_defaults["normal_orientation"],
+            "which way normals face: toward the sensor, up (terrain), propagated, or auto",
+            choices=preprocess.ORIENTATIONS),
+        Key("ground", CHOICE, _ingest_defaults["ground"],
+            "keep the file's classes, or label ground (2) and the rest (1) with SMRF",
+            choices=preprocess.GROUND_MODES),
         Key("encoding", CHOICE, _ingest_defaults["encoding"], "encoding of the written PLY",
             choices=("binary_little_endian", "binary_big_endian", "ascii")),
     ],

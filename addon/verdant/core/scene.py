@@ -22,7 +22,7 @@ from .errors import SceneError
 REQUIRED = object()
 
 # Kinds of value a key may hold.
-BOOL, INT, FLOAT, STR, CHOICE, PATH, INPUT_FILES = (
+BOOL, INT, FLOAT, STR, CHOICE, PATH, INPUT_FILES, FLOATS = (
     "bool",
     "int",
     "float",
@@ -30,6 +30,7 @@ BOOL, INT, FLOAT, STR, CHOICE, PATH, INPUT_FILES = (
     "choice",
     "path",
     "input files",
+    "list of numbers",
 )
 
 
@@ -158,6 +159,14 @@ def _check_value(key: Key, value: Any, base_dir: Path) -> tuple[Any, str | None]
                 return None, "the path is empty"
             return (base_dir / value), None
         return value, None
+    if key.kind == FLOATS:
+        if not isinstance(value, list) or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value
+        ):
+            return None, "expected a list of numbers"
+        if not all(math.isfinite(v) for v in value):
+            return None, "the list holds a number that is not finite"
+        return [float(v) for v in value], None
     if key.kind == INPUT_FILES:
         if isinstance(value, str):
             value = [value]

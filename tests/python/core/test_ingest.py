@@ -131,3 +131,33 @@ def test_laz_gets_a_way_out(tmp_path):
     path = shared_file("lidr-extdata/Topography.laz")
     with pytest.raises(errors.FormatError, match="convert it to LAS"):
         ingest.ingest_file(path, tmp_path / "t.ply")
+
+
+def test_preprocessing_steps_run_in_order_and_report(tmp_path):
+    path = shared_file("pdal-autzen/autzen_trim.las")
+    report = ingest.ingest_file(path, tmp_path / "a.ply", {
+        "outliers": "statistical", "voxel_size_m": 0.5, "normals": "estimate",
+        "normal_orientation": "up", "ground": "smrf"})
+    steps = report["preprocess"]
+    assert list(steps) == ["outliers", "voxel_grid", "normals", "ground"]
+    assert steps["voxel_grid"]["input_points"] == steps["outliers"]["kept"]
+    assert report["points"] == steps["voxel_grid"]["voxels"]
+    assert steps["normals"]["orientation"] == "up"
+    back, _ = _native.read_cloud(str(tmp_path / "a.ply"))
+    assert back.has_normals and (back.normals[:, 2] >= 0).all()
+    assert set(np.unique(back.classification)) == {1, 2}
+
+
+def test_crop_box_and_its_errors(tmp_path):
+    source = coloured_ply(tmp_path / "c.ply", origin=(1000.0, 2000.0, 0.0))
+    report = ingest.ingest_file(source, tmp_path / "o.ply",
+                                {"crop_box": [999, 1999, -1, 1000.5, 2000.5, 1]})
+    assert report["points"] == 1 and report["preprocess"]["crop"]["removed"] == 3
+    with pytest.raises(errors.EmptyInputError, match="no points left after preprocessing"):
+        ingest.ingest_file(source, tmp_path / "o.ply", {"crop_box": [0, 0, 0, 1, 1, 1]})
+    with pytest.raises(errors.UsageError, match="six finite numbers"):
+        ingest.ingest_file(source, tmp_path / "o.ply", {"crop_box": [0, 0, 0]})
+    with pytest.raises(errors.UsageError, match="voxel_size_m"):
+        ingest.ingest_file(source, tmp_path / "o.ply", {"voxel_size_m": -1.0})
+    with pytest.raises(errors.UsageError, match="normal_orientation"):
+        ingest.ingest_file(source, tmp_path / "o.ply", {"normal_orientation": "sideways"})

@@ -21,16 +21,12 @@ def test_defaults_are_filled_and_paths_resolved(tmp_path):
     scene = load_scene(write_scene(tmp_path, '[ingest]\ninputs = ["scan.ply"]\n'))
     assert scene.name == "site"
     assert scene.output_dir == tmp_path / "out" / "site"
-    assert scene.section("ingest") == {
-        "inputs": [tmp_path / "scan.ply"],
-        "format": "auto",
-        "columns": "",
-        "drop_non_finite": True,
-        "units": "auto",
-        "crs": "",
-        "source_crs": "",
-        "encoding": "binary_little_endian",
-    }
+    ingest = scene.section("ingest")
+    assert ingest["inputs"] == [tmp_path / "scan.ply"]
+    # Every other key holds the default of the code that runs the stage (one source of defaults).
+    from verdant.core import ingest as ingest_module
+
+    assert {k: v for k, v in ingest.items() if k != "inputs"} == ingest_module.default_options()
     assert scene.section("scene")["seed"] == 0
     assert scene.effective()["ingest"]["inputs"] == [str(tmp_path / "scan.ply")]
 
