@@ -139,6 +139,12 @@ def place_in_metres(
     if source:
         crs_info = {"definition": source, "name": (described or {}).get("name"),
                     "epsg": (described or {}).get("epsg")}
+        if horizontal not in (None, 1.0):
+            # The CRS's own axes are in feet; scaled coordinates are its geometry in metres.
+            crs_info["scaled_from"] = source_units
+            warnings.append(f"coordinates converted from {source_units} to metres: they keep "
+                            f"the geometry of {crs_info['name'] or 'the CRS'} but not its units; "
+                            "reproject with --crs EPSG:<metric CRS> for coordinates in a CRS")
     return {"units": now, "source_units": source_units, "warnings": warnings, "crs": crs_info}
 
 
