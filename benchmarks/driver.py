@@ -97,6 +97,7 @@ class Bench:
     log: Callable[[str], None]
     rows: list[Row] = field(default_factory=list)
     cases: list[dict[str, Any]] = field(default_factory=list)
+    extra: dict[str, Any] = field(default_factory=dict)  # suite-specific results for the JSON
 
     def add(self, case: str, contender: str, points: int, samples_ms: list[float],
             note: str = "") -> None:
@@ -165,4 +166,5 @@ def run_suite(name: str, repeat: int = 7, quick: bool = False,
         "cases": bench.cases,
         "rows": rows,
         "table_markdown": table,
+        **bench.extra,
     }

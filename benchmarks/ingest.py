@@ -1,5 +1,10 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""bench ingest: read time of Verdant's PLY and PCD readers against PCL's and Open3D's.
+"""bench ingest: Verdant's readers and preprocessing against PCL's and Open3D's.
+
+Readers: read time of PLY and PCD against PCL and Open3D, and LAS throughput (neither peer
+reads LAS). Preprocessing on a million points: voxel grid and PCA normals (k = 16) against PCL's
+VoxelGrid and NormalEstimationOMP (both cores) and Open3D's voxel_down_sample and
+estimate_normals. Ground filter: agreement with the ground class of real LiDAR files.
 
 Every contender reads the same files in the same run: the six Stanford bunny scans (ASCII PLY
 with a range_grid element), PCL's organized Kinect frame office1.pcd (binary_compressed) and
@@ -62,6 +67,130 @@ def _cases(tmp: Path, quick: bool) -> list[tuple[str, list[Path], str]]:
     return [cases[0], cases[3], cases[4]] if quick else cases
 
 
+def _las_cases() -> list[tuple[str, list[Path], str]]:
+    data = data_dir()
+    return [
+        ("autzen_trim.las (LAS 1.2, format 3)", [data / "pdal-autzen" / "autzen_trim.las"],
+         "110,000 points with colour; no peer reads LAS"),
+        ("Topography.las (LAS 1.2, format 1)", [data / "lidr-extdata" / "Topography.las"],
+         "73,403 points; no peer reads LAS"),
+    ]
+
+
+def _million_points(tmp: Path, quick: bool) -> list[tuple[str, Path]]:
+    """The demo park's drone survey at 500 points/m2 (about a million points), in the order a
+    LiDAR file lists them, and the same points shuffled (the worst case for memory access)."""
+    from verdant import _native
+    from verdant.core import demo_site
+
+    density = 100.0 if quick else 500.0
+    survey = demo_site.generate(tmp / "million", seed=11, density_per_m2=density)
+    cloud, _ = _native.read_cloud(survey["lidar"])
+    order = np.random.default_rng(3).permutation(len(cloud))
+    shuffled = _native.PointCloud(cloud.points[order], colors=cloud.colors[order],
+                                  origin=cloud.origin)
+    path = tmp / "million_shuffled.ply"
+    _native.write_ply(shuffled, str(path))
+    n = len(cloud) // 1000
+    return [(f"demo survey {n}k points, scan order", Path(survey["lidar"])),
+            (f"demo survey {n}k points, shuffled", path)]
+
+
+def _preprocess(bench: Bench, tmp: Path) -> None:
+    from verdant import _native
+
+    o3d = _open3d()
+    program = peer_program("verdant_bench_preprocess")
+    for label, path in _million_points(tmp, bench.quick):
+        cloud, _ = _native.read_cloud(str(path))
+        peer = o3d.geometry.PointCloud()
+        peer.points = o3d.utility.Vector3dVector(cloud.points.astype(np.float64))
+        peer.colors = o3d.utility.Vector3dVector(cloud.colors / 255.0)
+        for task, param in (("voxel", 0.05), ("normals", 16)):
+            case = f"{'voxel grid 5 cm' if task == 'voxel' else 'normals k=16'}: {label}"
+            bench.describe_case(case, files=[str(path)], note=f"{task} on {len(cloud):,} points")
+            if task == "voxel":
+                options = _native.VoxelGridOptions()
+                options.voxel_size_m = param
+
+                def ours():
+                    return len(_native.voxel_grid(cloud, options)[0])
+
+                def open3d():
+                    return len(peer.voxel_down_sample(param).points)
+            else:
+                options = _native.NormalOptions()
+                options.k_neighbours = param
+                options.orientation = _native.NormalOrientation.none
+
+                def ours():
+                    return _native.estimate_normals(cloud, options)["estimated"]
+
+                def open3d():
+                    peer.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(param))
+                    return len(peer.normals)
+
+            repeat = max(2, bench.repeat // (3 if task == "normals" else 1))
+            bench.add(case, BASELINE, len(cloud), time_python(ours, repeat), f"{ours():,} out")
+            for impl, name in (("verdant", "Verdant (C++)"), ("pcl", "PCL 1.13 (C++)")):
+                timed = time_program([program, task, impl, path, param, repeat])
+                bench.add(case, name, timed["input"], timed["samples_ms"], f"{timed['output']:,} out")
+            bench.add(case, f"Open3D {o3d.__version__} (Python)", len(cloud),
+                      time_python(open3d, repeat), f"{open3d():,} out")
+
+
+def ground_agreement() -> list[dict]:
+    """SMRF with default options on real LiDAR, against each file's ground class (2)."""
+    from verdant import _native
+
+    rows = []
+    data = data_dir()
+    for name, path, to_metres in (("autzen_trim.las", data / "pdal-autzen" / "autzen_trim.las", 0.3048),
+                                  ("Topography.las", data / "lidr-extdata" / "Topography.las", 1.0)):
+        cloud, _ = _native.read_cloud(str(path))
+        _native.scale_coordinates(cloud, (to_metres,) * 3)
+        result = _native.ground_filter(cloud)
+        predicted = result["ground"].astype(bool)
+        truth = cloud.classification == 2
+        # Points more than 0.5 m above the file's own ground (the highest class-2 point of their
+        # 2 m cell): objects whatever the file calls them.
+        points = cloud.points.astype(np.float64)
+        cells = np.floor(points[:, :2] / 2.0).astype(np.int64)
+        keys = cells[:, 0] * 1_000_003 + cells[:, 1]
+        top: dict[int, float] = {}
+        for k, z in zip(keys[truth], points[truth, 2]):
+            top[k] = max(top.get(k, -np.inf), z)
+        ground_top = np.array([top.get(k, np.nan) for k in keys])
+        objects = ~truth & (points[:, 2] > ground_top + 0.5)
+        ground_recall = float((predicted & truth).sum() / truth.sum())
+        non_ground_recall = float((~predicted & ~truth).sum() / (~truth).sum())
+        rows.append({
+            "file": name,
+            "points": len(cloud),
+            "ms": result["elapsed_ms"],
+            "ground_recall": ground_recall,
+            "non_ground_recall": non_ground_recall,
+            "balanced_accuracy": (ground_recall + non_ground_recall) / 2,
+            "objects": int(objects.sum()),
+            "object_recall": float((~predicted & objects).sum() / objects.sum()),
+            "class1_within_0.5m_of_file_ground": float(
+                (~truth & (np.abs(points[:, 2] - ground_top) <= 0.5)).sum() / (~truth).sum()),
+        })
+    return rows
+
+
+def ground_table(rows: list[dict]) -> str:
+    lines = ["| file | points | ms | ground recall | non-ground recall | balanced | object recall "
+             "(> 0.5 m above file ground) | class 1 within 0.5 m of file ground |",
+             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    for r in rows:
+        lines.append(f"| {r['file']} | {r['points']:,} | {r['ms']:.0f} | {r['ground_recall']:.3f} | "
+                     f"{r['non_ground_recall']:.3f} | {r['balanced_accuracy']:.3f} | "
+                     f"{r['object_recall']:.3f} ({r['objects']:,}) | "
+                     f"{r['class1_within_0.5m_of_file_ground']:.2f} |")
+    return "\n".join(lines)
+
+
 def run(bench: Bench) -> None:
     from verdant import _native
 
@@ -89,3 +218,17 @@ def run(bench: Bench) -> None:
                       "keeps NaN points" if pcl["points"] != native["points"] else "")
             bench.add(case, f"Open3D {o3d.__version__} (Python)", open3d(),
                       time_python(open3d, bench.repeat))
+        for case, paths, note in _las_cases():
+            bench.describe_case(case, files=[str(p) for p in paths], note=note)
+
+            def ours():
+                return sum(len(_native.read_cloud(str(p))[0]) for p in paths)
+
+            bench.add(case, BASELINE, ours(), time_python(ours, bench.repeat))
+            native = time_program([program, "verdant", bench.repeat, *paths])
+            bench.add(case, "Verdant (C++)", native["points"], native["samples_ms"])
+        _preprocess(bench, Path(tmp))
+    rows = ground_agreement()
+    bench.extra["ground_filter"] = rows
+    bench.log("\nGround filter (SMRF, default options) against the files' ground class:\n")
+    bench.log(ground_table(rows))

@@ -37,22 +37,39 @@ MappedFile::MappedFile(const std::string& path) {
     throw IoError("'" + path + "' is not a regular file; give the path of a file on disk");
   }
   size_ = static_cast<std::size_t>(st.st_size);
-  if (size_ > 0) {
-    void* map = ::mmap(nullptr, size_, PROT_READ, MAP_PRIVATE, fd, 0);
+  constexpr std::size_t kReadLimit = std::size_t{1} << 30;
+  if (size_ > 0 && size_ <= kReadLimit) {
+    // read() into a huge-page buffer: on virtual machines this beats a mapping, whose page
+    // table entries are filled one 4 KiB page at a time.
+    buffer_.resize(size_);
+    std::size_t done = 0;
+    while (done < size_) {
+      const ssize_t got = ::read(fd, buffer_.data() + done, size_ - done);
+      if (got < 0 && errno == EINTR) continue;
+      if (got <= 0) {
+        const int error = got < 0 ? errno : EIO;
+        ::close(fd);
+        throw IoError("cannot read '" + path + "': " + errno_text(error));
+      }
+      done += static_cast<std::size_t>(got);
+    }
+    data_ = buffer_.data();
+  } else if (size_ > 0) {
+    void* map = ::mmap(nullptr, size_, PROT_READ, MAP_PRIVATE | MAP_POPULATE, fd, 0);
     if (map == MAP_FAILED) {
       const int error = errno;
       ::close(fd);
       throw IoError("cannot map '" + path + "' into memory: " + errno_text(error));
     }
-    // Readers walk the file front to back once.
-    ::madvise(map, size_, MADV_SEQUENTIAL | MADV_WILLNEED);
+    ::madvise(map, size_, MADV_SEQUENTIAL);
     data_ = static_cast<const char*>(map);
+    mapped_ = true;
   }
   ::close(fd);
 }
 
 MappedFile::~MappedFile() {
-  if (data_ != nullptr) ::munmap(const_cast<char*>(data_), size_);
+  if (mapped_) ::munmap(const_cast<char*>(data_), size_);
 }
 
 namespace {

@@ -6,11 +6,15 @@
 #include <cstdio>
 #include <string>
 #include <string_view>
+#include <vector>
+
+#include "verdant/common/memory.hpp"
 
 namespace verdant::detail {
 
-// A whole file mapped read-only. Throws IoError with the reason (missing, a directory,
-// unreadable) and the path.
+// A whole file in memory, read-only. Files up to 1 GiB are read into a buffer on huge pages
+// (one read call, no page faults per 4 KiB); larger ones are mapped. Throws IoError with the
+// reason (missing, a directory, unreadable) and the path.
 class MappedFile {
  public:
   explicit MappedFile(const std::string& path);
@@ -25,6 +29,8 @@ class MappedFile {
  private:
   const char* data_ = nullptr;
   std::size_t size_ = 0;
+  bool mapped_ = false;
+  std::vector<char, HugePageAllocator<char>> buffer_;
 };
 
 // Writes to a temporary file beside `path`; commit() flushes, syncs and renames it into place.

@@ -6,7 +6,9 @@
 
 #include <cmath>
 #include <cstdlib>
+#include <map>
 #include <memory>
+#include <mutex>
 #include <stdexcept>
 #include <tuple>
 #include <vector>
@@ -99,8 +101,41 @@ std::pair<std::string, double> unit_from_epsg_code(int code) {
   return {unit_name(factor, name), factor};
 }
 
+namespace {
+// PROJ takes ~20 ms to parse a WKT; a survey's tiles all carry the same one.
+struct CrsCache {
+  std::mutex mutex;
+  std::map<std::string, CrsInfo> entries;
+};
+CrsCache& crs_cache() {
+  static CrsCache cache;
+  return cache;
+}
+void describe_uncached(CrsInfo& crs);
+}  // namespace
+
 void describe_crs(CrsInfo& crs) {
   if (crs.definition.empty()) return;
+  const std::string key = crs.definition + '\n' + crs.horizontal_unit + '\n' + crs.vertical_unit;
+  CrsCache& cache = crs_cache();
+  {
+    const std::lock_guard<std::mutex> lock(cache.mutex);
+    const auto hit = cache.entries.find(key);
+    if (hit != cache.entries.end()) {
+      const std::string source = crs.source;
+      crs = hit->second;
+      crs.source = source;
+      return;
+    }
+  }
+  describe_uncached(crs);
+  const std::lock_guard<std::mutex> lock(cache.mutex);
+  if (cache.entries.size() > 256) cache.entries.clear();
+  cache.entries[key] = crs;
+}
+
+namespace {
+void describe_uncached(CrsInfo& crs) {
   const Context& ctx = lookup_context();
   Pj pj(proj_create(ctx.get(), crs.definition.c_str()));
   if (!pj) {
@@ -142,6 +177,7 @@ void describe_crs(CrsInfo& crs) {
     }
   }
 }
+}  // namespace
 
 ReprojectResult reproject(PointCloud& cloud, const std::string& source, const std::string& target) {
   if (source.empty()) {

@@ -508,10 +508,8 @@ ReadResult read_las_buffer(const char* data, std::size_t size, const ReadOptions
   report.width = static_cast<std::uint32_t>(
       std::min<std::size_t>(n, std::numeric_limits<std::uint32_t>::max()));
   report.height = 1;
-  if (options.drop_non_finite) {
-    const auto removed = remove_non_finite(cloud);
-    report.dropped_non_finite = removed.removed_points;
-  }
+  // Integer coordinates times a finite scale plus a finite offset are always finite: there is
+  // nothing for drop_non_finite to drop.
   progress.finish();
   report.read_ms =
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();

@@ -6,6 +6,8 @@
 #include <cstddef>
 #include <cstdint>
 #include <new>
+#include <type_traits>
+#include <utility>
 #include <vector>
 
 namespace verdant {
@@ -25,7 +27,7 @@ inline void advise_huge_pages(const void* data, std::size_t bytes) {
   if (end > begin) ::madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
 }
 
-// An allocator for large scratch buffers: allocations of 4 MiB and more are whole 2 MiB-aligned
+// An allocator for large buffers: allocations of 1 MiB and more are whole 2 MiB-aligned
 // mappings advised for huge pages, smaller ones come from operator new.
 template <typename T>
 class HugePageAllocator {
@@ -72,7 +74,8 @@ class HugePageAllocator {
 
  private:
   static constexpr std::size_t kHuge = std::size_t{2} << 20;
-  static constexpr std::size_t kThreshold = std::size_t{4} << 20;
+  // From 1 MiB a whole huge page (at most 1 MiB spare) is cheaper than 256 small faults.
+  static constexpr std::size_t kThreshold = std::size_t{1} << 20;
   static std::size_t round_up(std::size_t bytes) { return (bytes + kHuge - 1) & ~(kHuge - 1); }
 };
 
