@@ -22,6 +22,11 @@ find_package(PCL 1.12 REQUIRED COMPONENTS common io features filters)
 find_package(Threads REQUIRED)
 find_package(OpenMP REQUIRED COMPONENTS CXX)
 find_package(PROJ 9 REQUIRED CONFIG)
+find_package(PNG REQUIRED)
+find_package(JPEG REQUIRED)
+find_package(TIFF REQUIRED)
+find_package(tinyxml2 REQUIRED CONFIG)
+find_package(nlohmann_json 3 REQUIRED CONFIG)
 
 add_subdirectory(native)
 

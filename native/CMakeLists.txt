@@ -7,11 +7,13 @@ add_library(verdant STATIC
   src/common/spatial_order.cpp
   src/io/cloud_io.cpp
   src/io/crs.cpp
+  src/io/image.cpp
   src/io/las_reader.cpp
   src/io/pcd_reader.cpp
   src/io/ply_header.cpp
   src/io/ply_reader.cpp
   src/io/ply_writer.cpp
+  src/io/rgbd.cpp
   src/io/text_reader.cpp
   src/preprocess/filters.cpp
   src/preprocess/ground_filter.cpp
@@ -25,6 +27,7 @@ target_include_directories(verdant
 )
 target_link_libraries(verdant
   PUBLIC Eigen3::Eigen verdant_options Threads::Threads OpenMP::OpenMP_CXX
-  PRIVATE ${PCL_IO_LIBRARIES} ${PCL_COMMON_LIBRARIES} PROJ::proj
+  PRIVATE ${PCL_IO_LIBRARIES} ${PCL_COMMON_LIBRARIES} PROJ::proj PNG::PNG JPEG::JPEG TIFF::TIFF
+    tinyxml2::tinyxml2 nlohmann_json::nlohmann_json
 )
 target_include_directories(verdant SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})

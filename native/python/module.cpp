@@ -16,6 +16,8 @@
 #include "verdant/common/point_cloud.hpp"
 #include "verdant/io/cloud_io.hpp"
 #include "verdant/io/crs.hpp"
+#include "verdant/io/image.hpp"
+#include "verdant/io/rgbd.hpp"
 #include "verdant/preprocess/filters.hpp"
 #include "verdant/preprocess/ground_filter.hpp"
 #include "verdant/preprocess/normals.hpp"
@@ -646,6 +648,92 @@ PYBIND11_MODULE(_native, m) {
         preprocess::apply_mask(cloud, mask);
       },
       py::arg("cloud"), py::arg("keep"), "Keep the points whose mask entry is non-zero, in place.");
+
+  py::class_<io::CameraIntrinsics>(m, "CameraIntrinsics")
+      .def(py::init<>())
+      .def_readwrite("width", &io::CameraIntrinsics::width)
+      .def_readwrite("height", &io::CameraIntrinsics::height)
+      .def_readwrite("fx", &io::CameraIntrinsics::fx)
+      .def_readwrite("fy", &io::CameraIntrinsics::fy)
+      .def_readwrite("cx", &io::CameraIntrinsics::cx)
+      .def_readwrite("cy", &io::CameraIntrinsics::cy)
+      .def_readwrite("distortion", &io::CameraIntrinsics::distortion,
+                     "k1 k2 p1 p2 k3 k4 k5 k6 (OpenCV order)")
+      .def("__repr__", [](const io::CameraIntrinsics& c) {
+        return "<CameraIntrinsics " + std::to_string(c.width) + "x" + std::to_string(c.height) +
+               " fx=" + std::to_string(c.fx) + " fy=" + std::to_string(c.fy) +
+               " cx=" + std::to_string(c.cx) + " cy=" + std::to_string(c.cy) + ">";
+      });
+  py::class_<io::RgbdCalibration>(m, "RgbdCalibration")
+      .def(py::init<>())
+      .def_readwrite("depth", &io::RgbdCalibration::depth)
+      .def_readwrite("color", &io::RgbdCalibration::color)
+      .def_readwrite("T_color_depth", &io::RgbdCalibration::T_color_depth)
+      .def_readwrite("depth_unit_m", &io::RgbdCalibration::depth_unit_m)
+      .def_readwrite("source", &io::RgbdCalibration::source)
+      .def_property_readonly("needs_frame_sizes",
+                             [](const io::RgbdCalibration& c) { return !c.raw_azure_json.empty(); })
+      .def("resolved",
+           [](const io::RgbdCalibration& c, int dw, int dh, int cw, int ch) {
+             return io::resolve_for_frames(c, dw, dh, cw, ch);
+           },
+           py::arg("depth_width"), py::arg("depth_height"), py::arg("color_width") = 0,
+           py::arg("color_height") = 0,
+           "The intrinsics for frames of these sizes (Azure Kinect raw calibrations).");
+  m.def("read_calibration", &io::read_calibration, py::arg("path"),
+        "Intrinsics from PCL grabber XML, Open3D JSON, Azure Kinect JSON or TUM-style text.");
+  m.def("parse_calibration", &io::parse_calibration, py::arg("text"), py::arg("name") = "calibration");
+  m.def("preset_calibration", &io::preset_calibration, py::arg("name"),
+        "Published calibrations: tum-fr1, tum-fr2, tum-fr3, kinect.");
+  py::class_<io::RgbdOptions>(m, "RgbdOptions")
+      .def(py::init<>())
+      .def_readwrite("min_depth_m", &io::RgbdOptions::min_depth_m)
+      .def_readwrite("max_depth_m", &io::RgbdOptions::max_depth_m)
+      .def_readwrite("edge_jump_ratio", &io::RgbdOptions::edge_jump_ratio)
+      .def_readwrite("stride", &io::RgbdOptions::stride)
+      .def_readwrite("drop_uncoloured", &io::RgbdOptions::drop_uncoloured);
+  m.def(
+      "rgbd_to_cloud",
+      [](const std::string& depth_path, const std::optional<std::string>& color_path,
+         const io::RgbdCalibration& calibration, const io::RgbdOptions& options) {
+        io::RgbdFrameResult r;
+        {
+          py::gil_scoped_release release;
+          const io::Image depth = io::read_image(depth_path);
+          std::optional<io::Image> color;
+          if (color_path) color = io::read_image(*color_path);
+          try {
+            r = io::depth_to_cloud(depth, color ? &*color : nullptr, calibration, options);
+          } catch (const std::invalid_argument& e) {
+            throw std::invalid_argument(depth_path + ": " + e.what());
+          }
+        }
+        py::dict d;
+        d["pixels"] = r.pixels;
+        d["valid"] = r.valid;
+        d["no_depth"] = r.no_depth;
+        d["out_of_range"] = r.out_of_range;
+        d["edge_rejected"] = r.edge_rejected;
+        d["uncoloured"] = r.uncoloured;
+        return py::make_tuple(std::move(r.cloud), d);
+      },
+      py::arg("depth_path"), py::arg("color_path"), py::arg("calibration"),
+      py::arg("options") = io::RgbdOptions(),
+      "Back-project a depth frame (16-bit PNG/TIFF) coloured by a colour frame; camera frame.");
+  m.def(
+      "read_image",
+      [](const std::string& path) {
+        io::Image image;
+        {
+          py::gil_scoped_release release;
+          image = io::read_image(path);
+        }
+        std::vector<py::ssize_t> shape{image.height, image.width};
+        if (image.channels > 1) shape.push_back(image.channels);
+        if (image.bits == 16) return py::array(py::array_t<std::uint16_t>(shape, image.data16.data()));
+        return py::array(py::array_t<std::uint8_t>(shape, image.data8.data()));
+      },
+      py::arg("path"), "Decode a PNG, JPEG or TIFF into a numpy array (uint8 or uint16).");
 
   m.def(
       "write_ply",

@@ -6,10 +6,12 @@ add_executable(verdant_tests
   common/test_point_cloud.cpp
   common/test_progress.cpp
   io/test_cloud_io.cpp
+  io/test_image.cpp
   io/test_las_reader.cpp
   io/test_pcd_reader.cpp
   io/test_ply_reader.cpp
   io/test_ply_writer.cpp
+  io/test_rgbd.cpp
   io/test_text_reader.cpp
   preprocess/test_filters.cpp
   preprocess/test_ground_filter.cpp

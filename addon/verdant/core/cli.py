@@ -49,6 +49,32 @@ def _cmd_ingest(args: argparse.Namespace) -> int:
         "ground": args.ground,
         "encoding": args.encoding,
     }
+    if Path(args.input).is_dir():
+        if not args.out_dir or args.out:
+            raise UsageError(f"{args.input} is a folder of frames: give --out-dir DIR (not --out)")
+        sequence_options = {
+            key: value for key, value in options.items()
+            if key not in ("format", "columns", "units", "crs", "source_crs")
+        }
+        sequence_options.update({
+            "intrinsics": args.intrinsics or "",
+            "min_depth_m": args.min_depth, "max_depth_m": args.max_depth,
+            "edge_jump_ratio": args.edge_jump_ratio, "stride": args.stride,
+        })
+        overrides = {key: getattr(args, key) for key in ("fx", "fy", "cx", "cy")
+                     if getattr(args, key) is not None}
+        if args.depth_unit is not None:
+            overrides["depth_unit_m"] = args.depth_unit
+        report = ingest_stage.ingest_sequence(args.input, args.out_dir, sequence_options,
+                                              overrides, log=print)
+        _write_report(args, report)
+        points = sum(frame["points"] for frame in report["frames"])
+        print(f"{args.out_dir}: {len(report['frames'])} frames, {points} points "
+              f"(intrinsics: {report['calibration']['source']})")
+        return 0
+    if not args.out or args.out_dir:
+        raise UsageError(f"{args.input} is a file: give --out CLOUD.ply (--out-dir is for frame "
+                         "folders)")
     report = ingest_stage.ingest_file(args.input, args.out, options)
     _write_report(args, report)
     print(
@@ -155,8 +181,11 @@ def build_parser() -> argparse.ArgumentParser:
         description="Read one point cloud, drop non-finite points, convert known units to "
         "metres and write a PLY that keeps the float64 origin.",
     )
-    ingest.add_argument("input", help="PLY, PCD, LAS or text (XYZ/CSV/TXT/PTS) file")
-    ingest.add_argument("--out", required=True, metavar="CLOUD.ply", help="output PLY")
+    ingest.add_argument("input", help="PLY, PCD, LAS or text (XYZ/CSV/TXT/PTS) file, or a folder "
+                        "of RGB-D frames (TUM, depth/ + color/, PCL grabber)")
+    ingest.add_argument("--out", metavar="CLOUD.ply", help="output PLY (for a file)")
+    ingest.add_argument("--out-dir", metavar="DIR",
+                        help="output folder of frame_NNNN.ply and frames.json (for a frame folder)")
     ingest.add_argument("--format", choices=("auto", "ply", "pcd", "las", "text"),
                         default=defaults["format"],
                         help="input format (default: %(default)s, decided by the content, then "
@@ -176,6 +205,24 @@ def build_parser() -> argparse.ArgumentParser:
                         default=defaults["encoding"], help="output encoding (default: %(default)s)")
     ingest.add_argument("--keep-non-finite", action="store_true",
                         help="keep points with NaN/inf coordinates (default: drop them)")
+    seq_defaults = ingest_stage.default_sequence_options()
+    frames = ingest.add_argument_group("RGB-D frames")
+    frames.add_argument("--intrinsics", metavar="FILE|PRESET",
+                        help="calibration file (PCL XML, Open3D JSON, Azure Kinect JSON, TUM text) "
+                        "or preset tum-fr1|tum-fr2|tum-fr3|kinect; default: the folder's own file")
+    for key in ("fx", "fy", "cx", "cy"):
+        frames.add_argument(f"--{key}", type=float, help=f"override {key} (pixels)")
+    frames.add_argument("--depth-unit", type=float, metavar="M",
+                        help="metres per depth value (TUM 0.0002, Kinect 0.001)")
+    frames.add_argument("--min-depth", type=float, default=seq_defaults["min_depth_m"], metavar="M",
+                        help="nearest depth kept (default: %(default)s m)")
+    frames.add_argument("--max-depth", type=float, default=seq_defaults["max_depth_m"], metavar="M",
+                        help="farthest depth kept (default: %(default)s m)")
+    frames.add_argument("--edge-jump-ratio", type=float, default=seq_defaults["edge_jump_ratio"],
+                        metavar="R", help="drop flying pixels whose depth jumps by more than R x "
+                        "depth to a neighbour; 0 keeps them (default: %(default)s)")
+    frames.add_argument("--stride", type=int, default=seq_defaults["stride"],
+                        help="use every n-th pixel (default: %(default)s)")
     prep = ingest.add_argument_group("preprocessing (in this order)")
     prep.add_argument("--crop-box", type=_numbers(6), metavar="XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX",
                       help="keep the points inside this box (absolute coordinates, metres)")

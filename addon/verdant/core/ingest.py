@@ -240,3 +240,93 @@ def ingest_file(
         }
     )
     return report
+
+
+def default_sequence_options() -> dict[str, Any]:
+    """Options of an RGB-D sequence on top of :func:`default_options` (native defaults)."""
+    rgbd = _native.RgbdOptions()
+    return {
+        "intrinsics": "",  # a file or a preset name; empty: the folder's own file
+        "min_depth_m": rgbd.min_depth_m,
+        "max_depth_m": rgbd.max_depth_m,
+        "edge_jump_ratio": rgbd.edge_jump_ratio,
+        "stride": rgbd.stride,
+        "drop_uncoloured": rgbd.drop_uncoloured,
+    }
+
+
+def ingest_sequence(
+    folder: str | os.PathLike[str],
+    out_dir: str | os.PathLike[str],
+    options: dict[str, Any] | None = None,
+    overrides: dict[str, float] | None = None,
+    progress: Progress | None = None,
+    log: Callable[[str], Any] | None = None,
+) -> dict[str, Any]:
+    """Turn every frame of an RGB-D folder into ``out_dir/frame_NNNN.ply`` and write
+    ``out_dir/frames.json`` (timestamps, ground-truth poses, per-frame reports)."""
+    from . import rgbd
+    from .files import write_json
+
+    effective = {**default_options(), **default_sequence_options()}
+    unknown = set(options or {}) - set(effective)
+    if unknown:
+        raise UsageError(f"unknown ingest option(s): {', '.join(sorted(unknown))}")
+    effective.update(options or {})
+    preprocess.check_options(effective)
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"{out}: exists and is not a folder; give --out-dir a folder")
+    sequence = rgbd.find_sequence(folder)
+    calibration, calibration_source = rgbd.calibration_for(sequence, effective["intrinsics"], overrides)
+    rgbd_options = _native.RgbdOptions()
+    for key in ("min_depth_m", "max_depth_m", "edge_jump_ratio", "stride", "drop_uncoloured"):
+        setattr(rgbd_options, key, effective[key])
+    out.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    frames = []
+    for frame, cloud, report in rgbd.frames_to_clouds(sequence, calibration, rgbd_options, progress):
+        if len(cloud) == 0:
+            raise EmptyInputError(f"{frame.depth}: no valid depth in the frame's range "
+                                  f"({effective['min_depth_m']} to {effective['max_depth_m']} m); "
+                                  "check the depth unit of the intrinsics")
+        prepared = preprocess.run(cloud, effective)
+        cloud = prepared["cloud"]
+        name = f"frame_{frame.index:04d}.ply"
+        write_options = _native.PlyWriteOptions()
+        write_options.encoding = effective["encoding"]
+        write_options.comment = f"RGB-D frame {frame.index} of {sequence.folder.name}"
+        _native.write_ply(cloud, str(out / name), write_options)
+        entry = {
+            "index": frame.index,
+            "file": name,
+            "depth": str(frame.depth),
+            "color": str(frame.color) if frame.color else None,
+            "timestamp": frame.timestamp,
+            "points": len(cloud),
+            "T_world_frame_ground_truth": frame.T_world_frame.tolist()
+            if frame.T_world_frame is not None else None,
+            "frame": report,
+            "preprocess": prepared["steps"],
+        }
+        frames.append(entry)
+        if log:
+            log(f"  frame {frame.index + 1}/{len(sequence.frames)}: {len(cloud)} points -> {name}")
+    index = {
+        "folder": str(sequence.folder),
+        "kind": sequence.kind,
+        "frames": frames,
+        "calibration": {
+            "source": calibration_source or calibration.source,
+            "fx": calibration.depth.fx, "fy": calibration.depth.fy,
+            "cx": calibration.depth.cx, "cy": calibration.depth.cy,
+            "depth_unit_m": calibration.depth_unit_m,
+        },
+        "frames_listed": sequence.listed,
+        "notes": sequence.notes,
+        "units": "m",
+        "options": effective,
+        "timings_ms": {"total": round((time.perf_counter() - started) * 1e3, 3)},
+    }
+    write_json(out / "frames.json", index)
+    return index
