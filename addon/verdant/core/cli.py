@@ -99,13 +99,13 @@ def _blender() -> str:
     chosen = os.environ.get("VERDANT_BLENDER")
     if chosen:
         if not (os.path.isfile(chosen) and os.access(chosen, os.X_OK)):
-            raise UsageError(f"VERDANT_BLENDER={chosen} is not an executable file; point it at "
-                             "a Blender 3.4+ binary or unset it")
+            raise VerdantError(f"VERDANT_BLENDER={chosen} is not an executable file; point it "
+                               "at a Blender 3.4+ binary or unset it")
         return chosen
     blender = shutil.which("blender")
     if not blender:
-        raise UsageError("Blender is not installed; install Debian's 'blender' package "
-                         "(scripts/install-deps.sh) or set VERDANT_BLENDER")
+        raise VerdantError("Blender is not installed; install Debian's 'blender' package "
+                           "(scripts/install-deps.sh) or set VERDANT_BLENDER")
     return blender
 
 
@@ -240,7 +240,7 @@ def build_parser() -> argparse.ArgumentParser:
     prep.add_argument("--ground", choices=preprocess.GROUND_MODES, default=defaults["ground"],
                       help="keep the file's classes or label ground with SMRF "
                       "(default: %(default)s)")
-    ingest.set_defaults(handler=_cmd_ingest)
+    ingest.set_defaults(command_parser=ingest, handler=_cmd_ingest)
 
     run = commands.add_parser(
         "run", parents=[common], help="run a scene file's stages (everything but rendering)",
@@ -248,7 +248,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("scene", help="scene file (.toml)")
     run.add_argument("--out", metavar="DIR", help="output folder (default: the scene's output_dir)")
-    run.set_defaults(handler=_cmd_run)
+    run.set_defaults(command_parser=run, handler=_cmd_run)
 
     render = commands.add_parser(
         "render", parents=[common], help="run a scene file and render it in headless Blender",
@@ -257,7 +257,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     render.add_argument("scene", help="scene file (.toml)")
     render.add_argument("--out", metavar="DIR", help="output folder (default: the scene's output_dir)")
-    render.set_defaults(handler=_cmd_render)
+    render.set_defaults(command_parser=render, handler=_cmd_render)
 
     demo = commands.add_parser(
         "demo-site", parents=[common], help="generate the built-in demo park and its survey",
@@ -268,7 +268,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--seed", type=int, default=7, help="random seed (default: %(default)s)")
     demo.add_argument("--density", type=float, default=40.0, metavar="PTS_PER_M2",
                       help="LiDAR points per square metre (default: %(default)s)")
-    demo.set_defaults(handler=_cmd_demo_site)
+    demo.set_defaults(command_parser=demo, handler=_cmd_demo_site)
 
     bench = commands.add_parser(
         "bench", parents=[common], help="benchmark Verdant side by side with its peers",
@@ -278,7 +278,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--repeat", type=int, default=7, metavar="N",
                        help="timed repetitions per case (default: %(default)s)")
     bench.add_argument("--quick", action="store_true", help="fewer cases and repetitions (smoke run)")
-    bench.set_defaults(handler=_cmd_bench)
+    bench.set_defaults(command_parser=bench, handler=_cmd_bench)
     return parser
 
 
@@ -288,6 +288,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     handler: Callable[[argparse.Namespace], int] = args.handler
     try:
         return handler(args)
+    except UsageError as error:
+        # Arguments that argparse cannot check alone (--out for a file, --out-dir for a folder):
+        # the same answer as argparse gives, the usage and exit status 2.
+        args.command_parser.print_usage(sys.stderr)
+        print(f"{args.command_parser.prog}: error: {error}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130

@@ -41,8 +41,7 @@ def test_ingest_of_a_bunny_scan_round_trips(tmp_path):
     assert json.loads((tmp_path / "b.json").read_text())["points"] == 40097
 
 
-@pytest.mark.parametrize("name", ["empty", "truncated", "wrong_header", "directory", "all_nan",
-                                  "unknown_format"])
+@pytest.mark.parametrize("name", ["empty", "truncated", "wrong_header", "all_nan", "unknown_format"])
 def test_failures_print_one_line_and_exit_1(tmp_path, name):
     path = bad_files(tmp_path / "bad")[name]
     result = verdant("ingest", path, "--out", tmp_path / "out.ply")
@@ -51,6 +50,16 @@ def test_failures_print_one_line_and_exit_1(tmp_path, name):
     assert len(lines) == 1 and lines[0].startswith("verdant: error: "), result.stderr
     assert "Traceback" not in result.stderr
     assert not (tmp_path / "out.ply").exists()
+
+
+def test_a_folder_is_a_sequence_and_needs_out_dir(tmp_path):
+    path = bad_files(tmp_path / "bad")["directory"]
+    result = verdant("ingest", path, "--out", tmp_path / "out.ply")
+    assert result.returncode == 2 and "usage: verdant ingest" in result.stderr
+    assert "is a folder of frames: give --out-dir DIR" in result.stderr
+    empty = verdant("ingest", path, "--out-dir", tmp_path / "frames")
+    assert empty.returncode == 1 and "no frames found" in empty.stderr
+    assert not (tmp_path / "frames").exists()
 
 
 def test_debug_shows_the_traceback(tmp_path):
