@@ -9,6 +9,7 @@ endif()
 option(VERDANT_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(VERDANT_BUILD_PYTHON "Build the pybind11 module verdant._native" ON)
 option(VERDANT_BUILD_BENCHMARKS "Build the native peer programs used by benchmarks/" ON)
+option(VERDANT_FUZZ "Build the libFuzzer targets in fuzz/ (needs clang)" OFF)
 
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
@@ -47,4 +48,8 @@ endif()
 
 if(VERDANT_BUILD_BENCHMARKS)
   add_subdirectory(benchmarks/peers)
+endif()
+
+if(VERDANT_FUZZ)
+  add_subdirectory(fuzz)
 endif()

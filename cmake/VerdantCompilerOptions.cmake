@@ -8,6 +8,7 @@ set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 add_library(verdant_options INTERFACE)
 target_compile_options(verdant_options INTERFACE
   -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion
+  $<$<CXX_COMPILER_ID:Clang>:-Wno-unknown-warning-option>
   $<$<CONFIG:Release>:-O3>
   # Release builds target the baseline x86-64 so the extension zip runs on any Debian 12 machine.
 )
@@ -21,6 +22,11 @@ if(VERDANT_WERROR)
 endif()
 
 option(VERDANT_SANITIZE "Build with AddressSanitizer and UBSan (for tests and fuzzing)" OFF)
+if(VERDANT_FUZZ)
+  set(VERDANT_SANITIZE ON CACHE BOOL "" FORCE)
+  # The library itself is instrumented for coverage; the fuzz targets add libFuzzer's main.
+  target_compile_options(verdant_options INTERFACE -fsanitize=fuzzer-no-link)
+endif()
 if(VERDANT_SANITIZE)
   target_compile_options(verdant_options INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer)
   target_link_options(verdant_options INTERFACE -fsanitize=address,undefined)

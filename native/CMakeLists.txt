@@ -27,7 +27,8 @@ target_include_directories(verdant
 )
 target_link_libraries(verdant
   PUBLIC Eigen3::Eigen verdant_options Threads::Threads OpenMP::OpenMP_CXX
-  PRIVATE ${PCL_IO_LIBRARIES} ${PCL_COMMON_LIBRARIES} PROJ::proj PNG::PNG JPEG::JPEG TIFF::TIFF
+  PRIVATE ${PCL_IO_LIBRARIES}
+    ${PCL_COMMON_LIBRARIES} PROJ::proj PNG::PNG JPEG::JPEG TIFF::TIFF
     tinyxml2::tinyxml2 nlohmann_json::nlohmann_json
 )
 target_include_directories(verdant SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})

@@ -199,7 +199,8 @@ std::vector<Record> read_vlrs(const char* data, std::size_t size, const LasHeade
   if (h.evlr_count > 0) {
     std::uint64_t epos = h.evlr_offset;
     for (std::uint32_t i = 0; i < h.evlr_count; ++i) {
-      if (epos < h.point_offset || epos + kEvlrHeader > size) {
+      // Written as subtractions: a hostile offset near 2^64 must not wrap around.
+      if (epos < h.point_offset || epos > size || size - epos < kEvlrHeader) {
         warnings.push_back("extended variable length record " + std::to_string(i) +
                            " lies outside the file; it and the rest were ignored");
         break;
@@ -216,7 +217,7 @@ std::vector<Record> read_vlrs(const char* data, std::size_t size, const LasHeade
       r.size = static_cast<std::size_t>(length);
       r.data = data + epos + kEvlrHeader;
       records.push_back(r);
-      epos += kEvlrHeader + length;
+      epos += kEvlrHeader + length;  // cannot wrap: length <= size - epos - kEvlrHeader
     }
   }
   return records;

@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -246,6 +247,22 @@ TEST(LasReader, VlrCountsThatOverrunTheHeaderAreWarnedNotFatal) {
   ASSERT_EQ(result.report.warnings.size(), 1u);
   EXPECT_NE(result.report.warnings[0].find("only 1 fit"), std::string::npos);
   EXPECT_EQ(result.report.crs.epsg, 32633);
+}
+
+TEST(LasReader, ExtendedRecordOffsetsNearTheTopOfTheRangeDoNotWrap) {
+  // Found by fuzz_las: an EVLR offset of 2^64 - 1 made `offset + header size` wrap to a small
+  // number that passed the bounds check.
+  for (const std::uint64_t offset : {~std::uint64_t{0}, ~std::uint64_t{0} - 30}) {
+    std::string data = make_las(4, 6, survey_points(), {0.001, 0.001, 0.001}, {0, 0, 0});
+    put<std::uint64_t>(data, 235, offset);
+    put<std::uint32_t>(data, 243, 1);
+    const auto result = read_bytes(data);
+    EXPECT_EQ(result.cloud.size(), 3u);
+    const auto& w = result.report.warnings;
+    EXPECT_TRUE(std::any_of(w.begin(), w.end(), [](const std::string& m) {
+      return m.find("lies outside the file") != std::string::npos;
+    })) << ::testing::PrintToString(w);
+  }
 }
 
 TEST(LasReader, CorruptedFilesNeverCrash) {
