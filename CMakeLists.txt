@@ -19,7 +19,7 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 # Debian's VTK 9.1 config names MPI::MPI_C without looking for MPI itself; PCL's io component
 # loads that config, so MPI is found first.
 find_package(MPI QUIET COMPONENTS C)
-find_package(PCL 1.12 REQUIRED COMPONENTS common io features filters)
+find_package(PCL 1.12 REQUIRED COMPONENTS common io features filters registration)
 find_package(Threads REQUIRED)
 find_package(OpenMP REQUIRED COMPONENTS CXX)
 find_package(PROJ 9 REQUIRED CONFIG)

@@ -15,6 +15,11 @@ add_library(verdant STATIC
   src/io/ply_writer.cpp
   src/io/rgbd.cpp
   src/io/text_reader.cpp
+  src/registration/icp.cpp
+  src/registration/ndt.cpp
+  src/registration/pipeline.cpp
+  src/registration/sacia.cpp
+  src/registration/target.cpp
   src/preprocess/filters.cpp
   src/preprocess/ground_filter.cpp
   src/preprocess/normals.cpp
@@ -27,7 +32,7 @@ target_include_directories(verdant
 )
 target_link_libraries(verdant
   PUBLIC Eigen3::Eigen verdant_options Threads::Threads OpenMP::OpenMP_CXX
-  PRIVATE ${PCL_IO_LIBRARIES}
+  PRIVATE ${PCL_IO_LIBRARIES} ${PCL_FEATURES_LIBRARIES} ${PCL_FILTERS_LIBRARIES} ${PCL_REGISTRATION_LIBRARIES}
     ${PCL_COMMON_LIBRARIES} PROJ::proj PNG::PNG JPEG::JPEG TIFF::TIFF
     tinyxml2::tinyxml2 nlohmann_json::nlohmann_json
 )

@@ -10,3 +10,9 @@ add_executable(verdant_bench_preprocess preprocess.cpp)
 target_link_libraries(verdant_bench_preprocess PRIVATE verdant::verdant verdant_options
   ${PCL_FEATURES_LIBRARIES} ${PCL_FILTERS_LIBRARIES} ${PCL_COMMON_LIBRARIES} OpenMP::OpenMP_CXX)
 target_include_directories(verdant_bench_preprocess SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
+
+add_executable(verdant_bench_registration registration.cpp)
+target_link_libraries(verdant_bench_registration PRIVATE verdant::verdant verdant_options
+  ${PCL_REGISTRATION_LIBRARIES} ${PCL_FILTERS_LIBRARIES} ${PCL_KDTREE_LIBRARIES}
+  ${PCL_SEARCH_LIBRARIES} ${PCL_COMMON_LIBRARIES})
+target_include_directories(verdant_bench_registration SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})

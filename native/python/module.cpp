@@ -22,6 +22,7 @@
 #include "verdant/preprocess/ground_filter.hpp"
 #include "verdant/preprocess/normals.hpp"
 #include "verdant/preprocess/voxel_grid.hpp"
+#include "bindings.hpp"
 
 namespace py = pybind11;
 using namespace verdant;
@@ -154,22 +155,6 @@ py::dict report_dict(const io::ReadReport& r) {
   return d;
 }
 
-// Wraps a Python callable so native loops can call it with the GIL released around them. The
-// callable sits behind a shared_ptr whose deleter takes the GIL, so the std::function may be
-// copied and destroyed on any thread without touching Python reference counts.
-ProgressCallback wrap_progress(const py::object& callback) {
-  if (callback.is_none()) return {};
-  std::shared_ptr<py::object> held(new py::object(callback), [](py::object* o) {
-    py::gil_scoped_acquire gil;
-    delete o;
-  });
-  return [held](double fraction) {
-    py::gil_scoped_acquire gil;
-    const py::object result = (*held)(fraction);
-    return result.is_none() || result.cast<bool>();
-  };
-}
-
 io::CloudFormat format_from_string(const std::string& name) {
   if (name == "auto") return io::CloudFormat::kAuto;
   if (name == "ply") return io::CloudFormat::kPly;
@@ -197,6 +182,28 @@ std::string format_to_string(io::CloudFormat format) {
 }
 
 }  // namespace
+
+namespace verdant::bindings {
+
+// Wraps a Python callable so native loops can call it with the GIL released around them. The
+// callable sits behind a shared_ptr whose deleter takes the GIL, so the std::function may be
+// copied and destroyed on any thread without touching Python reference counts.
+ProgressCallback wrap_progress(const py::object& callback) {
+  if (callback.is_none()) return {};
+  std::shared_ptr<py::object> held(new py::object(callback), [](py::object* o) {
+    py::gil_scoped_acquire gil;
+    delete o;
+  });
+  return [held](double fraction) {
+    py::gil_scoped_acquire gil;
+    const py::object result = (*held)(fraction);
+    return result.is_none() || result.cast<bool>();
+  };
+}
+
+}  // namespace verdant::bindings
+
+using verdant::bindings::wrap_progress;
 
 PYBIND11_MODULE(_native, m) {
   m.doc() = "Verdant's native library (C++): point clouds and their readers and writers.";
@@ -743,4 +750,6 @@ PYBIND11_MODULE(_native, m) {
       },
       py::arg("cloud"), py::arg("path"), py::arg("options") = io::PlyWriteOptions(),
       "Write a PLY atomically (temporary file, then rename), keeping the float64 origin.");
+
+  verdant::bindings::bind_registration(m);
 }

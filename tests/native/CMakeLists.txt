@@ -17,6 +17,9 @@ add_executable(verdant_tests
   preprocess/test_ground_filter.cpp
   preprocess/test_normals.cpp
   preprocess/test_voxel_grid.cpp
+  registration/test_icp.cpp
+  registration/test_ndt.cpp
+  registration/test_pipeline.cpp
 )
 target_include_directories(verdant_tests PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}

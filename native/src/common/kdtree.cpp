@@ -60,6 +60,19 @@ void KdTree::radius(const Eigen::Vector3f& query, float radius,
   impl_->index.radiusSearch(query.data(), radius * radius, out, params);
 }
 
+std::pair<std::uint32_t, float> KdTree::nearest(const Eigen::Vector3f& query, std::uint32_t hint) const {
+  if (hint >= size()) return nearest(query);
+  std::uint32_t index = hint;
+  const Eigen::Vector3f& p = impl_->adaptor.points[hint];
+  float distance = (p - query).squaredNorm();
+  // The hint's distance bounds the search from the start, so the tree prunes most branches.
+  nanoflann::KNNResultSet<float, std::uint32_t> result(1);
+  result.init(&index, &distance);
+  result.addPoint((p - query).squaredNorm(), hint);
+  impl_->index.findNeighbors(result, query.data(), nanoflann::SearchParams());
+  return {index, distance};
+}
+
 std::pair<std::uint32_t, float> KdTree::nearest(const Eigen::Vector3f& query) const {
   if (size() == 0) throw std::logic_error("nearest() on an empty KD-tree");
   std::uint32_t index = 0;

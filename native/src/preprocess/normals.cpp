@@ -12,6 +12,7 @@
 #include "verdant/common/memory.hpp"
 #include "verdant/common/parallel.hpp"
 #include "verdant/common/spatial_order.hpp"
+#include "preprocess/pca.hpp"
 
 namespace verdant::preprocess {
 namespace {
@@ -146,33 +147,15 @@ NormalResult estimate_normals(PointCloud& cloud, const NormalOptions& options,
               neighbours[i * k + j] = j < found ? idx[j] : static_cast<std::uint32_t>(i);
             }
           }
-          if (found < 3) {
-            degenerate[i] = 1;
+          Eigen::Vector3f normal;
+          double c = 0.0;
+          const auto point_at = [&](std::uint32_t j) -> const Eigen::Vector3f& { return cloud.points[j]; };
+          if (!pca_normal(point_at, idx.data(), found, cloud.points[i], options.centre, normal, &c)) {
+            degenerate[i] = 1;  // a line, or a single repeated point, has no plane
             continue;
           }
-          // Eq. 7 in double, relative to the query point for conditioning.
-          const Eigen::Vector3d p0 = cloud.points[i].cast<double>();
-          Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-          Eigen::Matrix3d second = Eigen::Matrix3d::Zero();
-          for (std::size_t j = 0; j < found; ++j) {
-            const Eigen::Vector3d d = cloud.points[idx[j]].cast<double>() - p0;
-            mean += d;
-            second.noalias() += d * d.transpose();
-          }
-          mean /= static_cast<double>(found);
-          Eigen::Matrix3d covariance = second / static_cast<double>(found);
-          if (options.centre == PcaCentre::kCentroid) covariance -= mean * mean.transpose();
-          Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver;
-          solver.computeDirect(covariance);
-          const Eigen::Vector3d lambda = solver.eigenvalues();  // ascending
-          const double total = lambda.sum();
-          // A line (or a single repeated point) has no plane and so no normal.
-          if (!(total > 0.0) || lambda[1] <= 1e-12 * total) {
-            degenerate[i] = 1;
-            continue;
-          }
-          cloud.normals[i] = solver.eigenvectors().col(0).normalized().cast<float>();
-          if (options.store_curvature) curvature[i] = std::max(0.0, lambda[0]) / total;
+          cloud.normals[i] = normal;
+          if (options.store_curvature) curvature[i] = c;
         }
       },
       &progress);

@@ -36,6 +36,9 @@ class KdTree {
 
   // Index and squared distance of the nearest point; the tree must not be empty.
   std::pair<std::uint32_t, float> nearest(const Eigen::Vector3f& query) const;
+  // The same, faster when `hint` (a point index, e.g. the last answer for a query that moved a
+  // little) is close: its distance bounds the search. An out-of-range hint is ignored.
+  std::pair<std::uint32_t, float> nearest(const Eigen::Vector3f& query, std::uint32_t hint) const;
 
  private:
   struct Impl;

@@ -1,0 +1,43 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#pragma once
+
+#include <Eigen/Core>
+
+#include "verdant/common/point_cloud.hpp"
+#include "verdant/common/progress.hpp"
+#include "verdant/registration/target.hpp"
+#include "verdant/registration/types.hpp"
+
+namespace verdant::registration {
+
+enum class IcpMetric { kPointToPoint, kPointToPlane };
+
+// Trimmed ICP (Chetverikov et al. 2002, "The Trimmed Iterative Closest Point algorithm"; paper
+// Eqs. 2-3): each iteration keeps the N = k * Np closest pairs (a partial selection, not a sort)
+// and solves for (R, T) on them. overlap = 1 with no distance limit is plain ICP.
+struct IcpOptions {
+  // Eq. 3 is point-to-point. Point-to-plane (the default) converges in a few iterations where
+  // point-to-point crawls along smooth surfaces, and stops 10x closer to the truth on the bunny.
+  IcpMetric metric = IcpMetric::kPointToPlane;
+  double overlap = 0.95;                         // k of Eq. 2, in (0, 1]
+  // Chetverikov's FICP: choose k in [min_overlap, 1] minimising e(k) / k^3 (lambda = 2) at each
+  // iteration, for pairs whose overlap is not known.
+  bool auto_overlap = false;
+  double min_overlap = 0.4;
+  double max_correspondence_m = 0.0;  // > 0: pairs farther apart never count
+  Convergence convergence;
+};
+
+// Aligns `source` (already in the target's frame, see to_target_frame) to the target, starting
+// from `initial` (local frame). The result's transform is in the target's local frame and the
+// quality metrics are not filled in (see evaluate).
+RegistrationResult icp(const Buffer<Eigen::Vector3f>& source, const Target& target,
+                       const Eigen::Matrix4d& initial, const IcpOptions& options,
+                       const ProgressCallback& progress = {});
+
+// Fills fitness, RMSE per axis, PCL-style mean squared distance and the degeneracy test of a
+// result, for pairs within `inlier_distance_m`.
+void evaluate(const Buffer<Eigen::Vector3f>& source, const Target& target, double inlier_distance_m,
+              RegistrationResult& result);
+
+}  // namespace verdant::registration

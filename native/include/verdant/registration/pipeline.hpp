@@ -1,0 +1,65 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#pragma once
+
+#include <Eigen/Core>
+#include <string>
+
+#include "verdant/common/point_cloud.hpp"
+#include "verdant/common/progress.hpp"
+#include "verdant/registration/icp.hpp"
+#include "verdant/registration/ndt.hpp"
+#include "verdant/registration/types.hpp"
+
+namespace verdant::registration {
+
+enum class Method {
+  kNdtTrimmedIcp,  // the paper's Fig. 1: voxel grid, NDT (M1), Trimmed ICP (M2)
+  kNdtIcp,         // the paper's comparison: NDT, then ICP without trimming
+  kIcp,            // ICP alone from the initial guess
+  kSaciaFpfhIcp,   // SAC-IA on FPFH features (Rusu et al. 2009), then ICP
+  kSaciaShotIcp,   // SAC-IA on SHOT features (Tombari et al. 2010), then ICP
+  kSacia3dscIcp,   // SAC-IA on 3D shape contexts (Frome et al. 2004), then ICP
+};
+
+std::string to_string(Method method);
+Method method_from_string(const std::string& name);  // throws std::invalid_argument
+
+struct SacIaOptions {
+  // SAC-IA works on a grid this many times the pipeline's voxel; the radii below count its voxels.
+  double voxel_in_voxels = 2.0;
+  double feature_radius_in_voxels = 5.0;  // descriptor support radius
+  double normal_radius_in_voxels = 2.5;
+  int samples = 3;
+  int iterations = 500;
+  double min_sample_distance_in_voxels = 2.0;
+  unsigned seed = 0;  // SAC-IA draws random samples
+};
+
+struct PipelineOptions {
+  Method method = Method::kNdtTrimmedIcp;
+  // Voxel-grid size for the coarse stages (the paper's downsampling); 0 chooses 3x the target's
+  // point spacing.
+  double voxel_size_m = 0.0;
+  // The fine stage's source. The paper's Fig. 1 applies M1 to the full source; a voxel grid at
+  // half the coarse size keeps its precision (0.08 degrees on the bunny either way) for half the
+  // correspondences. 0 chooses voxel_size / 2.
+  double fine_voxel_size_m = 0.0;
+  bool fine_on_full_source = false;
+  Eigen::Matrix4d initial = Eigen::Matrix4d::Identity();  // absolute T_target_source guess
+  NdtOptions ndt;
+  IcpOptions icp;  // the fine stage; overlap = 1 for kNdtIcp and kIcp
+  SacIaOptions sacia;
+  // Pairs closer than this count as inliers in the reported fitness and RMSE; 0: 3 voxels.
+  double inlier_distance_m = 0.0;
+  // Below this fitness the clouds are taken not to overlap and the result is not converged.
+  double min_fitness = 0.1;
+};
+
+// Registers `source` onto `target`. The transform is absolute (maps absolute source coordinates
+// to absolute target coordinates). Throws std::invalid_argument for empty or non-finite clouds,
+// too few points, bad options and initial guesses that are not rigid.
+RegistrationResult register_clouds(const PointCloud& source, const PointCloud& target,
+                                   const PipelineOptions& options = {},
+                                   const ProgressCallback& progress = {});
+
+}  // namespace verdant::registration

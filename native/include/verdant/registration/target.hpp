@@ -1,0 +1,66 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#pragma once
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "verdant/common/kdtree.hpp"
+#include "verdant/common/point_cloud.hpp"
+
+namespace verdant::registration {
+
+// A registration target prepared once and shared by every stage that aligns to it: its points
+// in its own frame (relative to its origin) in Morton order, so that the queries of nearby
+// source points touch nearby memory, one KD-tree, and normals for the point-to-plane error and
+// the degeneracy test. Normals come from the cloud when it has them; otherwise they are
+// estimated by PCA where a stage first asks for them, which on a dense target is a small share
+// of its points.
+class Target {
+ public:
+  // Throws std::invalid_argument for an empty cloud or one with non-finite points.
+  explicit Target(const PointCloud& cloud, std::size_t normal_neighbours = 16);
+  ~Target();
+  Target(const Target&) = delete;
+  Target& operator=(const Target&) = delete;
+
+  const Eigen::Vector3d& origin() const { return origin_; }
+  const Buffer<Eigen::Vector3f>& points() const { return points_; }
+  const KdTree& tree() const { return *tree_; }
+  std::size_t size() const { return points_.size(); }
+  // Median distance from a point to its nearest neighbour: the cloud's sampling, in metres.
+  double spacing() const { return spacing_; }
+
+  // Makes normals()[i] valid for every i in `indices` (a zero vector where the neighbourhood
+  // has no plane), estimating those not yet known on every core. Must not run concurrently
+  // with itself or with readers of normals().
+  void require_normals(const std::vector<std::uint32_t>& indices) const;
+  // Zero vectors where unknown or degenerate.
+  const Buffer<Eigen::Vector3f>& normals() const { return normals_; }
+
+ private:
+  Eigen::Vector3d origin_;
+  Buffer<Eigen::Vector3f> points_;
+  std::unique_ptr<KdTree> tree_;
+  double spacing_ = 0.0;
+  std::size_t normal_neighbours_;
+  mutable Buffer<Eigen::Vector3f> normals_;
+  mutable std::vector<std::uint8_t> known_;  // 1 once normals_[i] holds its estimate
+};
+
+// The source's points in the target's frame: each one float64 origin difference away, so two
+// scans of a survey in UTM coordinates align in float32 without losing millimetres.
+Buffer<Eigen::Vector3f> to_target_frame(const PointCloud& source, const Eigen::Vector3d& target_origin);
+
+// Absolute T (maps absolute source coordinates to absolute target coordinates) from the
+// transform estimated in the target's local frame, and back.
+Eigen::Matrix4d absolute_transform(const Eigen::Matrix4d& local, const Eigen::Vector3d& target_origin);
+Eigen::Matrix4d local_transform(const Eigen::Matrix4d& absolute, const Eigen::Vector3d& target_origin);
+
+// Throws std::invalid_argument when `T` is not a rigid transform (orthonormal rotation with
+// determinant +1, bottom row 0 0 0 1, finite): a guess with scale or shear would be silently
+// wrong otherwise.
+void check_rigid(const Eigen::Matrix4d& T, const char* what);
+
+}  // namespace verdant::registration

@@ -1,0 +1,111 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// verdant._native registration: options classes and register_clouds.
+#include <pybind11/eigen.h>
+#include <pybind11/stl.h>
+
+#include "bindings.hpp"
+#include "verdant/registration/pipeline.hpp"
+
+namespace py = pybind11;
+
+namespace verdant::bindings {
+
+py::dict result_dict(const registration::RegistrationResult& r) {
+  py::dict d;
+  d["T_target_source"] = r.T_target_source;
+  d["converged"] = r.converged;
+  d["stop_reason"] = r.stop_reason;
+  d["iterations"] = r.iterations;
+  d["no_overlap"] = r.no_overlap;
+  d["fitness"] = r.fitness;
+  d["inlier_rmse_m"] = r.inlier_rmse_m;
+  d["rmse_xyz_m"] = r.rmse_xyz_m;
+  d["inlier_distance_m"] = r.inlier_distance_m;
+  d["mean_squared_distance_m2"] = r.mean_squared_distance_m2;
+  d["degenerate"] = r.degenerate;
+  d["weak_directions"] = r.weak_directions;
+  d["condition_number"] = r.condition_number;
+  d["timings_ms"] = r.timings_ms;
+  d["stages"] = r.stages;
+  return d;
+}
+
+void bind_registration(py::module_& m) {
+  using namespace registration;
+  py::class_<Convergence>(m, "Convergence",
+                          "When an iterative method stops; converged means one of these tests "
+                          "passed, never that the iteration cap was reached.")
+      .def(py::init<>())
+      .def_readwrite("max_iterations", &Convergence::max_iterations)
+      .def_readwrite("translation_eps_m", &Convergence::translation_eps_m)
+      .def_readwrite("rotation_eps_rad", &Convergence::rotation_eps_rad)
+      .def_readwrite("relative_error_eps", &Convergence::relative_error_eps);
+
+  py::enum_<IcpMetric>(m, "IcpMetric")
+      .value("point_to_point", IcpMetric::kPointToPoint)
+      .value("point_to_plane", IcpMetric::kPointToPlane);
+
+  py::class_<IcpOptions>(m, "IcpOptions", "Trimmed ICP (Chetverikov et al. 2002; paper Eqs. 2-3).")
+      .def(py::init<>())
+      .def_readwrite("metric", &IcpOptions::metric)
+      .def_readwrite("overlap", &IcpOptions::overlap)
+      .def_readwrite("auto_overlap", &IcpOptions::auto_overlap)
+      .def_readwrite("min_overlap", &IcpOptions::min_overlap)
+      .def_readwrite("max_correspondence_m", &IcpOptions::max_correspondence_m)
+      .def_readwrite("convergence", &IcpOptions::convergence);
+
+  py::class_<NdtOptions>(m, "NdtOptions", "Multi-resolution P2D NDT (Magnusson 2009).")
+      .def(py::init<>())
+      .def_readwrite("resolutions_m", &NdtOptions::resolutions_m)
+      .def_readwrite("outlier_ratio", &NdtOptions::outlier_ratio)
+      .def_readwrite("min_points_per_voxel", &NdtOptions::min_points_per_voxel)
+      .def_readwrite("source_points_per_voxel", &NdtOptions::source_points_per_voxel)
+      .def_readwrite("convergence", &NdtOptions::convergence);
+
+  py::class_<SacIaOptions>(m, "SacIaOptions", "SAC-IA (Rusu et al. 2009) scored with Eq. 1's Huber loss.")
+      .def(py::init<>())
+      .def_readwrite("voxel_in_voxels", &SacIaOptions::voxel_in_voxels)
+      .def_readwrite("feature_radius_in_voxels", &SacIaOptions::feature_radius_in_voxels)
+      .def_readwrite("normal_radius_in_voxels", &SacIaOptions::normal_radius_in_voxels)
+      .def_readwrite("samples", &SacIaOptions::samples)
+      .def_readwrite("iterations", &SacIaOptions::iterations)
+      .def_readwrite("min_sample_distance_in_voxels", &SacIaOptions::min_sample_distance_in_voxels)
+      .def_readwrite("seed", &SacIaOptions::seed);
+
+  py::class_<PipelineOptions>(m, "RegistrationOptions")
+      .def(py::init<>())
+      .def_property(
+          "method", [](const PipelineOptions& o) { return to_string(o.method); },
+          [](PipelineOptions& o, const std::string& name) { o.method = method_from_string(name); })
+      .def_readwrite("voxel_size_m", &PipelineOptions::voxel_size_m)
+      .def_readwrite("fine_voxel_size_m", &PipelineOptions::fine_voxel_size_m)
+      .def_readwrite("fine_on_full_source", &PipelineOptions::fine_on_full_source)
+      .def_readwrite("initial", &PipelineOptions::initial)
+      .def_readwrite("ndt", &PipelineOptions::ndt)
+      .def_readwrite("icp", &PipelineOptions::icp)
+      .def_readwrite("sacia", &PipelineOptions::sacia)
+      .def_readwrite("inlier_distance_m", &PipelineOptions::inlier_distance_m)
+      .def_readwrite("min_fitness", &PipelineOptions::min_fitness);
+
+  m.attr("REGISTRATION_METHODS") =
+      py::make_tuple("ndt-trimmed-icp", "ndt-icp", "icp", "sacia-fpfh-icp", "sacia-shot-icp", "sacia-3dsc-icp");
+
+  m.def(
+      "register_clouds",
+      [](const PointCloud& source, const PointCloud& target, const PipelineOptions& options,
+         const py::object& progress) {
+        const ProgressCallback callback = wrap_progress(progress);
+        RegistrationResult r;
+        {
+          py::gil_scoped_release release;
+          r = register_clouds(source, target, options, callback);
+        }
+        return result_dict(r);
+      },
+      py::arg("source"), py::arg("target"), py::arg("options") = PipelineOptions(),
+      py::arg("progress") = py::none(),
+      "Registers source onto target; returns a dict with the absolute 4x4 T_target_source, "
+      "converged, stop_reason, fitness, RMSEs, degeneracy and per-stage timings.");
+}
+
+}  // namespace verdant::bindings

@@ -1,0 +1,303 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include "verdant/registration/icp.hpp"
+
+#include <Eigen/Eigenvalues>
+#include <Eigen/Geometry>
+#include <Eigen/SVD>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <numeric>
+#include <stdexcept>
+
+#include "verdant/common/errors.hpp"
+#include "verdant/common/parallel.hpp"
+
+namespace verdant::registration {
+namespace {
+
+struct Pair {
+  std::uint32_t source;
+  std::uint32_t target;
+  float squared;
+};
+
+// Nearest target point of every transformed source point, on every core.
+// `hints` holds each source point's last match (or is empty): between ICP iterations points move
+// little, so the last match bounds the search for the new one.
+void correspond(const Buffer<Eigen::Vector3f>& source, const Target& target, const Eigen::Matrix4d& T,
+                std::vector<Pair>& pairs, std::vector<std::uint32_t>* hints = nullptr) {
+  pairs.resize(source.size());
+  if (hints != nullptr) hints->resize(source.size(), std::numeric_limits<std::uint32_t>::max());
+  const Eigen::Matrix3f R = T.block<3, 3>(0, 0).cast<float>();
+  const Eigen::Vector3f t = T.block<3, 1>(0, 3).cast<float>();
+  parallel_for(source.size(), 2048, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t i = begin; i < end; ++i) {
+      const Eigen::Vector3f x = R * source[i] + t;
+      const auto [j, d] = hints != nullptr ? target.tree().nearest(x, (*hints)[i]) : target.tree().nearest(x);
+      pairs[i] = {static_cast<std::uint32_t>(i), j, d};
+      if (hints != nullptr) (*hints)[i] = j;
+    }
+  });
+}
+
+// Least-squares rigid motion of the pairs, point-to-point (Arun et al. 1987; Umeyama 1991).
+Eigen::Matrix4d solve_point_to_point(const Buffer<Eigen::Vector3f>& source, const Target& target,
+                                     const Eigen::Matrix4d& T, const Pair* pairs, std::size_t n) {
+  Eigen::Vector3d ms = Eigen::Vector3d::Zero(), mt = Eigen::Vector3d::Zero();
+  const Eigen::Matrix3d R = T.block<3, 3>(0, 0);
+  const Eigen::Vector3d t = T.block<3, 1>(0, 3);
+  for (std::size_t k = 0; k < n; ++k) {
+    ms += R * source[pairs[k].source].cast<double>() + t;
+    mt += target.points()[pairs[k].target].cast<double>();
+  }
+  ms /= static_cast<double>(n);
+  mt /= static_cast<double>(n);
+  Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
+  for (std::size_t k = 0; k < n; ++k) {
+    const Eigen::Vector3d s = R * source[pairs[k].source].cast<double>() + t - ms;
+    const Eigen::Vector3d q = target.points()[pairs[k].target].cast<double>() - mt;
+    H.noalias() += s * q.transpose();
+  }
+  Eigen::JacobiSVD<Eigen::Matrix3d> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
+  if ((svd.matrixV() * svd.matrixU().transpose()).determinant() < 0) D(2, 2) = -1;  // no reflection
+  const Eigen::Matrix3d dR = svd.matrixV() * D * svd.matrixU().transpose();
+  Eigen::Matrix4d step = Eigen::Matrix4d::Identity();
+  step.block<3, 3>(0, 0) = dR;
+  step.block<3, 1>(0, 3) = mt - dR * ms;
+  return step * T;
+}
+
+// Point-to-plane (Chen & Medioni 1992), linearised about the current pose: a 6x6 system in a
+// small rotation w and translation v, with residual ((R s + t) - q) . n.
+Eigen::Matrix4d solve_point_to_plane(const Buffer<Eigen::Vector3f>& source, const Target& target,
+                                     const Eigen::Matrix4d& T, const Pair* pairs, std::size_t n) {
+  Eigen::Matrix<double, 6, 6> A = Eigen::Matrix<double, 6, 6>::Zero();
+  Eigen::Matrix<double, 6, 1> b = Eigen::Matrix<double, 6, 1>::Zero();
+  const Eigen::Matrix3d R = T.block<3, 3>(0, 0);
+  const Eigen::Vector3d t = T.block<3, 1>(0, 3);
+  for (std::size_t k = 0; k < n; ++k) {
+    const Eigen::Vector3d nq = target.normals()[pairs[k].target].cast<double>();
+    if (nq.squaredNorm() < 0.5) continue;  // unknown normal
+    const Eigen::Vector3d s = R * source[pairs[k].source].cast<double>() + t;
+    const Eigen::Vector3d q = target.points()[pairs[k].target].cast<double>();
+    Eigen::Matrix<double, 6, 1> J;
+    J << s.cross(nq), nq;
+    const double r = (s - q).dot(nq);
+    A.noalias() += J * J.transpose();
+    b.noalias() -= J * r;
+  }
+  const Eigen::Matrix<double, 6, 1> x = A.ldlt().solve(b);
+  if (!x.allFinite()) return T;
+  Eigen::Matrix4d step = Eigen::Matrix4d::Identity();
+  const double angle = x.head<3>().norm();
+  if (angle > 0) step.block<3, 3>(0, 0) = Eigen::AngleAxisd(angle, x.head<3>() / angle).toRotationMatrix();
+  step.block<3, 1>(0, 3) = x.tail<3>();
+  return step * T;
+}
+
+double rotation_angle(const Eigen::Matrix3d& R) {
+  return std::acos(std::clamp((R.trace() - 1.0) / 2.0, -1.0, 1.0));
+}
+
+void require_normals(const Target& target, const std::vector<Pair>& pairs, std::size_t count,
+                     float max_squared = std::numeric_limits<float>::infinity()) {
+  std::vector<std::uint32_t> indices;
+  indices.reserve(count);
+  for (std::size_t k = 0; k < count; ++k) {
+    if (pairs[k].squared <= max_squared) indices.push_back(pairs[k].target);
+  }
+  target.require_normals(indices);
+}
+
+// Keeps the `count` closest pairs at the front (std::nth_element: linear, not a sort) and
+// returns their mean squared distance.
+double trim(std::vector<Pair>& pairs, std::size_t count) {
+  if (count < pairs.size()) {
+    std::nth_element(pairs.begin(), pairs.begin() + static_cast<std::ptrdiff_t>(count - 1), pairs.end(),
+                     [](const Pair& a, const Pair& b) { return a.squared < b.squared; });
+  }
+  double sum = 0.0;
+  for (std::size_t k = 0; k < count; ++k) sum += pairs[k].squared;
+  return sum / static_cast<double>(count);
+}
+
+}  // namespace
+
+RegistrationResult icp(const Buffer<Eigen::Vector3f>& source, const Target& target,
+                       const Eigen::Matrix4d& initial, const IcpOptions& options,
+                       const ProgressCallback& progress_callback) {
+  const auto start = std::chrono::steady_clock::now();
+  check_rigid(initial, "the initial guess");
+  if (!(options.overlap > 0.0 && options.overlap <= 1.0)) {
+    throw std::invalid_argument("overlap (k of Eq. 2) must be in (0, 1]");
+  }
+  if (!(options.min_overlap > 0.0 && options.min_overlap <= 1.0)) {
+    throw std::invalid_argument("min_overlap must be in (0, 1]");
+  }
+  if (options.convergence.max_iterations < 1) throw std::invalid_argument("max_iterations must be at least 1");
+  if (source.size() < 3) {
+    throw std::invalid_argument("ICP needs at least 3 source points, got " + std::to_string(source.size()));
+  }
+  RegistrationResult result;
+  result.T_target_source = initial;
+  const double max_sq = options.max_correspondence_m > 0 ? options.max_correspondence_m * options.max_correspondence_m
+                                                         : std::numeric_limits<double>::infinity();
+  ProgressReporter progress(progress_callback);
+  std::vector<Pair> pairs;
+  std::vector<std::uint32_t> hints;
+  std::vector<Eigen::Matrix4d> recent;  // the poses of the last iterations but one
+  double previous_error = std::numeric_limits<double>::infinity();
+  result.stop_reason = "iteration cap (" + std::to_string(options.convergence.max_iterations) + ") reached";
+  for (int iteration = 0; iteration < options.convergence.max_iterations; ++iteration) {
+    progress.update(static_cast<double>(iteration) / options.convergence.max_iterations);
+    correspond(source, target, result.T_target_source, pairs, &hints);
+    // Pairs beyond the distance limit never count, whatever the overlap.
+    std::size_t usable = pairs.size();
+    if (std::isfinite(max_sq)) {
+      usable = static_cast<std::size_t>(std::partition(pairs.begin(), pairs.end(), [&](const Pair& p) {
+                                          return p.squared <= max_sq;
+                                        }) - pairs.begin());
+    }
+    double overlap = options.overlap;
+    if (options.auto_overlap && usable >= 3) {
+      // FICP (Chetverikov et al. 2005): psi(k) = e(k) / k^(1 + lambda), lambda = 2, over a grid of
+      // k; each e(k) by a partial selection of the nested prefix.
+      double best = std::numeric_limits<double>::infinity();
+      for (double k = 1.0; k >= options.min_overlap - 1e-9; k -= 0.05) {
+        const std::size_t count = std::max<std::size_t>(3, static_cast<std::size_t>(k * static_cast<double>(source.size())));
+        if (count > usable) continue;
+        const double psi = trim(pairs, count) / std::pow(k, 3.0);
+        if (psi < best) {
+          best = psi;
+          overlap = k;
+        }
+      }
+    }
+    const std::size_t keep = std::min(usable, static_cast<std::size_t>(std::ceil(overlap * static_cast<double>(source.size()))));
+    if (keep < 3) {
+      result.iterations = iteration;
+      result.stop_reason = "too few correspondences (" + std::to_string(keep) +
+                           ") within the distance limit: the clouds do not overlap there";
+      result.converged = false;
+      result.timings_ms["icp"] = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+      return result;
+    }
+    const double error = trim(pairs, keep);  // S / N of the paper
+    if (options.metric == IcpMetric::kPointToPlane) require_normals(target, pairs, keep);
+    const Eigen::Matrix4d next = options.metric == IcpMetric::kPointToPoint
+                                     ? solve_point_to_point(source, target, result.T_target_source, pairs.data(), keep)
+                                     : solve_point_to_plane(source, target, result.T_target_source, pairs.data(), keep);
+    const Eigen::Matrix4d step = next * result.T_target_source.inverse();
+    result.T_target_source = next;
+    result.iterations = iteration + 1;
+    const double moved = step.block<3, 1>(0, 3).norm();
+    const double turned = rotation_angle(step.block<3, 3>(0, 0));
+    if (moved < options.convergence.translation_eps_m && turned < options.convergence.rotation_eps_rad) {
+      result.converged = true;
+      result.stop_reason = "converged: the last step moved less than the tolerances";
+      break;
+    }
+    // A correspondence set can flip back and forth, so the pose cycles among two to four
+    // nearby poses forever: converged if the pose came back within the tolerances.
+    bool cycled = false;
+    for (const Eigen::Matrix4d& earlier : recent) {
+      const Eigen::Matrix4d d = result.T_target_source * earlier.inverse();
+      cycled = cycled || (d.block<3, 1>(0, 3).norm() < options.convergence.translation_eps_m &&
+                          rotation_angle(d.block<3, 3>(0, 0)) < options.convergence.rotation_eps_rad);
+    }
+    if (cycled) {
+      result.converged = true;
+      result.stop_reason = "converged: the pose returned within the tolerances of an earlier one (the "
+                           "correspondences alternate)";
+      break;
+    }
+    recent.push_back(result.T_target_source);
+    if (recent.size() > 4) recent.erase(recent.begin());
+    if (std::isfinite(previous_error) &&
+        std::abs(previous_error - error) <= options.convergence.relative_error_eps * std::max(previous_error, 1e-30)) {
+      result.converged = true;
+      result.stop_reason = "converged: the trimmed error stopped changing";
+      break;
+    }
+    previous_error = error;
+  }
+  progress.finish();
+  result.timings_ms["icp"] = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  return result;
+}
+
+void evaluate(const Buffer<Eigen::Vector3f>& source, const Target& target, double inlier_distance_m,
+              RegistrationResult& result) {
+  std::vector<Pair> pairs;
+  correspond(source, target, result.T_target_source, pairs);
+  const double limit = inlier_distance_m * inlier_distance_m;
+  double all = 0.0;
+  Eigen::Vector3d axes = Eigen::Vector3d::Zero();
+  double inlier_sum = 0.0;
+  std::size_t inliers = 0;
+  const Eigen::Matrix3d R = result.T_target_source.block<3, 3>(0, 0);
+  const Eigen::Vector3d t = result.T_target_source.block<3, 1>(0, 3);
+  Eigen::Matrix<double, 6, 6> A = Eigen::Matrix<double, 6, 6>::Zero();
+  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+  for (const Pair& p : pairs) {
+    all += p.squared;
+    if (p.squared > limit) continue;
+    ++inliers;
+    inlier_sum += p.squared;
+    const Eigen::Vector3d s = R * source[p.source].cast<double>() + t;
+    const Eigen::Vector3d d = s - target.points()[p.target].cast<double>();
+    axes += d.cwiseProduct(d);
+    centroid += s;
+  }
+  result.inlier_distance_m = inlier_distance_m;
+  result.mean_squared_distance_m2 = pairs.empty() ? 0.0 : all / static_cast<double>(pairs.size());
+  result.fitness = source.empty() ? 0.0 : static_cast<double>(inliers) / static_cast<double>(source.size());
+  if (inliers == 0) return;
+  result.inlier_rmse_m = std::sqrt(inlier_sum / static_cast<double>(inliers));
+  result.rmse_xyz_m = (axes / static_cast<double>(inliers)).cwiseSqrt();
+  // Degeneracy (Zhang, Kaess & Singh 2016): the point-to-plane information matrix about the
+  // inliers' centroid; an eigenvalue far below the largest is a direction the data leave free.
+  centroid /= static_cast<double>(inliers);
+  // The eigenvalue ratios do not change under uniform subsampling: a few thousand pairs judge a
+  // million-point scan as well as all of them, at a fraction of the normals.
+  const std::size_t stride = std::max<std::size_t>(1, inliers / 4096);
+  std::vector<Pair> sample;
+  sample.reserve(inliers / stride + 1);
+  for (std::size_t k = 0, seen = 0; k < pairs.size(); ++k) {
+    if (pairs[k].squared > limit) continue;
+    if (seen++ % stride == 0) sample.push_back(pairs[k]);
+  }
+  require_normals(target, sample, sample.size());
+  for (const Pair& p : sample) {
+    const Eigen::Vector3d n = target.normals()[p.target].cast<double>();
+    if (n.squaredNorm() < 0.5) continue;
+    const Eigen::Vector3d s = R * source[p.source].cast<double>() + t - centroid;
+    Eigen::Matrix<double, 6, 1> J;
+    J << s.cross(n), n;
+    A.noalias() += J * J.transpose();
+  }
+  // Rotations and translations differ in units; judge each block on its own.
+  auto judge = [&](const Eigen::Matrix3d& block, const char* kind) {
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver(block);
+    const Eigen::Vector3d lambda = solver.eigenvalues();
+    if (!(lambda[2] > 0)) return;
+    result.condition_number = std::max(result.condition_number, lambda[2] / std::max(lambda[0], 1e-300));
+    for (int k = 0; k < 3; ++k) {
+      if (lambda[k] < 1e-3 * lambda[2]) {
+        result.degenerate = true;
+        const Eigen::Vector3d v = solver.eigenvectors().col(k);
+        char text[128];
+        std::snprintf(text, sizeof(text), "%s (%.2f, %.2f, %.2f)", kind, v.x(), v.y(), v.z());
+        result.weak_directions.push_back(text);
+      }
+    }
+  };
+  judge(A.block<3, 3>(3, 3), "translation along");
+  judge(A.block<3, 3>(0, 0), "rotation about");
+}
+
+}  // namespace verdant::registration

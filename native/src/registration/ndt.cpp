@@ -1,0 +1,330 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include "verdant/registration/ndt.hpp"
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <mutex>
+#include <stdexcept>
+#include <string>
+
+#include "common/voxel_hash.hpp"
+#include "verdant/common/parallel.hpp"
+#include "verdant/preprocess/voxel_grid.hpp"
+
+namespace verdant::registration {
+namespace {
+
+struct Cell {
+  Eigen::Vector3d mean;
+  Eigen::Matrix3d inverse_covariance;
+  bool usable = false;  // enough points for a covariance
+};
+
+class VoxelGaussians {
+ public:
+  VoxelGaussians(const Target& target, double resolution, std::size_t min_points)
+      : inverse_resolution_(1.0 / resolution), index_(target.size() / 4) {
+    struct Sum {
+      std::size_t n = 0;
+      Eigen::Vector3d s = Eigen::Vector3d::Zero();
+      Eigen::Matrix3d ss = Eigen::Matrix3d::Zero();
+    };
+    std::vector<Sum> sums;
+    for (const auto& p : target.points()) {
+      const Eigen::Vector3d q = p.cast<double>();
+      const Eigen::Vector3i k = key(q);
+      if (!VoxelHash::in_range(k)) {
+        throw std::invalid_argument("NDT resolution " + std::to_string(resolution) +
+                                    " m is too fine for a target this large; use a coarser one");
+      }
+      const std::uint32_t cell = index_.insert(VoxelHash::pack(k), static_cast<std::uint32_t>(sums.size()));
+      if (cell == sums.size()) sums.emplace_back();
+      Sum& sum = sums[cell];
+      ++sum.n;
+      sum.s += q;
+      sum.ss.noalias() += q * q.transpose();
+    }
+    cells_.resize(sums.size());
+    for (std::size_t c = 0; c < sums.size(); ++c) {
+      const Sum& sum = sums[c];
+      if (sum.n < std::max<std::size_t>(min_points, 3)) continue;
+      const Eigen::Vector3d mean = sum.s / static_cast<double>(sum.n);
+      Eigen::Matrix3d cov = (sum.ss - static_cast<double>(sum.n) * mean * mean.transpose()) /
+                            static_cast<double>(sum.n - 1);
+      // Flat patches give singular covariances: lift the small eigenvalues to 1 % of the largest
+      // (Magnusson 2009, sec. 6.2), so every cell has a proper inverse.
+      Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver;
+      solver.computeDirect(cov);
+      Eigen::Vector3d lambda = solver.eigenvalues();
+      if (!(lambda[2] > 0)) continue;
+      for (int i = 0; i < 3; ++i) lambda[i] = std::max(lambda[i], 0.01 * lambda[2]);
+      const Eigen::Matrix3d V = solver.eigenvectors();
+      cells_[c] = Cell{mean, V * lambda.cwiseInverse().asDiagonal() * V.transpose(), true};
+      ++usable_;
+    }
+  }
+
+  Eigen::Vector3i key(const Eigen::Vector3d& p) const {
+    return (p * inverse_resolution_).array().floor().cast<int>();
+  }
+  const Cell* find(const Eigen::Vector3i& k) const {
+    const std::uint32_t c = index_.find(k);
+    return c == VoxelHash::kMissing || !cells_[c].usable ? nullptr : &cells_[c];
+  }
+  std::size_t size() const { return usable_; }
+
+ private:
+  double inverse_resolution_;
+  VoxelHash index_;
+  std::vector<Cell> cells_;
+  std::size_t usable_ = 0;
+};
+
+// Score constants of Magnusson 2009, eq. 6.8: a Gaussian plus a uniform outlier floor.
+struct Gauss {
+  double d1, d2;
+  Gauss(double resolution, double outlier) {
+    const double c1 = 10.0 * (1.0 - outlier);
+    const double c2 = outlier / (resolution * resolution * resolution);
+    const double d3 = -std::log(c2);
+    d1 = -std::log(c1 + c2) - d3;
+    d2 = -2.0 * std::log((-std::log(c1 * std::exp(-0.5) + c2) - d3) / d1);
+  }
+};
+
+using Vector6d = Eigen::Matrix<double, 6, 1>;
+using Matrix6d = Eigen::Matrix<double, 6, 6>;
+
+struct Derivatives {
+  double score = 0.0;  // to minimise: sum of d1 exp(...), d1 < 0
+  Vector6d gradient = Vector6d::Zero();
+  Matrix6d hessian = Matrix6d::Zero();
+  std::size_t matched = 0;
+};
+
+// Score, gradient and Hessian (Magnusson 2009, eqs. 6.12-6.13) over the source at pose T,
+// perturbing on the left about `pivot`: a transformed point x moves to R(w) (x - c) + c + v.
+// Turning about the source's centroid rather than the frame origin keeps rotation and
+// translation decoupled, whatever the origin. With y = x - c, dx/dw = -[y]x and dx/dv = I, so
+// the Hessian's blocks come from 3x3 products instead of a dense 6x6 J^T C J.
+Derivatives derivatives(const Buffer<Eigen::Vector3f>& source, const VoxelGaussians& grid,
+                        const Gauss& gauss, const Eigen::Matrix4d& T, const Eigen::Vector3d& pivot,
+                        bool need_hessian) {
+  Derivatives total;
+  std::mutex mutex;
+  const Eigen::Matrix3d R = T.block<3, 3>(0, 0);
+  const Eigen::Vector3d t = T.block<3, 1>(0, 3);
+  static const Eigen::Vector3i kNeighbours[7] = {{0, 0, 0}, {1, 0, 0}, {-1, 0, 0}, {0, 1, 0},
+                                                 {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
+  parallel_for(source.size(), 1024, [&](std::size_t begin, std::size_t end) {
+    Derivatives local;
+    for (std::size_t i = begin; i < end; ++i) {
+      const Eigen::Vector3d x = R * source[i].cast<double>() + t;
+      const Eigen::Vector3d y = x - pivot;
+      const Eigen::Vector3i k = grid.key(x);
+      // The point's voxel and its six face neighbours (DIRECT7), as in ndt_omp.
+      for (const auto& offset : kNeighbours) {
+        const Cell* cell = grid.find(k + offset);
+        if (cell == nullptr) continue;
+        const Eigen::Matrix3d& C = cell->inverse_covariance;
+        const Eigen::Vector3d q = x - cell->mean;
+        const Eigen::Vector3d Cq = C * q;
+        const double exponent = 0.5 * gauss.d2 * q.dot(Cq);
+        if (!(exponent < 28.0)) continue;  // exp(-28) < 1e-12: no pull, skip the exp
+        const double e = std::exp(-exponent);
+        ++local.matched;
+        local.score += gauss.d1 * e;
+        Vector6d g;  // J^T C q
+        g << y.cross(Cq), Cq;
+        const double factor = -gauss.d1 * gauss.d2 * e;  // > 0
+        local.gradient.noalias() += factor * g;
+        if (need_hessian) {
+          // M = Jw^T C Jv = [y]x C; Jw^T C Jw = -M [y]x, whose rows are y x M.row(i).
+          Eigen::Matrix3d M;
+          for (int j = 0; j < 3; ++j) M.col(j) = y.cross(C.col(j));
+          Matrix6d h;
+          for (int r = 0; r < 3; ++r) {
+            h.block<1, 3>(r, 0) = y.cross(Eigen::Vector3d(M.row(r).transpose())).transpose();
+          }
+          // Second derivative of the rotation, contracted with C q:
+          // 1/2 (Cq_a y_b + Cq_b y_a) - delta_ab (y . Cq).
+          h.topLeftCorner<3, 3>().noalias() += 0.5 * (Cq * y.transpose() + y * Cq.transpose());
+          h.topLeftCorner<3, 3>().diagonal().array() -= y.dot(Cq);
+          h.topRightCorner<3, 3>() = M;
+          h.bottomLeftCorner<3, 3>() = M.transpose();
+          h.bottomRightCorner<3, 3>() = C;
+          h.noalias() -= gauss.d2 * g * g.transpose();
+          local.hessian.noalias() += factor * h;
+        }
+      }
+    }
+    const std::lock_guard<std::mutex> lock(mutex);
+    total.score += local.score;
+    total.gradient += local.gradient;
+    total.hessian += local.hessian;
+    total.matched += local.matched;
+  });
+  return total;
+}
+
+// exp of the step about `pivot`, applied on the left of T.
+Eigen::Matrix4d apply_step(const Vector6d& delta, const Eigen::Vector3d& pivot, const Eigen::Matrix4d& T) {
+  Eigen::Matrix4d step = Eigen::Matrix4d::Identity();
+  const Eigen::Vector3d w = delta.head<3>();
+  const double angle = w.norm();
+  if (angle > 0) step.block<3, 3>(0, 0) = Eigen::AngleAxisd(angle, w / angle).toRotationMatrix();
+  step.block<3, 1>(0, 3) = pivot + delta.tail<3>() - step.block<3, 3>(0, 0) * pivot;
+  return step * T;
+}
+
+}  // namespace
+
+std::vector<double> default_resolutions(const Target& target, double finest_m) {
+  Eigen::Vector3f lo = target.points().front(), hi = lo;
+  for (const auto& p : target.points()) {
+    lo = lo.cwiseMin(p);
+    hi = hi.cwiseMax(p);
+  }
+  const double extent = static_cast<double>((hi - lo).maxCoeff());
+  std::vector<double> levels;
+  // A level within 1.5x of the finest adds iterations but no basin.
+  for (double r = extent / 4.0; r > finest_m * 1.5; r /= 2.0) levels.push_back(r);
+  levels.push_back(finest_m);
+  return levels;
+}
+
+RegistrationResult ndt(const Buffer<Eigen::Vector3f>& source, const Target& target,
+                       const Eigen::Matrix4d& initial, const NdtOptions& options,
+                       const ProgressCallback& progress_callback) {
+  const auto start = std::chrono::steady_clock::now();
+  check_rigid(initial, "the initial guess");
+  if (source.size() < 3) throw std::invalid_argument("NDT needs at least 3 source points");
+  if (!(options.outlier_ratio > 0 && options.outlier_ratio < 1)) {
+    throw std::invalid_argument("outlier_ratio must be in (0, 1)");
+  }
+  std::vector<double> levels = options.resolutions_m;
+  if (levels.empty()) levels = default_resolutions(target, std::max(4.0 * target.spacing(), 1e-6));
+  for (double r : levels) {
+    if (!(std::isfinite(r) && r > 0)) throw std::invalid_argument("NDT resolutions must be positive");
+  }
+  RegistrationResult result;
+  result.T_target_source = initial;
+  ProgressReporter progress(progress_callback);
+  const int cap = options.convergence.max_iterations;
+  for (std::size_t level = 0; level < levels.size(); ++level) {
+    const auto level_start = std::chrono::steady_clock::now();
+    const VoxelGaussians grid(target, levels[level], options.min_points_per_voxel);
+    const double build_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - level_start).count();
+    if (grid.size() == 0) {
+      result.stages.push_back("NDT at " + std::to_string(levels[level]) + " m: no voxel with enough points");
+      continue;
+    }
+    const Gauss gauss(levels[level], options.outlier_ratio);
+    // Coarse levels see the source thinned to a few points per target voxel: the score's
+    // shape at that scale is the same, for a fraction of the evaluations.
+    Buffer<Eigen::Vector3f> thinned;
+    const Buffer<Eigen::Vector3f>* points = &source;
+    if (options.source_points_per_voxel > 0 && level + 1 < levels.size()) {
+      PointCloud cloud;
+      cloud.points = source;
+      preprocess::VoxelGridOptions grid_options;
+      grid_options.voxel_size_m = levels[level] / options.source_points_per_voxel;
+      thinned = preprocess::voxel_grid(cloud, grid_options).cloud.points;
+      if (thinned.size() >= 3) points = &thinned;
+    }
+    // The pivot: the source's centroid at the level's starting pose.
+    Eigen::Vector3d pivot = Eigen::Vector3d::Zero();
+    for (const auto& p : *points) pivot += p.cast<double>();
+    pivot = result.T_target_source.block<3, 3>(0, 0) * (pivot / static_cast<double>(points->size())) +
+            result.T_target_source.block<3, 1>(0, 3);
+    bool level_converged = false;
+    bool unmatched = false;
+    int iteration = 0;
+    Derivatives d = derivatives(*points, grid, gauss, result.T_target_source, pivot, true);
+    for (; iteration < cap; ++iteration) {
+      progress.update((static_cast<double>(level) + static_cast<double>(iteration) / cap) /
+                      static_cast<double>(levels.size()));
+      if (d.matched == 0) {
+        unmatched = true;  // no source point near any target Gaussian
+        break;
+      }
+      // Newton step. Far from the optimum the Hessian is indefinite; there its eigenvalues are
+      // replaced by their absolute values (floored at 1e-6 of the largest), which keeps the
+      // step's scale where plain damping would shrink it to a crawl ("saddle-free Newton",
+      // Dauphin et al. 2014). The step is then capped at half a voxel and 0.2 rad, a trust
+      // region the score's Gaussian approximation is good for.
+      Eigen::SelfAdjointEigenSolver<Matrix6d> solver(d.hessian);
+      Vector6d lambda = solver.eigenvalues().cwiseAbs();
+      const double largest = lambda.maxCoeff();
+      if (!(largest > 0) || !std::isfinite(largest)) break;
+      lambda = lambda.cwiseMax(1e-6 * largest);
+      const Matrix6d& V = solver.eigenvectors();
+      Vector6d step = -V * (V.transpose() * d.gradient).cwiseQuotient(lambda);
+      if (!step.allFinite()) break;
+      const double shrink = std::max({1.0, step.tail<3>().norm() / (0.5 * levels[level]), step.head<3>().norm() / 0.2});
+      step /= shrink;
+      // Backtracking line search on the score: halve the step until it improves. The trial is
+      // evaluated with its Hessian, since the full step is usually taken and its derivatives
+      // are then the next iteration's.
+      double alpha = 1.0;
+      Eigen::Matrix4d next = apply_step(step, pivot, result.T_target_source);
+      Derivatives trial = derivatives(*points, grid, gauss, next, pivot, true);
+      bool trial_has_hessian = true;
+      for (int k = 0; k < 12 && !(trial.score < d.score); ++k) {
+        alpha = k == 11 ? 0.0 : alpha * 0.5;
+        next = apply_step(alpha * step, pivot, result.T_target_source);
+        trial = derivatives(*points, grid, gauss, next, pivot, false);
+        trial_has_hessian = false;
+      }
+      if (alpha == 0.0) {
+        level_converged = true;  // no step improves the score: at a (local) optimum
+        break;
+      }
+      if (!trial_has_hessian) trial = derivatives(*points, grid, gauss, next, pivot, true);
+      result.T_target_source = next;
+      d = std::move(trial);
+      const Vector6d taken = alpha * step;
+      // Coarse levels only need to hand the next one a pose inside its basin: their tolerances
+      // grow with the voxel size relative to the finest level's.
+      const double scale = levels[level] / levels.back();
+      if (taken.tail<3>().norm() < scale * options.convergence.translation_eps_m &&
+          taken.head<3>().norm() < scale * options.convergence.rotation_eps_rad) {
+        level_converged = true;
+        ++iteration;
+        break;
+      }
+    }
+    result.iterations += iteration;
+    if (unmatched) {
+      result.stages.push_back("NDT at " + std::to_string(levels[level]) +
+                              " m: no source point lies near the target");
+      result.converged = false;
+      result.stop_reason = "no overlap: at the initial guess no source point lies within a voxel of the target; "
+                           "give a closer initial guess or use a feature-based method (sacia-fpfh-icp)";
+      result.no_overlap = true;
+      break;
+    }
+    result.converged = level_converged;
+    char timing[96];
+    std::snprintf(timing, sizeof(timing), " (%zu points, %zu voxels: %.1f ms, of which %.1f building)", points->size(),
+                  grid.size(),
+                  std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - level_start).count(),
+                  build_ms);
+    result.stages.push_back("NDT at " + std::to_string(levels[level]) + " m: " + std::to_string(iteration) +
+                            " iterations, " + (level_converged ? "converged" : "iteration cap") + timing);
+  }
+  if (!result.no_overlap) {
+    result.stop_reason = result.converged ? "converged at the finest resolution"
+                                          : "iteration cap reached at the finest resolution";
+  }
+  progress.finish();
+  result.timings_ms["ndt"] = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  return result;
+}
+
+}  // namespace verdant::registration

@@ -1,0 +1,115 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include "verdant/registration/target.hpp"
+
+#include <Eigen/LU>
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+#include "verdant/common/parallel.hpp"
+#include "preprocess/pca.hpp"
+#include "verdant/common/spatial_order.hpp"
+
+namespace verdant::registration {
+
+Target::Target(const PointCloud& cloud, std::size_t normal_neighbours)
+    : origin_(cloud.origin), normal_neighbours_(std::max<std::size_t>(3, normal_neighbours)) {
+  cloud.check_consistent();
+  if (cloud.empty()) throw std::invalid_argument("the target cloud is empty");
+  for (const auto& p : cloud.points) {
+    if (!p.allFinite()) throw std::invalid_argument("the target cloud has non-finite points; remove them first");
+  }
+  const std::vector<std::uint32_t> order = morton_order(cloud.points);
+  const std::size_t n = cloud.size();
+  points_.resize(n);
+  for (std::size_t s = 0; s < n; ++s) points_[s] = cloud.points[order[s]];
+  known_.assign(n, 0);
+  normals_.assign(n, Eigen::Vector3f::Zero());
+  if (cloud.has_normals()) {
+    // The cloud's own normals, where they are unit vectors; the rest are estimated on demand.
+    for (std::size_t s = 0; s < n; ++s) {
+      const Eigen::Vector3f& normal = cloud.normals[order[s]];
+      if (normal.allFinite() && std::abs(normal.squaredNorm() - 1.0f) < 1e-3f) {
+        normals_[s] = normal;
+        known_[s] = 1;
+      }
+    }
+  }
+  tree_ = std::make_unique<KdTree>(points_, 32);
+  // Spacing from a sample: enough for a median, cheap on millions of points.
+  const std::size_t step = std::max<std::size_t>(1, n / 2000);
+  std::vector<float> nearest;
+  for (std::size_t i = 0; i < n; i += step) {
+    std::uint32_t idx[2];
+    float d[2];
+    if (tree_->knn(points_[i], 2, idx, d) == 2) nearest.push_back(std::sqrt(d[1]));
+  }
+  if (!nearest.empty()) {
+    std::nth_element(nearest.begin(), nearest.begin() + static_cast<std::ptrdiff_t>(nearest.size() / 2), nearest.end());
+    spacing_ = nearest[nearest.size() / 2];
+  }
+}
+
+Target::~Target() = default;
+
+void Target::require_normals(const std::vector<std::uint32_t>& indices) const {
+  std::vector<std::uint32_t> missing;
+  for (const std::uint32_t i : indices) {
+    if (known_[i] == 0) {
+      known_[i] = 1;  // claimed here, so each point is estimated once
+      missing.push_back(i);
+    }
+  }
+  const std::size_t k = std::min(normal_neighbours_, points_.size());
+  parallel_for(missing.size(), 512, [&](std::size_t begin, std::size_t end) {
+    std::vector<std::uint32_t> idx(k);
+    std::vector<float> dist(k);
+    const auto point_at = [&](std::uint32_t j) -> const Eigen::Vector3f& { return points_[j]; };
+    for (std::size_t m = begin; m < end; ++m) {
+      const std::uint32_t i = missing[m];
+      const std::size_t found = tree_->knn(points_[i], k, idx.data(), dist.data());
+      Eigen::Vector3f normal;
+      normals_[i] = preprocess::pca_normal(point_at, idx.data(), found, points_[i],
+                                           preprocess::PcaCentre::kCentroid, normal)
+                        ? normal
+                        : Eigen::Vector3f::Zero();
+    }
+  });
+}
+
+Buffer<Eigen::Vector3f> to_target_frame(const PointCloud& source, const Eigen::Vector3d& target_origin) {
+  const Eigen::Vector3d offset = source.origin - target_origin;
+  Buffer<Eigen::Vector3f> out(source.size());
+  parallel_for(source.size(), 1 << 16, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t i = begin; i < end; ++i) out[i] = (offset + source.points[i].cast<double>()).cast<float>();
+  });
+  return out;
+}
+
+Eigen::Matrix4d absolute_transform(const Eigen::Matrix4d& local, const Eigen::Vector3d& target_origin) {
+  // x_target = o + T_local (x_source - o)  ==>  T = Tr(o) T_local Tr(-o).
+  Eigen::Matrix4d T = local;
+  T.block<3, 1>(0, 3) = local.block<3, 1>(0, 3) + target_origin - local.block<3, 3>(0, 0) * target_origin;
+  return T;
+}
+
+Eigen::Matrix4d local_transform(const Eigen::Matrix4d& absolute, const Eigen::Vector3d& target_origin) {
+  Eigen::Matrix4d T = absolute;
+  T.block<3, 1>(0, 3) = absolute.block<3, 1>(0, 3) - target_origin + absolute.block<3, 3>(0, 0) * target_origin;
+  return T;
+}
+
+void check_rigid(const Eigen::Matrix4d& T, const char* what) {
+  if (!T.allFinite()) throw std::invalid_argument(std::string(what) + " is not finite");
+  const Eigen::Matrix3d R = T.block<3, 3>(0, 0);
+  const double orthogonality = (R * R.transpose() - Eigen::Matrix3d::Identity()).norm();
+  if (orthogonality > 1e-4 || R.determinant() < 0.0 ||
+      (T.row(3) - Eigen::RowVector4d(0, 0, 0, 1)).norm() > 1e-9) {
+    throw std::invalid_argument(std::string(what) +
+                                " is not a rigid transform (its rotation is not orthonormal with "
+                                "determinant +1, or its last row is not 0 0 0 1)");
+  }
+}
+
+}  // namespace verdant::registration

@@ -1,0 +1,170 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include "verdant/registration/icp.hpp"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <stdexcept>
+
+#include "registration/clouds.hpp"
+
+namespace verdant::registration {
+namespace {
+
+using test::pose;
+using test::rotation_error_deg;
+using test::terrain;
+using test::transformed;
+using test::translation_error_m;
+
+IcpOptions options_for(IcpMetric metric, double overlap = 1.0) {
+  IcpOptions o;
+  o.metric = metric;
+  o.overlap = overlap;
+  // Point-to-point creeps along smooth ground (linear convergence): give it room.
+  o.convergence.max_iterations = metric == IcpMetric::kPointToPoint ? 400 : 100;
+  return o;
+}
+
+class IcpMetrics : public ::testing::TestWithParam<IcpMetric> {};
+
+TEST_P(IcpMetrics, KnownAnswerOnTheSamePoints) {
+  const PointCloud target = terrain(8000, 1);
+  const Eigen::Matrix4d truth = pose(4.0, {1, 2, 3}, {0.03, -0.02, 0.01});
+  const PointCloud source = transformed(target, truth.inverse());
+  const Target index(target);
+  const auto r = icp(to_target_frame(source, index.origin()), index, Eigen::Matrix4d::Identity(), options_for(GetParam()));
+  EXPECT_TRUE(r.converged) << r.stop_reason;
+  EXPECT_LT(rotation_error_deg(truth, r.T_target_source), 1e-3);
+  EXPECT_LT(translation_error_m(truth, r.T_target_source), 1e-5);
+}
+
+INSTANTIATE_TEST_SUITE_P(Both, IcpMetrics, ::testing::Values(IcpMetric::kPointToPoint, IcpMetric::kPointToPlane),
+                         [](const auto& info) {
+                           return info.param == IcpMetric::kPointToPoint ? "PointToPoint" : "PointToPlane";
+                         });
+
+TEST(PointToPlaneIcp, InverseRegistrationGivesTheInverse) {
+  // Point-to-point is left out: on two different samplings it creeps along the surface and stops
+  // a few tenths of a degree short (the reason point-to-plane is the default).
+  // Two different samplings of the same ground: A onto B and B onto A compose to the identity.
+  const PointCloud a = terrain(6000, 2);
+  const PointCloud b = transformed(terrain(6000, 3), pose(3.0, {0, 0, 1}, {0.02, 0.01, 0.0}));
+  const Target ta(a), tb(b);
+  const auto ab = icp(to_target_frame(a, tb.origin()), tb, Eigen::Matrix4d::Identity(), options_for(IcpMetric::kPointToPlane, 0.95));
+  const auto ba = icp(to_target_frame(b, ta.origin()), ta, Eigen::Matrix4d::Identity(), options_for(IcpMetric::kPointToPlane, 0.95));
+  ASSERT_TRUE(ab.converged && ba.converged) << ab.stop_reason << " / " << ba.stop_reason;
+  const Eigen::Matrix4d product = absolute_transform(ab.T_target_source, tb.origin()) *
+                                  absolute_transform(ba.T_target_source, ta.origin());
+  EXPECT_LT(rotation_error_deg(Eigen::Matrix4d::Identity(), product), 0.05);
+  EXPECT_LT(translation_error_m(Eigen::Matrix4d::Identity(), product), 1e-3);
+}
+
+// The source covers more ground than the target: a third of its points have no partner.
+struct PartialOverlap {
+  PointCloud target = terrain(8000, 4, -1.0f, 0.4f);
+  Eigen::Matrix4d truth = pose(3.0, {1, -1, 2}, {0.02, 0.03, -0.01});
+  PointCloud source = transformed(terrain(8000, 5, -1.0f, 1.0f), truth.inverse());
+};
+
+TEST(TrimmedIcp, TrimmingRecoversWhatPlainIcpCannot) {
+  const PartialOverlap scene;
+  const Target index(scene.target);
+  const auto source = to_target_frame(scene.source, index.origin());
+  IcpOptions plain = options_for(IcpMetric::kPointToPlane, 1.0);
+  IcpOptions trimmed = options_for(IcpMetric::kPointToPlane, 0.65);
+  const auto a = icp(source, index, Eigen::Matrix4d::Identity(), plain);
+  const auto b = icp(source, index, Eigen::Matrix4d::Identity(), trimmed);
+  const double plain_error = rotation_error_deg(scene.truth, a.T_target_source);
+  const double trimmed_error = rotation_error_deg(scene.truth, b.T_target_source);
+  EXPECT_LT(trimmed_error, 0.1) << b.stop_reason << " after " << b.iterations;
+  EXPECT_GT(plain_error, 5 * trimmed_error) << a.stop_reason << " after " << a.iterations;
+  EXPECT_LT(translation_error_m(scene.truth, b.T_target_source), 2e-3);
+}
+
+TEST(TrimmedIcp, AutomaticOverlapFindsTheSharedPart) {
+  const PartialOverlap scene;
+  const Target index(scene.target);
+  IcpOptions o = options_for(IcpMetric::kPointToPlane);
+  o.auto_overlap = true;
+  const auto r = icp(to_target_frame(scene.source, index.origin()), index, Eigen::Matrix4d::Identity(), o);
+  EXPECT_TRUE(r.converged) << r.stop_reason;
+  EXPECT_LT(rotation_error_deg(scene.truth, r.T_target_source), 0.1);
+}
+
+TEST(TrimmedIcp, IterationCapIsNotConvergence) {
+  const PointCloud target = terrain(4000, 6);
+  const Eigen::Matrix4d truth = pose(5.0, {0, 1, 0}, {0.05, 0, 0});
+  const Target index(target);
+  IcpOptions o = options_for(IcpMetric::kPointToPoint);
+  o.convergence.max_iterations = 2;
+  const auto r = icp(to_target_frame(transformed(target, truth.inverse()), index.origin()), index,
+                     Eigen::Matrix4d::Identity(), o);
+  EXPECT_FALSE(r.converged);
+  EXPECT_EQ(r.iterations, 2);
+  EXPECT_NE(r.stop_reason.find("iteration cap"), std::string::npos);
+}
+
+TEST(TrimmedIcp, PairsBeyondTheDistanceLimitNeverCount) {
+  // Far apart and a limit smaller than the gap: nothing to pair, said so.
+  const PointCloud target = terrain(2000, 7);
+  const Target index(target);
+  IcpOptions o = options_for(IcpMetric::kPointToPoint);
+  o.max_correspondence_m = 0.05;
+  const auto r = icp(to_target_frame(transformed(target, pose(0, {0, 0, 1}, {5, 0, 0})), index.origin()), index,
+                     Eigen::Matrix4d::Identity(), o);
+  EXPECT_FALSE(r.converged);
+  EXPECT_NE(r.stop_reason.find("too few correspondences"), std::string::npos);
+}
+
+TEST(Evaluate, FlatGroundIsDegenerateAlongThePlane) {
+  PointCloud plane;
+  for (int i = 0; i < 60; ++i) {
+    for (int j = 0; j < 60; ++j) plane.points.emplace_back(0.05f * i, 0.05f * j, 0.0f);
+  }
+  const Target index(plane);
+  RegistrationResult r;
+  evaluate(to_target_frame(plane, index.origin()), index, 0.01, r);
+  EXPECT_DOUBLE_EQ(r.fitness, 1.0);
+  EXPECT_NEAR(r.inlier_rmse_m, 0.0, 1e-9);
+  EXPECT_TRUE(r.degenerate);
+  // Sliding in x and y and turning about z leave the error unchanged.
+  int translations = 0, rotations = 0;
+  for (const auto& w : r.weak_directions) {
+    translations += w.rfind("translation", 0) == 0 ? 1 : 0;
+    rotations += w.rfind("rotation", 0) == 0 ? 1 : 0;
+  }
+  EXPECT_EQ(translations, 2) << ::testing::PrintToString(r.weak_directions);
+  EXPECT_EQ(rotations, 1) << ::testing::PrintToString(r.weak_directions);
+}
+
+TEST(Evaluate, CurvedGroundIsNotDegenerate) {
+  const PointCloud target = terrain(5000, 8);
+  const Target index(target);
+  RegistrationResult r;
+  evaluate(to_target_frame(target, index.origin()), index, 0.01, r);
+  EXPECT_FALSE(r.degenerate) << ::testing::PrintToString(r.weak_directions);
+  EXPECT_DOUBLE_EQ(r.fitness, 1.0);
+}
+
+TEST(TrimmedIcp, RejectsBadOptions) {
+  const PointCloud target = terrain(500, 9);
+  const Target index(target);
+  const auto source = to_target_frame(target, index.origin());
+  IcpOptions o;
+  o.overlap = 0.0;
+  EXPECT_THROW(icp(source, index, Eigen::Matrix4d::Identity(), o), std::invalid_argument);
+  o.overlap = 1.5;
+  EXPECT_THROW(icp(source, index, Eigen::Matrix4d::Identity(), o), std::invalid_argument);
+  o = IcpOptions();
+  o.convergence.max_iterations = 0;
+  EXPECT_THROW(icp(source, index, Eigen::Matrix4d::Identity(), o), std::invalid_argument);
+  Eigen::Matrix4d scaled = Eigen::Matrix4d::Identity() * 2.0;
+  scaled(3, 3) = 1.0;
+  EXPECT_THROW(icp(source, index, scaled, IcpOptions()), std::invalid_argument);
+  Buffer<Eigen::Vector3f> two(2, Eigen::Vector3f::Zero());
+  EXPECT_THROW(icp(two, index, Eigen::Matrix4d::Identity(), IcpOptions()), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace verdant::registration

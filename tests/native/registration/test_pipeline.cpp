@@ -1,0 +1,197 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include "verdant/registration/pipeline.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+#include "registration/clouds.hpp"
+#include "support/test_support.hpp"
+#include "verdant/io/cloud_io.hpp"
+
+namespace verdant::registration {
+namespace {
+
+using test::pose;
+using test::rotation_error_deg;
+using test::terrain;
+using test::transformed;
+using test::translation_error_m;
+
+std::string error_of(const PointCloud& source, const PointCloud& target, const PipelineOptions& options = {}) {
+  try {
+    register_clouds(source, target, options);
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  }
+  return "no error";
+}
+
+class Methods : public ::testing::TestWithParam<Method> {};
+
+TEST_P(Methods, RecoverAKnownPose) {
+  const PointCloud target = terrain(15000, 21, -1.0f, 1.0f, 0.001f);
+  const Eigen::Matrix4d truth = pose(8.0, {0.2, -0.4, 1.0}, {0.06, 0.04, -0.02});
+  const PointCloud source = transformed(terrain(15000, 22, -1.0f, 1.0f, 0.001f), truth.inverse());
+  PipelineOptions o;
+  o.method = GetParam();
+  o.sacia.iterations = 200;  // each of PCL's SAC-IA hypotheses costs milliseconds
+  const auto r = register_clouds(source, target, o);
+  EXPECT_TRUE(r.converged) << r.stop_reason << " " << ::testing::PrintToString(r.stages);
+  EXPECT_LT(rotation_error_deg(truth, r.T_target_source), 0.1) << to_string(GetParam());
+  EXPECT_LT(translation_error_m(truth, r.T_target_source), 2e-3) << to_string(GetParam());
+  EXPECT_GT(r.fitness, 0.95);
+  EXPECT_LT(r.inlier_rmse_m, 0.012);  // two random samplings 1.6 cm apart: about half that
+  EXPECT_GT(r.timings_ms.at("total"), 0.0);
+  EXPECT_FALSE(r.degenerate) << ::testing::PrintToString(r.weak_directions);
+}
+
+INSTANTIATE_TEST_SUITE_P(All, Methods,
+                         ::testing::Values(Method::kNdtTrimmedIcp, Method::kNdtIcp, Method::kIcp, Method::kSaciaFpfhIcp,
+                                           Method::kSaciaShotIcp, Method::kSacia3dscIcp),
+                         [](const auto& info) {
+                           std::string name = to_string(info.param);
+                           for (char& c : name) c = c == '-' ? '_' : c;
+                           return name;
+                         });
+
+TEST(Pipeline, MethodNamesRoundTrip) {
+  for (Method m : {Method::kNdtTrimmedIcp, Method::kNdtIcp, Method::kIcp, Method::kSaciaFpfhIcp, Method::kSaciaShotIcp,
+                   Method::kSacia3dscIcp}) {
+    EXPECT_EQ(method_from_string(to_string(m)), m);
+  }
+  EXPECT_THROW(method_from_string("ndt+icp"), std::invalid_argument);
+}
+
+TEST(Pipeline, SurveyCoordinatesKeepMillimetres) {
+  // UTM-sized coordinates: in float32 they would have 0.5 m steps; the float64 origins and the
+  // target-frame shift keep the answer exact.
+  PointCloud target = terrain(10000, 23);
+  target.origin = Eigen::Vector3d(512345.0, 4123456.0, 250.0);
+  const Eigen::Matrix4d local = pose(5.0, {0, 0, 1}, {0.04, -0.03, 0.01});
+  // The same motion about the survey point: T = S(o) local S(-o).
+  Eigen::Matrix4d shift = Eigen::Matrix4d::Identity();
+  shift.block<3, 1>(0, 3) = target.origin;
+  const Eigen::Matrix4d truth = shift * local * shift.inverse();
+  EXPECT_LT(translation_error_m(local, local_transform(truth, target.origin)), 1e-6);
+  PointCloud source = transformed(terrain(10000, 24), local.inverse());
+  source.origin = target.origin + Eigen::Vector3d(1000.0, -2000.0, 5.0);
+  for (auto& p : source.points) p -= Eigen::Vector3f(1000.0f, -2000.0f, 5.0f);
+  const auto r = register_clouds(source, target);
+  EXPECT_TRUE(r.converged) << r.stop_reason;
+  EXPECT_LT(rotation_error_deg(truth, r.T_target_source), 0.05);
+  // An absolute translation 4,000 km from the axis of rotation turns a 1e-6 rad rotation
+  // difference into metres; the error that matters is where the points are, near the origin.
+  const Eigen::Matrix4d estimate = local_transform(r.T_target_source, target.origin);
+  EXPECT_LT(translation_error_m(local, estimate), 2e-3);
+}
+
+TEST(Pipeline, IdenticalCloudsGiveTheIdentity) {
+  const PointCloud cloud = terrain(5000, 25);
+  const auto r = register_clouds(cloud, cloud);
+  EXPECT_TRUE(r.converged) << r.stop_reason;
+  EXPECT_LT(rotation_error_deg(Eigen::Matrix4d::Identity(), r.T_target_source), 1e-3);
+  EXPECT_LT(translation_error_m(Eigen::Matrix4d::Identity(), r.T_target_source), 1e-5);
+  EXPECT_DOUBLE_EQ(r.fitness, 1.0);
+}
+
+TEST(Pipeline, CloudsThatDoNotOverlapAreNotConverged) {
+  // Other ground, 30 m away: no initial overlap and no shape in common.
+  const PointCloud target = terrain(5000, 26);
+  PointCloud far_away;
+  for (int i = 0; i < 70; ++i) {
+    for (int j = 0; j < 70; ++j) far_away.points.emplace_back(30.0f + 0.03f * i, 0.03f * j, 0.3f * std::sin(0.2f * i));
+  }
+  for (Method m : {Method::kNdtTrimmedIcp, Method::kIcp}) {
+    PipelineOptions o;
+    o.method = m;
+    const auto r = register_clouds(far_away, target, o);
+    EXPECT_FALSE(r.converged) << to_string(m) << ": " << r.stop_reason;
+    EXPECT_LT(r.fitness, 0.1);
+  }
+}
+
+TEST(Pipeline, CloudsInDifferentUnitsAreNotConverged) {
+  // The source in millimetres, the target in metres: nothing lines up, and the result says so.
+  const PointCloud target = terrain(5000, 28);
+  PointCloud millimetres = terrain(5000, 29);
+  for (auto& p : millimetres.points) p *= 1000.0f;
+  const auto r = register_clouds(millimetres, target);
+  EXPECT_FALSE(r.converged) << r.stop_reason;
+}
+
+TEST(Pipeline, BadInputGetsAClearError) {
+  const PointCloud good = terrain(2000, 30);
+  EXPECT_NE(error_of(PointCloud(), good).find("source cloud has 0 points"), std::string::npos);
+  EXPECT_NE(error_of(good, PointCloud()).find("target cloud has 0 points"), std::string::npos);
+  PointCloud nan = good;
+  for (auto& p : nan.points) p = Eigen::Vector3f::Constant(std::numeric_limits<float>::quiet_NaN());
+  EXPECT_NE(error_of(nan, good).find("non-finite"), std::string::npos);
+  PointCloud few;
+  for (int i = 0; i < 5; ++i) few.points.emplace_back(0.1f * i, 0.0f, 0.0f);
+  EXPECT_NE(error_of(few, good).find("at least 10"), std::string::npos);
+  PipelineOptions huge;
+  huge.voxel_size_m = 50.0;
+  EXPECT_NE(error_of(good, good, huge).find("larger than the source cloud"), std::string::npos);
+  PipelineOptions shear;
+  shear.initial(0, 1) = 0.2;
+  EXPECT_NE(error_of(good, good, shear).find("not a rigid transform"), std::string::npos);
+  PipelineOptions negative;
+  negative.voxel_size_m = -1.0;
+  EXPECT_NE(error_of(good, good, negative).find("voxel_size_m"), std::string::npos);
+  PointCloud coincident;
+  for (int i = 0; i < 50; ++i) coincident.points.emplace_back(1.0f, 2.0f, 3.0f);
+  EXPECT_NE(error_of(good, coincident).find("coincide"), std::string::npos);
+}
+
+// Real scans. The Stanford ground truth (bun.conf, see the data's SOURCE.md) gives the pose of
+// bun045 in bun000's frame as W045, since W000 is the identity.
+TEST(PipelineRealData, StanfordBunny045Onto000) {
+  VERDANT_SHARED_FILE(source_path, "stanford-bunny-scans/bun045.ply");
+  VERDANT_SHARED_FILE(target_path, "stanford-bunny-scans/bun000.ply");
+  Eigen::Matrix4d truth;
+  truth << 0.826351, -0.010600, 0.563056, -0.052021, 0.004137, 0.999910, 0.012754, -0.000384, -0.563140, -0.008210,
+      0.826320, -0.010922, 0, 0, 0, 1;
+  const PointCloud source = io::read_cloud(source_path).cloud;
+  const PointCloud target = io::read_cloud(target_path).cloud;
+  PipelineOptions o;
+  o.voxel_size_m = 0.002;  // the setting; the stock PCL pipeline fails here
+  const auto r = register_clouds(source, target, o);
+  EXPECT_TRUE(r.converged) << r.stop_reason;
+  EXPECT_LT(rotation_error_deg(truth, r.T_target_source), 0.1);
+  EXPECT_LT(translation_error_m(truth, r.T_target_source), 3e-4);
+  EXPECT_GT(r.fitness, 0.9);
+  EXPECT_FALSE(r.degenerate);
+}
+
+TEST(PipelineRealData, PclTestBun0OntoBun4) {
+  // PCL's own registration test (test/registration/test_registration.cpp): bun0 onto bun4 by
+  // ICP from the identity (max correspondence 5 cm, 50 iterations) reaches a mean squared
+  // distance below 0.001 and the transform it records.
+  VERDANT_SHARED_FILE(source_path, "pcl-test/bun0.pcd");
+  VERDANT_SHARED_FILE(target_path, "pcl-test/bun4.pcd");
+  const PointCloud source = io::read_cloud(source_path).cloud;
+  const PointCloud target = io::read_cloud(target_path).cloud;
+  Eigen::Matrix4d expected;
+  expected << 0.8806, 0.036481287330389023, -0.4724, 0.03453, -0.02354, 0.9992, 0.03326, -0.001519, 0.4732, -0.01817,
+      0.8808, 0.04116, 0, 0, 0, 1;
+  PipelineOptions o;
+  o.method = Method::kIcp;
+  o.voxel_size_m = 0.005;
+  o.fine_on_full_source = true;
+  o.icp.metric = IcpMetric::kPointToPoint;
+  o.icp.max_correspondence_m = 0.05;
+  o.icp.convergence = {50, 1e-8, 1e-8, 0.0};
+  const auto r = register_clouds(source, target, o);
+  EXPECT_TRUE(r.converged) << r.stop_reason;
+  EXPECT_LT(r.mean_squared_distance_m2, 0.001);
+  EXPECT_LT(rotation_error_deg(expected, r.T_target_source), 0.5);
+  // The default pipeline on the same pair: PCL's fitness criterion as well.
+  const auto ours = register_clouds(source, target);
+  EXPECT_LT(ours.mean_squared_distance_m2, 0.001);
+}
+
+}  // namespace
+}  // namespace verdant::registration
