@@ -18,6 +18,7 @@ add_library(verdant STATIC
   src/registration/icp.cpp
   src/registration/ndt.cpp
   src/registration/pipeline.cpp
+  src/registration/pose_graph.cpp
   src/registration/sacia.cpp
   src/registration/target.cpp
   src/preprocess/filters.cpp

@@ -412,6 +412,28 @@ PYBIND11_MODULE(_native, m) {
       py::arg("cloud"), py::arg("factors"),
       "Multiply coordinates per axis in place (a unit conversion); normals stay unit length.");
   m.def(
+      "transform_cloud",
+      [](PointCloud& cloud, const Eigen::Matrix4d& T) {
+        py::gil_scoped_release release;
+        transform_cloud(cloud, T);
+      },
+      py::arg("cloud"), py::arg("T"),
+      "Move the cloud by a rigid 4x4 transform (absolute coordinates) in place, in float64.");
+  m.def(
+      "merge_clouds",
+      [](const std::vector<const PointCloud*>& clouds) {
+        std::vector<std::string> dropped;
+        PointCloud merged;
+        {
+          py::gil_scoped_release release;
+          merged = merge_clouds(clouds, &dropped);
+        }
+        return py::make_tuple(std::move(merged), dropped);
+      },
+      py::arg("clouds"),
+      "One cloud of all the points, relative to the first origin; returns (cloud, names of "
+      "attributes dropped because some input lacked them).");
+  m.def(
       "describe_crs",
       [](const std::string& definition) {
         io::CrsInfo crs;

@@ -5,6 +5,8 @@
 
 #include "bindings.hpp"
 #include "verdant/registration/pipeline.hpp"
+#include "verdant/registration/pose_graph.hpp"
+#include "verdant/registration/target.hpp"
 
 namespace py = pybind11;
 
@@ -25,6 +27,8 @@ py::dict result_dict(const registration::RegistrationResult& r) {
   d["degenerate"] = r.degenerate;
   d["weak_directions"] = r.weak_directions;
   d["condition_number"] = r.condition_number;
+  d["information"] = r.information;
+  d["information_pivot"] = r.information_pivot;
   d["timings_ms"] = r.timings_ms;
   d["stages"] = r.stages;
   return d;
@@ -80,15 +84,26 @@ void bind_registration(py::module_& m) {
       .def_readwrite("voxel_size_m", &PipelineOptions::voxel_size_m)
       .def_readwrite("fine_voxel_size_m", &PipelineOptions::fine_voxel_size_m)
       .def_readwrite("fine_on_full_source", &PipelineOptions::fine_on_full_source)
+      .def_readwrite("reduce_target", &PipelineOptions::reduce_target)
       .def_readwrite("initial", &PipelineOptions::initial)
       .def_readwrite("ndt", &PipelineOptions::ndt)
       .def_readwrite("icp", &PipelineOptions::icp)
       .def_readwrite("sacia", &PipelineOptions::sacia)
       .def_readwrite("inlier_distance_m", &PipelineOptions::inlier_distance_m)
-      .def_readwrite("min_fitness", &PipelineOptions::min_fitness);
+      .def_readwrite("min_fitness", &PipelineOptions::min_fitness)
+      .def_readwrite("global_search", &PipelineOptions::global_search)
+      .def_readwrite("global_candidates", &PipelineOptions::global_candidates);
+
+  m.def(
+      "point_spacing",
+      [](const PointCloud& cloud) {
+        py::gil_scoped_release release;
+        return Target(cloud).spacing();
+      },
+      py::arg("cloud"), "Median distance from a point to its nearest neighbour, in metres.");
 
   m.attr("REGISTRATION_METHODS") =
-      py::make_tuple("ndt-trimmed-icp", "ndt-icp", "icp", "sacia-fpfh-icp", "sacia-shot-icp", "sacia-3dsc-icp");
+      py::make_tuple("ndt-trimmed-icp", "ndt-icp", "icp", "ndt", "sacia-fpfh-icp", "sacia-shot-icp", "sacia-3dsc-icp");
 
   m.def(
       "register_clouds",
@@ -106,6 +121,43 @@ void bind_registration(py::module_& m) {
       py::arg("progress") = py::none(),
       "Registers source onto target; returns a dict with the absolute 4x4 T_target_source, "
       "converged, stop_reason, fitness, RMSEs, degeneracy and per-stage timings.");
+
+  py::class_<PoseGraphEdge>(m, "PoseGraphEdge")
+      .def(py::init<>())
+      .def(py::init([](std::size_t from, std::size_t to, const Eigen::Matrix4d& T, const Eigen::Matrix<double, 6, 6>& info,
+                       const Eigen::Vector3d& pivot) { return PoseGraphEdge{from, to, T, info, pivot}; }),
+           py::arg("from_node"), py::arg("to_node"), py::arg("T_from_to"), py::arg("information"), py::arg("pivot"))
+      .def_readwrite("from_node", &PoseGraphEdge::from)
+      .def_readwrite("to_node", &PoseGraphEdge::to)
+      .def_readwrite("T_from_to", &PoseGraphEdge::T_from_to)
+      .def_readwrite("information", &PoseGraphEdge::information)
+      .def_readwrite("pivot", &PoseGraphEdge::pivot);
+  py::class_<PoseGraphOptions>(m, "PoseGraphOptions")
+      .def(py::init<>())
+      .def_readwrite("max_iterations", &PoseGraphOptions::max_iterations)
+      .def_readwrite("huber_sigma", &PoseGraphOptions::huber_sigma)
+      .def_readwrite("fixed_node", &PoseGraphOptions::fixed_node);
+  m.def(
+      "optimize_pose_graph",
+      [](const std::vector<Eigen::Matrix4d>& poses, const std::vector<PoseGraphEdge>& edges,
+         const PoseGraphOptions& options) {
+        PoseGraphResult r;
+        {
+          py::gil_scoped_release release;
+          r = optimize_pose_graph(poses, edges, options);
+        }
+        py::dict d;
+        d["poses"] = r.poses;
+        d["converged"] = r.converged;
+        d["stop_reason"] = r.stop_reason;
+        d["iterations"] = r.iterations;
+        d["initial_cost"] = r.initial_cost;
+        d["final_cost"] = r.final_cost;
+        d["edge_sigmas"] = r.edge_sigmas;
+        return d;
+      },
+      py::arg("poses"), py::arg("edges"), py::arg("options") = PoseGraphOptions(),
+      "Levenberg-Marquardt over T_world_node poses given relative measurements; returns a dict.");
 }
 
 }  // namespace verdant::bindings

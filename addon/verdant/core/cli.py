@@ -19,6 +19,7 @@ from typing import Any, Callable, Sequence
 from . import demo_site
 from . import ingest as ingest_stage
 from . import pipeline, preprocess
+from . import registration as registration_stage
 from .errors import EXPECTED_ERRORS, UsageError, VerdantError
 from .files import write_json
 from .native import _native
@@ -83,6 +84,90 @@ def _cmd_ingest(args: argparse.Namespace) -> int:
         f" normals: {'yes' if report['has_normals'] else 'no'}, units: {report['units']})"
     )
     return 0
+
+
+def _registration_options(args: argparse.Namespace) -> dict[str, Any]:
+    options: dict[str, Any] = {
+        "method": args.method,
+        "voxel_size_m": args.voxel_size,
+        "fine_voxel_size_m": args.fine_voxel_size,
+        "fine_on_full_source": args.fine_full_source,
+        "icp_metric": args.icp_metric,
+        "overlap": args.overlap,
+        "auto_overlap": args.auto_overlap,
+        "max_correspondence_m": args.max_correspondence,
+        "max_iterations": args.max_iterations,
+        "min_fitness": args.min_fitness,
+        "seed": args.seed,
+    }
+    if args.ndt_resolutions:
+        options["ndt_resolutions_m"] = args.ndt_resolutions
+    if args.initial:
+        path = Path(args.initial)
+        if path.is_file():
+            import json
+
+            try:
+                value = json.loads(path.read_text())
+            except ValueError as error:
+                raise UsageError(f"--initial {path}: not JSON ({error})") from error
+            if isinstance(value, dict):
+                value = value.get("T_target_source", value)
+        else:
+            try:
+                value = [float(v) for v in args.initial.split(",")]
+            except ValueError as error:
+                raise UsageError("--initial takes 16 comma-separated numbers (row-major) or a "
+                                 "JSON file with a 4x4 matrix") from error
+        options["initial"] = registration_stage.matrix(value, "--initial")
+    return options
+
+
+def _cmd_register(args: argparse.Namespace) -> int:
+    options = _registration_options(args)
+    if args.sequence:
+        if args.merged:
+            raise UsageError("with --sequence, --out is the merged cloud (there is no --merged)")
+        if "initial" in options:
+            raise UsageError("--initial is for one pair; a sequence needs no initial guesses")
+        report = registration_stage.register_sequence_files(
+            args.inputs, args.out, options, {"merged_voxel_size_m": args.merged_voxel_size},
+            units=args.units, log=print)
+        _write_report(args, report)
+        summary = f"{len(report['poses'])} clouds registered, pose graph of " \
+                  f"{report['pose_graph']['edges']} pairs"
+        if "ground_truth" in report:
+            summary += f", ATE {report['ground_truth']['ate_rmse_m'] * 100:.2f} cm"
+        if "outputs" in report:
+            summary += f"; {report['outputs']['merged']}: {report['outputs']['points']} points"
+        print(summary)
+        return 0
+    if len(args.inputs) != 2:
+        raise UsageError(f"register takes SOURCE and TARGET ({len(args.inputs)} given); "
+                         "use --sequence for more")
+    source, target = args.inputs
+    try:
+        report = registration_stage.register_files(source, target, options, out=args.out,
+                                                   merged=args.merged, units=args.units)
+    except registration_stage.NotConvergedError as error:
+        _write_report(args, error.report)
+        raise
+    _write_report(args, report)
+    for warning in report["warnings"]:
+        print(f"warning: {warning}", file=sys.stderr)
+    angle = _rotation_deg(report["T_target_source"])
+    shift = sum(v * v for v in (row[3] for row in report["T_target_source"][:3])) ** 0.5
+    print(f"{source} -> {target}: converged ({report['method']}), fitness {report['fitness']:.3f}, "
+          f"inlier RMSE {report['inlier_rmse_m'] * 1e3:.2f} mm, rotation {angle:.2f} deg, "
+          f"translation {shift:.4f} m, {report['timings_ms']['total']:.0f} ms")
+    return 0
+
+
+def _rotation_deg(T: list[list[float]]) -> float:
+    import math
+
+    trace = T[0][0] + T[1][1] + T[2][2]
+    return math.degrees(math.acos(max(-1.0, min(1.0, (trace - 1.0) / 2.0))))
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -160,6 +245,16 @@ def _numbers(count: int) -> Callable[[str], list[float]]:
         return values
 
     return parse
+
+
+def _positive_list(text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a comma-separated list of numbers") from error
+    if not values or any(not v > 0 for v in values):
+        raise argparse.ArgumentTypeError("every value must be a positive length in metres")
+    return values
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -241,6 +336,64 @@ def build_parser() -> argparse.ArgumentParser:
                       help="keep the file's classes or label ground with SMRF "
                       "(default: %(default)s)")
     ingest.set_defaults(command_parser=ingest, handler=_cmd_ingest)
+
+    reg_defaults = registration_stage.default_options()
+    register = commands.add_parser(
+        "register", parents=[common], help="align a scan onto another (NDT + Trimmed ICP)",
+        description="Register SOURCE onto TARGET: voxel grid, multi-resolution NDT, then "
+        "Trimmed ICP (the paper's Fig. 1), or one of the comparisons. Exits 1 without writing "
+        "outputs when the registration did not converge (the --json report says why).",
+    )
+    register.add_argument("inputs", nargs="+", metavar="CLOUD", help="SOURCE TARGET (PLY, PCD, "
+                          "LAS or text); with --sequence, the clouds in order")
+    register.add_argument("--sequence", action="store_true",
+                          help="register N clouds into the first one's frame")
+    register.add_argument("--method", choices=registration_stage.METHODS,
+                          default=reg_defaults["method"], help="(default: %(default)s)")
+    register.add_argument("--voxel-size", type=float, default=reg_defaults["voxel_size_m"],
+                          metavar="M", help="voxel grid of the coarse stage; 0: three times the "
+                          "target's point spacing (default: %(default)s)")
+    register.add_argument("--fine-voxel-size", type=float,
+                          default=reg_defaults["fine_voxel_size_m"], metavar="M",
+                          help="voxel grid of the fine stage's source; 0: half the coarse voxel "
+                          "(default: %(default)s)")
+    register.add_argument("--fine-full-source", action="store_true",
+                          help="run the fine stage on every source point (the paper's Fig. 1)")
+    register.add_argument("--icp-metric", choices=registration_stage.ICP_METRICS,
+                          default=reg_defaults["icp_metric"],
+                          help="error of the fine stage; the paper's Eq. 3 is point-to-point "
+                          "(default: %(default)s)")
+    register.add_argument("--overlap", type=float, default=reg_defaults["overlap"], metavar="K",
+                          help="Trimmed ICP's overlap ratio k (Eq. 2) (default: %(default)s)")
+    register.add_argument("--auto-overlap", action="store_true",
+                          help="estimate k at each iteration (Chetverikov's FICP)")
+    register.add_argument("--max-correspondence", type=float,
+                          default=reg_defaults["max_correspondence_m"], metavar="M",
+                          help="pairs farther apart never count; 0: no limit for Trimmed ICP, "
+                          "5 voxels for plain ICP (default: %(default)s)")
+    register.add_argument("--max-iterations", type=int, default=reg_defaults["max_iterations"],
+                          metavar="N", help="ICP iteration cap (default: %(default)s)")
+    register.add_argument("--ndt-resolutions", type=_positive_list, metavar="M,M,...",
+                          help="NDT voxel sizes, coarse to fine (default: from the target's size "
+                          "down to 4 voxels)")
+    register.add_argument("--min-fitness", type=float, default=reg_defaults["min_fitness"],
+                          help="below this inlier fraction the clouds are taken not to overlap "
+                          "(default: %(default)s)")
+    register.add_argument("--initial", metavar="16 NUMBERS|FILE.json",
+                          help="initial guess of T_target_source: 16 comma-separated numbers "
+                          "(row-major) or a JSON file (a 4x4 list, or a report of this command)")
+    register.add_argument("--units", choices=tuple(ingest_stage.UNITS_TO_METRES), default="auto",
+                          help="units of both clouds (default: %(default)s, from the files)")
+    register.add_argument("--seed", type=int, default=reg_defaults["seed"],
+                          help="random seed of SAC-IA (default: %(default)s)")
+    register.add_argument("--out", metavar="ALIGNED.ply",
+                          help="write the source moved onto the target (with --sequence: the "
+                          "merged cloud)")
+    register.add_argument("--merged", metavar="MERGED.ply", help="write source and target as one cloud")
+    register.add_argument("--merged-voxel-size", type=float, default=0.0, metavar="M",
+                          help="with --sequence: voxel grid of the merged cloud; 0 keeps every "
+                          "point (default: %(default)s)")
+    register.set_defaults(command_parser=register, handler=_cmd_register)
 
     run = commands.add_parser(
         "run", parents=[common], help="run a scene file's stages (everything but rendering)",

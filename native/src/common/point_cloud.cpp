@@ -1,9 +1,12 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include "verdant/common/point_cloud.hpp"
 
+#include <Eigen/LU>
 #include <algorithm>
 #include <stdexcept>
 #include <string>
+
+#include "verdant/common/parallel.hpp"
 
 namespace verdant {
 
@@ -127,6 +130,81 @@ void scale_coordinates(PointCloud& cloud, const Eigen::Vector3d& factors) {
     cloud.sensor_pose->block<3, 1>(0, 3) =
         cloud.sensor_pose->block<3, 1>(0, 3).cwiseProduct(factors);
   }
+}
+
+void transform_cloud(PointCloud& cloud, const Eigen::Matrix4d& T) {
+  const Eigen::Matrix3d R = T.block<3, 3>(0, 0);
+  if (!T.allFinite() || (R * R.transpose() - Eigen::Matrix3d::Identity()).norm() > 1e-4 || R.determinant() < 0 ||
+      (T.row(3) - Eigen::RowVector4d(0, 0, 0, 1)).norm() > 1e-9) {
+    throw std::invalid_argument("the transform is not rigid (orthonormal rotation, last row 0 0 0 1)");
+  }
+  // absolute' = R (o + p) + t = (R o + t) + R p: the origin takes the motion in float64 and the
+  // points only turn, so nothing is rounded however far the cloud moves.
+  cloud.origin = R * cloud.origin + T.block<3, 1>(0, 3);
+  const Eigen::Matrix3f Rf = R.cast<float>();
+  parallel_for(cloud.size(), 1 << 15, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t i = begin; i < end; ++i) {
+      cloud.points[i] = Rf * cloud.points[i];
+      if (!cloud.normals.empty()) cloud.normals[i] = Rf * cloud.normals[i];
+    }
+  });
+  if (cloud.sensor_pose) cloud.sensor_pose = T * *cloud.sensor_pose;
+}
+
+PointCloud merge_clouds(const std::vector<const PointCloud*>& clouds, std::vector<std::string>* dropped) {
+  PointCloud out;
+  std::vector<const PointCloud*> inputs;
+  for (const PointCloud* c : clouds) {
+    if (c == nullptr) throw std::invalid_argument("merge_clouds: null cloud");
+    c->check_consistent();
+    if (!c->empty()) inputs.push_back(c);
+  }
+  if (inputs.empty()) return out;
+  out.origin = inputs.front()->origin;
+  std::size_t total = 0;
+  for (const PointCloud* c : inputs) total += c->size();
+  const auto all_have = [&](auto member) {
+    return std::all_of(inputs.begin(), inputs.end(), [&](const PointCloud* c) { return !(c->*member).empty(); });
+  };
+  const auto any_has = [&](auto member) {
+    return std::any_of(inputs.begin(), inputs.end(), [&](const PointCloud* c) { return !(c->*member).empty(); });
+  };
+  out.points.reserve(total);
+  for (const PointCloud* c : inputs) {
+    const Eigen::Vector3d offset = c->origin - out.origin;
+    for (const auto& p : c->points) out.points.push_back((p.cast<double>() + offset).cast<float>());
+  }
+  const auto concat = [&](auto member, const char* name) {
+    if (all_have(member)) {
+      auto& target = out.*member;
+      target.reserve(total);
+      for (const PointCloud* c : inputs) target.insert(target.end(), (c->*member).begin(), (c->*member).end());
+    } else if (any_has(member) && dropped != nullptr) {
+      dropped->push_back(name);
+    }
+  };
+  concat(&PointCloud::normals, "normals");
+  concat(&PointCloud::colors, "colors");
+  concat(&PointCloud::intensity, "intensity");
+  concat(&PointCloud::classification, "classification");
+  concat(&PointCloud::return_number, "return_number");
+  concat(&PointCloud::number_of_returns, "number_of_returns");
+  for (const ScalarField& field : inputs.front()->scalar_fields) {
+    const bool everywhere = std::all_of(inputs.begin(), inputs.end(), [&](const PointCloud* c) {
+      return c->scalar_field(field.name) != nullptr;
+    });
+    if (!everywhere) {
+      if (dropped != nullptr) dropped->push_back(field.name);
+      continue;
+    }
+    ScalarField& merged = out.add_scalar_field(field.name);
+    merged.values.reserve(total);
+    for (const PointCloud* c : inputs) {
+      const auto& v = c->scalar_field(field.name)->values;
+      merged.values.insert(merged.values.end(), v.begin(), v.end());
+    }
+  }
+  return out;
 }
 
 }  // namespace verdant

@@ -298,6 +298,11 @@ void evaluate(const Buffer<Eigen::Vector3f>& source, const Target& target, doubl
   };
   judge(A.block<3, 3>(3, 3), "translation along");
   judge(A.block<3, 3>(0, 0), "rotation about");
+  // The same matrix, for all inliers and per unit variance of the point-to-plane residual, is
+  // the information of the estimate about the centroid (what a pose graph weighs edges by).
+  const double sigma = std::max(result.inlier_rmse_m, 1e-4);
+  result.information = A * (static_cast<double>(inliers) / static_cast<double>(sample.size())) / (sigma * sigma);
+  result.information_pivot = centroid;  // in the target's local frame; the pipeline makes it absolute
 }
 
 }  // namespace verdant::registration

@@ -1,11 +1,16 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include "verdant/registration/pipeline.hpp"
 
+#include <Eigen/LU>
+#include <algorithm>
 #include <chrono>
+#include <cstdio>
+#include <memory>
 #include <cmath>
 #include <stdexcept>
 
 #include "registration/sacia.hpp"
+#include "verdant/common/parallel.hpp"
 #include "verdant/preprocess/voxel_grid.hpp"
 #include "verdant/registration/target.hpp"
 
@@ -19,6 +24,8 @@ std::string to_string(Method method) {
       return "ndt-icp";
     case Method::kIcp:
       return "icp";
+    case Method::kNdt:
+      return "ndt";
     case Method::kSaciaFpfhIcp:
       return "sacia-fpfh-icp";
     case Method::kSaciaShotIcp:
@@ -30,12 +37,12 @@ std::string to_string(Method method) {
 }
 
 Method method_from_string(const std::string& name) {
-  for (Method m : {Method::kNdtTrimmedIcp, Method::kNdtIcp, Method::kIcp, Method::kSaciaFpfhIcp,
+  for (Method m : {Method::kNdtTrimmedIcp, Method::kNdtIcp, Method::kIcp, Method::kNdt, Method::kSaciaFpfhIcp,
                    Method::kSaciaShotIcp, Method::kSacia3dscIcp}) {
     if (to_string(m) == name) return m;
   }
   throw std::invalid_argument("unknown registration method '" + name +
-                              "'; use ndt-trimmed-icp, ndt-icp, icp, sacia-fpfh-icp, "
+                              "'; use ndt-trimmed-icp, ndt-icp, icp, ndt, sacia-fpfh-icp, "
                               "sacia-shot-icp or sacia-3dsc-icp");
 }
 
@@ -61,6 +68,155 @@ void require_points(const PointCloud& cloud, const char* which, std::size_t mini
 
 }  // namespace
 
+namespace {
+
+// What every start of the pipeline shares: the target index and the source at its three
+// resolutions, all in the target's frame.
+struct Prepared {
+  const Target& index;
+  const PointCloud& target;
+  double voxel;
+  Buffer<Eigen::Vector3f> source_local;  // every source point
+  PointCloud reduced;                    // the coarse stage's voxel grid
+  PointCloud fine;                       // the fine stage's (empty: use source_local)
+  const Buffer<Eigen::Vector3f>& fine_points() const { return fine.empty() ? source_local : fine.points; }
+};
+
+bool feature_based(Method method) {
+  return method == Method::kSaciaFpfhIcp || method == Method::kSaciaShotIcp || method == Method::kSacia3dscIcp;
+}
+
+// Coarse stage, fine stage and evaluation from `T` (local frame). The result stays local.
+RegistrationResult run_stages(const Prepared& p, const PipelineOptions& options, Eigen::Matrix4d T,
+                              const ProgressCallback& progress) {
+  RegistrationResult result;
+  auto stage = std::chrono::steady_clock::now();
+  const bool uses_ndt = options.method == Method::kNdtTrimmedIcp || options.method == Method::kNdtIcp ||
+                        options.method == Method::kNdt;
+  if (uses_ndt) {
+    NdtOptions ndt_options = options.ndt;
+    if (ndt_options.resolutions_m.empty()) ndt_options.resolutions_m = default_resolutions(p.index, 4.0 * p.voxel);
+    const RegistrationResult coarse = ndt(p.reduced.points, p.index, T, ndt_options, progress);
+    T = coarse.T_target_source;
+    result.converged = coarse.converged;
+    result.stop_reason = coarse.stop_reason;
+    result.iterations += coarse.iterations;
+    result.timings_ms["ndt"] = ms_since(stage);
+    for (const auto& s : coarse.stages) result.stages.push_back(s);
+    if (coarse.no_overlap) {
+      // Running ICP from here would drag the source onto whatever is nearest: report instead.
+      result.converged = false;
+      result.no_overlap = true;
+      result.stop_reason = coarse.stop_reason;
+      result.T_target_source = local_transform(options.initial, p.index.origin());
+      return result;
+    }
+  } else if (feature_based(options.method)) {
+    const auto coarse = sac_ia(p.reduced, p.target, p.index.origin(), options.method, p.voxel, options.sacia, T);
+    T = coarse.T_target_source;
+    result.timings_ms["sacia"] = ms_since(stage);
+    result.stages.push_back(coarse.stop_reason);
+  }
+
+  const Buffer<Eigen::Vector3f>& fine_source = p.fine_points();
+  if (options.method == Method::kNdt) {
+    result.T_target_source = T;
+  } else {
+    stage = std::chrono::steady_clock::now();
+    IcpOptions icp_options = options.icp;
+  if (options.method != Method::kNdtTrimmedIcp) icp_options.overlap = 1.0;  // plain ICP
+  if (icp_options.max_correspondence_m <= 0 && options.method != Method::kNdtTrimmedIcp) {
+    icp_options.max_correspondence_m = 5.0 * p.voxel;  // plain ICP needs a distance limit
+  }
+    const RegistrationResult fine = icp(fine_source, p.index, T, icp_options, progress);
+    result.T_target_source = fine.T_target_source;
+    result.iterations += fine.iterations;
+    result.converged = fine.converged;
+    result.stop_reason = fine.stop_reason;
+    result.timings_ms["icp"] = ms_since(stage);
+    result.stages.push_back(std::string(options.method == Method::kNdtTrimmedIcp ? "trimmed ICP" : "ICP") + " on " +
+                            std::to_string(fine_source.size()) + " points: " + std::to_string(fine.iterations) +
+                            " iterations, " + fine.stop_reason);
+  }
+
+  stage = std::chrono::steady_clock::now();
+  const double inlier = options.inlier_distance_m > 0 ? options.inlier_distance_m : 3.0 * p.voxel;
+  evaluate(fine_source, p.index, inlier, result);
+  result.timings_ms["evaluate"] = ms_since(stage);
+  if (result.fitness < options.min_fitness) {
+    result.converged = false;
+    result.no_overlap = true;
+    result.stop_reason = "no overlap: only " + std::to_string(100.0 * result.fitness) + " % of the source lies within " +
+                         std::to_string(inlier) + " m of the target";
+  }
+  return result;
+}
+
+// The 24 rotations of the cube: every axis-aligned orientation, 90 degrees apart, so that any
+// orientation lies within 63 degrees of one of them (inside the coarse NDT's basin).
+std::vector<Eigen::Matrix3d> cube_rotations() {
+  std::vector<Eigen::Matrix3d> out;
+  int perm[3] = {0, 1, 2};
+  do {
+    for (int signs = 0; signs < 8; ++signs) {
+      Eigen::Matrix3d M = Eigen::Matrix3d::Zero();
+      for (int r = 0; r < 3; ++r) M(r, perm[r]) = (signs >> r) & 1 ? -1.0 : 1.0;
+      if (M.determinant() > 0) out.push_back(M);
+    }
+  } while (std::next_permutation(perm, perm + 3));
+  return out;
+}
+
+Eigen::Vector3d centroid(const Buffer<Eigen::Vector3f>& points) {
+  Eigen::Vector3d c = Eigen::Vector3d::Zero();
+  for (const auto& q : points) c += q.cast<double>();
+  return c / static_cast<double>(points.size());
+}
+
+// Global search: the coarsest NDT level from every cube rotation about the centroids, ranked by
+// the share of the source it brings within two voxels of the target; the best few then run the
+// whole pipeline and the highest final fitness wins.
+RegistrationResult global_search(const Prepared& p, const PipelineOptions& options, const ProgressCallback& progress,
+                                 std::vector<std::string>& log) {
+  const auto start = std::chrono::steady_clock::now();
+  const std::vector<Eigen::Matrix3d> rotations = cube_rotations();
+  const Eigen::Vector3d cs = centroid(p.reduced.points), ct = centroid(p.index.points());
+  NdtOptions coarse_options = options.ndt;
+  const std::vector<double> levels =
+      coarse_options.resolutions_m.empty() ? default_resolutions(p.index, 4.0 * p.voxel) : coarse_options.resolutions_m;
+  coarse_options.resolutions_m = {levels.front()};
+  std::vector<std::pair<double, Eigen::Matrix4d>> scored(rotations.size());
+  parallel_for(rotations.size(), 1, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t k = begin; k < end; ++k) {
+      Eigen::Matrix4d T = Eigen::Matrix4d::Identity();
+      T.block<3, 3>(0, 0) = rotations[k];
+      T.block<3, 1>(0, 3) = ct - rotations[k] * cs;
+      RegistrationResult r = ndt(p.reduced.points, p.index, T, coarse_options);
+      if (!r.no_overlap) evaluate(p.reduced.points, p.index, 2.0 * p.voxel, r);
+      scored[k] = {r.no_overlap ? -1.0 : r.fitness, r.T_target_source};
+    }
+  });
+  std::sort(scored.begin(), scored.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+  log.push_back("global search: " + std::to_string(rotations.size()) + " starts at " + std::to_string(levels.front()) +
+                " m in " + std::to_string(static_cast<int>(ms_since(start))) + " ms");
+  RegistrationResult best;
+  best.fitness = -1.0;
+  const std::size_t refine = std::min<std::size_t>(std::max(1, options.global_candidates), scored.size());
+  for (std::size_t k = 0; k < refine; ++k) {
+    RegistrationResult r = run_stages(p, options, scored[k].second, progress);
+    char line[160];
+    std::snprintf(line, sizeof(line), "  candidate %zu (coarse fitness %.3f): fitness %.3f, inlier RMSE %.6f m, %s", k + 1,
+                  scored[k].first, r.fitness, r.inlier_rmse_m, r.converged ? "converged" : "not converged");
+    log.push_back(line);
+    // Converged results first, then the most overlap.
+    if ((r.converged && !best.converged) || (r.converged == best.converged && r.fitness > best.fitness)) best = std::move(r);
+  }
+  best.timings_ms["global_search"] = ms_since(start);
+  return best;
+}
+
+}  // namespace
+
 RegistrationResult register_clouds(const PointCloud& source, const PointCloud& target,
                                    const PipelineOptions& options, const ProgressCallback& progress) {
   const auto start = std::chrono::steady_clock::now();
@@ -73,9 +229,36 @@ RegistrationResult register_clouds(const PointCloud& source, const PointCloud& t
   if (!(std::isfinite(options.fine_voxel_size_m) && options.fine_voxel_size_m >= 0)) {
     throw std::invalid_argument("fine_voxel_size_m must be 0 (half the coarse voxel) or positive");
   }
-  const Target index(target);
-  const double voxel = options.voxel_size_m > 0 ? options.voxel_size_m : 3.0 * index.spacing();
-  if (!(voxel > 0)) throw std::invalid_argument("the target's points all coincide: nothing to align to");
+  if (options.global_search && feature_based(options.method)) {
+    throw std::invalid_argument("global_search is for the NDT and ICP methods; SAC-IA is already global");
+  }
+  // The target at the fine stage's resolution: finer detail than the fine source has is never
+  // used, and a Kinect frame of 300,000 points shrinks to a few tens of thousands. With an
+  // automatic voxel the full target is indexed first, for its spacing.
+  std::unique_ptr<Target> full;
+  double voxel = options.voxel_size_m;
+  if (!(voxel > 0)) {
+    full = std::make_unique<Target>(target);
+    voxel = 3.0 * full->spacing();
+    if (!(voxel > 0)) throw std::invalid_argument("the target's points all coincide: nothing to align to");
+  }
+  const double fine_voxel = options.fine_voxel_size_m > 0 ? options.fine_voxel_size_m : 0.5 * voxel;
+  PointCloud reduced_target;
+  const PointCloud* target_used = &target;
+  if (options.reduce_target && !options.fine_on_full_source) {
+    preprocess::VoxelGridOptions grid;
+    grid.voxel_size_m = fine_voxel;
+    reduced_target = preprocess::voxel_grid(target, grid).cloud;
+    if (reduced_target.size() >= 10 && reduced_target.size() < target.size() * 9 / 10) {
+      target_used = &reduced_target;
+      full.reset();
+    }
+  }
+  if (!full) full = std::make_unique<Target>(*target_used);
+  const Target& index = *full;
+  if (!(index.spacing() > 0) && index.size() > 1) {
+    throw std::invalid_argument("the target's points all coincide: nothing to align to");
+  }
   {
     // A voxel larger than the whole source leaves one point: nothing to register.
     const Bounds b = source.bounds();
@@ -84,86 +267,37 @@ RegistrationResult register_clouds(const PointCloud& source, const PointCloud& t
                                   std::to_string((b.max - b.min).maxCoeff()) + " m across); use a smaller voxel");
     }
   }
-  RegistrationResult result;
-  Eigen::Matrix4d T = local_transform(options.initial, index.origin());
-  const Buffer<Eigen::Vector3f> source_local = to_target_frame(source, index.origin());
-  result.timings_ms["prepare"] = ms_since(start);
+  Prepared p{index, *target_used, voxel, to_target_frame(source, index.origin()), {}, {}};
+  const double prepare_ms = ms_since(start);
 
-  // The paper's downsampling: a voxel grid of the source for the coarse stage.
+  // The paper's downsampling: a voxel grid of the source for the coarse stage, and a finer one
+  // for the fine stage (the paper applies M1 to the full source; half the voxel keeps its
+  // precision for a fraction of the correspondences).
   auto stage = std::chrono::steady_clock::now();
-  preprocess::VoxelGridOptions grid;
-  grid.voxel_size_m = voxel;
-  PointCloud local_source;
-  local_source.points = source_local;
-  const PointCloud reduced = preprocess::voxel_grid(local_source, grid).cloud;
-  result.timings_ms["voxel_grid"] = ms_since(stage);
-  result.stages.push_back("voxel grid " + std::to_string(voxel) + " m: " + std::to_string(source.size()) +
-                          " -> " + std::to_string(reduced.size()) + " points");
-
-  const bool feature_based = options.method == Method::kSaciaFpfhIcp || options.method == Method::kSaciaShotIcp ||
-                             options.method == Method::kSacia3dscIcp;
-  if (options.method == Method::kNdtTrimmedIcp || options.method == Method::kNdtIcp) {
-    stage = std::chrono::steady_clock::now();
-    NdtOptions ndt_options = options.ndt;
-    if (ndt_options.resolutions_m.empty()) ndt_options.resolutions_m = default_resolutions(index, 4.0 * voxel);
-    const RegistrationResult coarse = ndt(reduced.points, index, T, ndt_options, progress);
-    T = coarse.T_target_source;
-    result.iterations += coarse.iterations;
-    result.timings_ms["ndt"] = ms_since(stage);
-    for (const auto& s : coarse.stages) result.stages.push_back(s);
-    if (coarse.no_overlap) {
-      // Running ICP from here would drag the source onto whatever is nearest: report instead.
-      result.converged = false;
-      result.no_overlap = true;
-      result.stop_reason = coarse.stop_reason;
-      result.T_target_source = options.initial;
-      result.timings_ms["total"] = ms_since(start);
-      return result;
+  {
+    PointCloud local_source;
+    local_source.points = p.source_local;
+    preprocess::VoxelGridOptions grid;
+    grid.voxel_size_m = voxel;
+    p.reduced = preprocess::voxel_grid(local_source, grid).cloud;
+    if (!options.fine_on_full_source) {
+      grid.voxel_size_m = fine_voxel;
+      p.fine = preprocess::voxel_grid(local_source, grid).cloud;
     }
-  } else if (feature_based) {
-    stage = std::chrono::steady_clock::now();
-    const auto coarse = sac_ia(reduced, target, index.origin(), options.method, voxel, options.sacia, T);
-    T = coarse.T_target_source;
-    result.timings_ms["sacia"] = ms_since(stage);
-    result.stages.push_back(coarse.stop_reason);
   }
+  const double grid_ms = ms_since(stage);
+  std::vector<std::string> log;
+  log.push_back("voxel grid " + std::to_string(voxel) + " m: " + std::to_string(source.size()) + " -> " +
+                std::to_string(p.reduced.size()) + " points");
 
-  stage = std::chrono::steady_clock::now();
-  IcpOptions icp_options = options.icp;
-  if (options.method != Method::kNdtTrimmedIcp) icp_options.overlap = 1.0;  // plain ICP
-  if (icp_options.max_correspondence_m <= 0 && options.method != Method::kNdtTrimmedIcp) {
-    icp_options.max_correspondence_m = 5.0 * voxel;  // plain ICP needs a distance limit
-  }
-  // The paper's Fig. 1 applies M1 to the full source for the fine stage; a finer voxel grid than
-  // the coarse one keeps most of the precision for a fraction of the correspondences.
-  PointCloud fine_source_cloud;
-  const Buffer<Eigen::Vector3f>* fine_source = &source_local;
-  if (!options.fine_on_full_source) {
-    grid.voxel_size_m = options.fine_voxel_size_m > 0 ? options.fine_voxel_size_m : 0.5 * voxel;
-    fine_source_cloud = preprocess::voxel_grid(local_source, grid).cloud;
-    fine_source = &fine_source_cloud.points;
-  }
-  const RegistrationResult fine = icp(*fine_source, index, T, icp_options, progress);
-  result.T_target_source = fine.T_target_source;
-  result.iterations += fine.iterations;
-  result.converged = fine.converged;
-  result.stop_reason = fine.stop_reason;
-  result.timings_ms["icp"] = ms_since(stage);
-  result.stages.push_back(std::string(options.method == Method::kNdtTrimmedIcp ? "trimmed ICP" : "ICP") + " on " +
-                          std::to_string(fine_source->size()) + " points: " +
-                          std::to_string(fine.iterations) + " iterations, " + fine.stop_reason);
-
-  stage = std::chrono::steady_clock::now();
-  const double inlier = options.inlier_distance_m > 0 ? options.inlier_distance_m : 3.0 * voxel;
-  evaluate(*fine_source, index, inlier, result);
-  result.timings_ms["evaluate"] = ms_since(stage);
-  if (result.fitness < options.min_fitness) {
-    result.converged = false;
-    result.no_overlap = true;
-    result.stop_reason = "no overlap: only " + std::to_string(100.0 * result.fitness) +
-                         " % of the source lies within " + std::to_string(inlier) + " m of the target";
-  }
+  RegistrationResult result = options.global_search
+                                  ? global_search(p, options, progress, log)
+                                  : run_stages(p, options, local_transform(options.initial, index.origin()), progress);
+  result.stages.insert(result.stages.begin(), log.begin(), log.end());
+  result.timings_ms["prepare"] = prepare_ms;
+  result.timings_ms["voxel_grid"] = grid_ms;
   result.T_target_source = absolute_transform(result.T_target_source, index.origin());
+  result.information_pivot += index.origin();
   result.timings_ms["total"] = ms_since(start);
   return result;
 }

@@ -3,7 +3,10 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Geometry>
+#include <cmath>
 #include <limits>
+#include <stdexcept>
 
 namespace verdant {
 namespace {
@@ -99,6 +102,80 @@ TEST(RemoveNonFinite, CleanCloudIsUnchanged) {
   const PointCloud before = cloud;
   EXPECT_EQ(remove_non_finite(cloud).removed_points, 0u);
   EXPECT_EQ(cloud.points, before.points);
+}
+
+}  // namespace
+}  // namespace verdant
+
+namespace verdant {
+namespace {
+
+Eigen::Matrix4d turn_and_shift(double degrees, const Eigen::Vector3d& t) {
+  Eigen::Matrix4d T = Eigen::Matrix4d::Identity();
+  T.block<3, 3>(0, 0) = Eigen::AngleAxisd(degrees * M_PI / 180.0, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+  T.block<3, 1>(0, 3) = t;
+  return T;
+}
+
+TEST(TransformCloud, KnownAnswerInSurveyCoordinates) {
+  PointCloud cloud;
+  cloud.origin = Eigen::Vector3d(500000.0, 4000000.0, 100.0);
+  cloud.points = {{1.0f, 2.0f, 3.0f}, {-4.0f, 0.5f, 0.25f}};
+  cloud.normals = {{0.0f, 0.0f, 1.0f}, {1.0f, 0.0f, 0.0f}};
+  const Eigen::Matrix4d T = turn_and_shift(30.0, {10.0, -20.0, 5.0});
+  PointCloud moved = cloud;
+  transform_cloud(moved, T);
+  EXPECT_LT((moved.origin - (T.block<3, 3>(0, 0) * cloud.origin + T.block<3, 1>(0, 3))).norm(), 1e-6);
+  for (std::size_t i = 0; i < cloud.size(); ++i) {
+    const Eigen::Vector3d a = cloud.origin + cloud.points[i].cast<double>();
+    const Eigen::Vector3d expected = T.block<3, 3>(0, 0) * a + T.block<3, 1>(0, 3);
+    EXPECT_LT((moved.origin + moved.points[i].cast<double>() - expected).norm(), 1e-5);
+    EXPECT_LT((moved.normals[i].cast<double>() - T.block<3, 3>(0, 0) * cloud.normals[i].cast<double>()).norm(), 1e-6);
+  }
+}
+
+TEST(TransformCloud, InverseRestoresTheCloud) {
+  PointCloud cloud;
+  for (int i = 0; i < 100; ++i) cloud.points.emplace_back(0.1f * i, std::sin(0.1f * i), 0.01f * i * i);
+  cloud.sensor_pose = Eigen::Matrix4d::Identity();
+  const Eigen::Matrix4d T = turn_and_shift(45.0, {1.0, 2.0, 3.0});
+  PointCloud moved = cloud;
+  transform_cloud(moved, T);
+  transform_cloud(moved, T.inverse());
+  for (std::size_t i = 0; i < cloud.size(); ++i) EXPECT_LT((moved.points[i] - cloud.points[i]).norm(), 1e-5f);
+  EXPECT_LT((*moved.sensor_pose - Eigen::Matrix4d::Identity()).norm(), 1e-12);
+}
+
+TEST(TransformCloud, RejectsAScaleOrShear) {
+  PointCloud cloud;
+  cloud.points = {{1.0f, 0.0f, 0.0f}};
+  Eigen::Matrix4d scale = Eigen::Matrix4d::Identity();
+  scale(0, 0) = 2.0;
+  EXPECT_THROW(transform_cloud(cloud, scale), std::invalid_argument);
+  Eigen::Matrix4d nan = Eigen::Matrix4d::Identity();
+  nan(0, 3) = std::nan("");
+  EXPECT_THROW(transform_cloud(cloud, nan), std::invalid_argument);
+}
+
+TEST(MergeClouds, KeepsSharedAttributesAndOrigins) {
+  PointCloud a, b, empty;
+  a.origin = Eigen::Vector3d(1000.0, 0.0, 0.0);
+  a.points = {{1.0f, 0.0f, 0.0f}};
+  a.colors = {{255, 0, 0}};
+  a.intensity = {7};
+  b.origin = Eigen::Vector3d(1010.0, 0.0, 0.0);
+  b.points = {{0.0f, 1.0f, 0.0f}, {0.0f, 2.0f, 0.0f}};
+  b.colors = {{0, 255, 0}, {0, 0, 255}};
+  std::vector<std::string> dropped;
+  const PointCloud m = merge_clouds({&a, &empty, &b}, &dropped);
+  ASSERT_EQ(m.size(), 3u);
+  EXPECT_EQ(m.origin, a.origin);
+  EXPECT_EQ(m.points[1], Eigen::Vector3f(10.0f, 1.0f, 0.0f));
+  ASSERT_EQ(m.colors.size(), 3u);
+  EXPECT_EQ(m.colors[2].b, 255);
+  EXPECT_TRUE(m.intensity.empty());
+  EXPECT_EQ(dropped, std::vector<std::string>{"intensity"});
+  EXPECT_TRUE(merge_clouds({}).empty());
 }
 
 }  // namespace

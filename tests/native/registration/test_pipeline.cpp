@@ -49,7 +49,8 @@ TEST_P(Methods, RecoverAKnownPose) {
 }
 
 INSTANTIATE_TEST_SUITE_P(All, Methods,
-                         ::testing::Values(Method::kNdtTrimmedIcp, Method::kNdtIcp, Method::kIcp, Method::kSaciaFpfhIcp,
+                         ::testing::Values(Method::kNdtTrimmedIcp, Method::kNdtIcp, Method::kIcp, Method::kNdt,
+                                           Method::kSaciaFpfhIcp,
                                            Method::kSaciaShotIcp, Method::kSacia3dscIcp),
                          [](const auto& info) {
                            std::string name = to_string(info.param);
@@ -58,8 +59,8 @@ INSTANTIATE_TEST_SUITE_P(All, Methods,
                          });
 
 TEST(Pipeline, MethodNamesRoundTrip) {
-  for (Method m : {Method::kNdtTrimmedIcp, Method::kNdtIcp, Method::kIcp, Method::kSaciaFpfhIcp, Method::kSaciaShotIcp,
-                   Method::kSacia3dscIcp}) {
+  for (Method m : {Method::kNdtTrimmedIcp, Method::kNdtIcp, Method::kIcp, Method::kNdt, Method::kSaciaFpfhIcp,
+                   Method::kSaciaShotIcp, Method::kSacia3dscIcp}) {
     EXPECT_EQ(method_from_string(to_string(m)), m);
   }
   EXPECT_THROW(method_from_string("ndt+icp"), std::invalid_argument);

@@ -126,4 +126,16 @@ NonFiniteReport remove_non_finite(PointCloud& cloud);
 // factor that is not finite and positive.
 void scale_coordinates(PointCloud& cloud, const Eigen::Vector3d& factors);
 
+// Moves the cloud by the rigid transform T (absolute coordinates: x -> R x + t), in place. The
+// origin takes the motion in float64 and the points only turn about it, so a survey keeps its
+// precision however far it moves; normals and the sensor pose turn with it. Throws
+// std::invalid_argument when T is not rigid.
+void transform_cloud(PointCloud& cloud, const Eigen::Matrix4d& T);
+
+// One cloud holding every point of `clouds`, relative to the first cloud's origin. An attribute
+// (normals, colours, intensity, classes, returns, a scalar field by name) is kept when every
+// non-empty input has it, and dropped otherwise; `dropped` (if given) names what was dropped.
+PointCloud merge_clouds(const std::vector<const PointCloud*>& clouds,
+                        std::vector<std::string>* dropped = nullptr);
+
 }  // namespace verdant

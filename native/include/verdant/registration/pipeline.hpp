@@ -16,6 +16,7 @@ enum class Method {
   kNdtTrimmedIcp,  // the paper's Fig. 1: voxel grid, NDT (M1), Trimmed ICP (M2)
   kNdtIcp,         // the paper's comparison: NDT, then ICP without trimming
   kIcp,            // ICP alone from the initial guess
+  kNdt,            // NDT alone (the paper's "NDT" row): no fine stage
   kSaciaFpfhIcp,   // SAC-IA on FPFH features (Rusu et al. 2009), then ICP
   kSaciaShotIcp,   // SAC-IA on SHOT features (Tombari et al. 2010), then ICP
   kSacia3dscIcp,   // SAC-IA on 3D shape contexts (Frome et al. 2004), then ICP
@@ -45,6 +46,9 @@ struct PipelineOptions {
   // correspondences. 0 chooses voxel_size / 2.
   double fine_voxel_size_m = 0.0;
   bool fine_on_full_source = false;
+  // Index the target on the fine stage's voxel grid rather than at full resolution (unless the
+  // fine stage runs on the full source).
+  bool reduce_target = true;
   Eigen::Matrix4d initial = Eigen::Matrix4d::Identity();  // absolute T_target_source guess
   NdtOptions ndt;
   IcpOptions icp;  // the fine stage; overlap = 1 for kNdtIcp and kIcp
@@ -53,6 +57,11 @@ struct PipelineOptions {
   double inlier_distance_m = 0.0;
   // Below this fitness the clouds are taken not to overlap and the result is not converged.
   double min_fitness = 0.1;
+  // Ignore the initial guess and search every orientation (for NDT's and ICP's methods): the
+  // coarse NDT from the 24 cube rotations about the centroids, then the whole pipeline from the
+  // best `global_candidates`, keeping the highest fitness. For scans with no pose at all.
+  bool global_search = false;
+  int global_candidates = 3;
 };
 
 // Registers `source` onto `target`. The transform is absolute (maps absolute source coordinates

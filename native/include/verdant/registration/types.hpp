@@ -40,6 +40,11 @@ struct RegistrationResult {
   bool degenerate = false;
   std::vector<std::string> weak_directions;  // "translation along (0.00, 0.00, 1.00)", ...
   double condition_number = 0.0;
+  // Information (inverse covariance) of the transform for a small rotation w and translation v
+  // about `information_pivot` (absolute target coordinates: the inliers' centroid), order
+  // [w, v]: the point-to-plane normal equations over the inliers, per unit residual variance.
+  Eigen::Matrix<double, 6, 6> information = Eigen::Matrix<double, 6, 6>::Zero();
+  Eigen::Vector3d information_pivot = Eigen::Vector3d::Zero();
   std::map<std::string, double> timings_ms;  // per stage and "total"
   std::vector<std::string> stages;           // what ran, in order, with each stage's outcome
 };

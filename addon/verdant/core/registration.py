@@ -1,0 +1,565 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Registration: align scans with the native pipeline (NDT coarse, Trimmed ICP fine, or the
+paper's comparisons) and report how far to trust the result.
+
+The work is native (``verdant._native.register_clouds``); this module turns a flat options dict
+(the CLI's flags, a scene file's ``[register]`` section) into the native option structs, reads
+clouds into metres, and writes reports with the keys DESIGN.md fixes.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from typing import Any, Callable, Sequence
+
+from . import ingest
+from .errors import UsageError, VerdantError
+from .native import _native
+
+PointCloud = _native.PointCloud
+Progress = Callable[[float], Any]
+
+METHODS: tuple[str, ...] = tuple(_native.REGISTRATION_METHODS)
+ICP_METRICS = ("point-to-plane", "point-to-point")
+
+
+class NotConvergedError(VerdantError, RuntimeError):
+    """A registration ran but did not meet its tolerances; ``report`` holds what it found."""
+
+    def __init__(self, message: str, report: dict[str, Any]):
+        super().__init__(message)
+        self.report = report
+
+
+def default_options() -> dict[str, Any]:
+    """Registration options with their defaults, taken from the native structs (one source)."""
+    o = _native.RegistrationOptions()
+    return {
+        "method": o.method,
+        "voxel_size_m": o.voxel_size_m,  # 0: three times the target's point spacing
+        "fine_voxel_size_m": o.fine_voxel_size_m,  # 0: half the coarse voxel
+        "fine_on_full_source": o.fine_on_full_source,
+        "icp_metric": o.icp.metric.name.replace("_", "-"),
+        "overlap": o.icp.overlap,
+        "auto_overlap": o.icp.auto_overlap,
+        "max_correspondence_m": o.icp.max_correspondence_m,
+        "max_iterations": o.icp.convergence.max_iterations,
+        "ndt_resolutions_m": list(o.ndt.resolutions_m),
+        "ndt_max_iterations": o.ndt.convergence.max_iterations,
+        "inlier_distance_m": o.inlier_distance_m,
+        "min_fitness": o.min_fitness,
+        "sacia_iterations": o.sacia.iterations,
+        "seed": o.sacia.seed,
+        "initial": None,  # a 4x4 absolute T_target_source guess, or None for the identity
+        "global_search": o.global_search,  # ignore the guess and search every orientation
+    }
+
+
+def _number(options: dict[str, Any], key: str, low: float, high: float = math.inf,
+            low_open: bool = False) -> float:
+    value = options[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise UsageError(f"{key} must be a number, got {value!r}")
+    if value < low or value > high or (low_open and value == low):
+        bound = f"{'above' if low_open else 'at least'} {low}" + (
+            f" and at most {high}" if math.isfinite(high) else "")
+        raise UsageError(f"{key} must be {bound}, got {value}")
+    return float(value)
+
+
+def _integer(options: dict[str, Any], key: str, low: int) -> int:
+    value = options[key]
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise UsageError(f"{key} must be an integer of at least {low}, got {value!r}")
+    return value
+
+
+def matrix(value: Any, what: str = "initial") -> list[list[float]]:
+    """A 4x4 matrix from nested lists or 16 numbers (row-major); UsageError otherwise."""
+    flat: list[Any]
+    if isinstance(value, (list, tuple)) and len(value) == 4 and all(
+            isinstance(row, (list, tuple)) for row in value):
+        flat = [v for row in value for v in row]
+    elif isinstance(value, (list, tuple)):
+        flat = list(value)
+    else:
+        try:
+            flat = [v for row in value.tolist() for v in row]  # numpy arrays
+        except AttributeError as error:
+            raise UsageError(f"{what} must be a 4x4 matrix (16 numbers, row-major)") from error
+    if len(flat) != 16 or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            for v in flat):
+        raise UsageError(f"{what} must be a 4x4 matrix of 16 finite numbers (row-major)")
+    return [[float(v) for v in flat[r * 4:(r + 1) * 4]] for r in range(4)]
+
+
+def check_options(options: dict[str, Any] | None) -> dict[str, Any]:
+    """The effective options: defaults updated by ``options``, every value checked."""
+    effective = default_options()
+    unknown = set(options or {}) - set(effective)
+    if unknown:
+        raise UsageError(f"unknown registration option(s): {', '.join(sorted(unknown))}; "
+                         f"known: {', '.join(sorted(effective))}")
+    effective.update(options or {})
+    if effective["method"] not in METHODS:
+        raise UsageError(f"method '{effective['method']}' is not one of {', '.join(METHODS)}")
+    if effective["icp_metric"] not in ICP_METRICS:
+        raise UsageError(f"icp_metric '{effective['icp_metric']}' is not one of "
+                         f"{', '.join(ICP_METRICS)}")
+    _number(effective, "voxel_size_m", 0.0)
+    _number(effective, "fine_voxel_size_m", 0.0)
+    _number(effective, "overlap", 0.0, 1.0, low_open=True)
+    _number(effective, "max_correspondence_m", 0.0)
+    _number(effective, "inlier_distance_m", 0.0)
+    _number(effective, "min_fitness", 0.0, 1.0)
+    _integer(effective, "max_iterations", 1)
+    _integer(effective, "ndt_max_iterations", 1)
+    _integer(effective, "sacia_iterations", 1)
+    _integer(effective, "seed", 0)
+    for key in ("fine_on_full_source", "auto_overlap", "global_search"):
+        if not isinstance(effective[key], bool):
+            raise UsageError(f"{key} must be true or false, got {effective[key]!r}")
+    levels = effective["ndt_resolutions_m"]
+    if not isinstance(levels, (list, tuple)) or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0
+            for v in levels):
+        raise UsageError("ndt_resolutions_m must be a list of positive lengths (coarse to fine), "
+                         "or empty for the automatic levels")
+    effective["ndt_resolutions_m"] = [float(v) for v in levels]
+    if effective["initial"] is not None:
+        effective["initial"] = matrix(effective["initial"])
+    return effective
+
+
+def native_options(effective: dict[str, Any]) -> Any:
+    o = _native.RegistrationOptions()
+    o.method = effective["method"]
+    o.voxel_size_m = effective["voxel_size_m"]
+    o.fine_voxel_size_m = effective["fine_voxel_size_m"]
+    o.fine_on_full_source = effective["fine_on_full_source"]
+    o.inlier_distance_m = effective["inlier_distance_m"]
+    o.min_fitness = effective["min_fitness"]
+    icp = o.icp
+    icp.metric = getattr(_native.IcpMetric, effective["icp_metric"].replace("-", "_"))
+    icp.overlap = effective["overlap"]
+    icp.auto_overlap = effective["auto_overlap"]
+    icp.max_correspondence_m = effective["max_correspondence_m"]
+    convergence = icp.convergence
+    convergence.max_iterations = effective["max_iterations"]
+    icp.convergence = convergence
+    o.icp = icp
+    ndt = o.ndt
+    ndt.resolutions_m = effective["ndt_resolutions_m"]
+    ndt_convergence = ndt.convergence
+    ndt_convergence.max_iterations = effective["ndt_max_iterations"]
+    ndt.convergence = ndt_convergence
+    o.ndt = ndt
+    sacia = o.sacia
+    sacia.iterations = effective["sacia_iterations"]
+    sacia.seed = effective["seed"]
+    o.sacia = sacia
+    o.global_search = effective["global_search"]
+    if effective["initial"] is not None:
+        import numpy as np
+
+        o.initial = np.array(effective["initial"], dtype=float)
+    return o
+
+
+def result_report(result: dict[str, Any]) -> dict[str, Any]:
+    """The native result as JSON-ready values, with the keys of DESIGN.md."""
+    T = result["T_target_source"]
+    return {
+        "T_target_source": [[float(v) for v in row] for row in T.tolist()],
+        "converged": bool(result["converged"]),
+        "stop_reason": result["stop_reason"],
+        "no_overlap": bool(result["no_overlap"]),
+        "fitness": float(result["fitness"]),
+        "inlier_rmse_m": float(result["inlier_rmse_m"]),
+        "rmse_xyz_m": [float(v) for v in result["rmse_xyz_m"]],
+        "inlier_distance_m": float(result["inlier_distance_m"]),
+        "mean_squared_distance_m2": float(result["mean_squared_distance_m2"]),
+        "iterations": int(result["iterations"]),
+        "degenerate": bool(result["degenerate"]),
+        "weak_directions": list(result["weak_directions"]),
+        "condition_number": float(result["condition_number"]),
+        "stages": list(result["stages"]),
+        "timings_ms": {k: round(float(v), 3) for k, v in result["timings_ms"].items()},
+        # For pose graphs; not part of the JSON report.
+        "_information": result["information"],
+        "_pivot": result["information_pivot"],
+    }
+
+
+def register(source: PointCloud, target: PointCloud, options: dict[str, Any] | None = None,
+             progress: Progress | None = None) -> dict[str, Any]:
+    """Register ``source`` onto ``target`` (clouds in metres). Returns the report; check
+    ``converged`` before using ``T_target_source``."""
+    effective = check_options(options)
+    result = _native.register_clouds(source, target, native_options(effective), progress)
+    report = result_report(result)
+    report["method"] = effective["method"]
+    report["options"] = effective
+    return report
+
+
+def load(path: str | os.PathLike[str], units: str = "auto") -> tuple[PointCloud, dict[str, Any]]:
+    """Read a cloud for registration, in metres where its units are known."""
+    cloud, read_report = ingest.read_cloud(path)
+    ingest.require_points(cloud, path, read_report)
+    placed = ingest.place_in_metres(cloud, read_report, units)
+    return cloud, {"path": os.fspath(path), "points": len(cloud), "units": placed["units"],
+                   "warnings": read_report.get("warnings", []) + placed["warnings"]}
+
+
+def _unit_warnings(inputs: Sequence[dict[str, Any]]) -> list[str]:
+    known = {i["units"] for i in inputs if i["units"] != "unknown"}
+    unknown = [i["path"] for i in inputs if i["units"] == "unknown"]
+    if unknown and known:
+        return [f"{', '.join(unknown)}: units unknown, taken to be those of the other clouds "
+                f"({', '.join(sorted(known))}); give --units if they differ"]
+    return []
+
+
+def register_files(source_path: str | os.PathLike[str], target_path: str | os.PathLike[str],
+                   options: dict[str, Any] | None = None, *, out: str | None = None,
+                   merged: str | None = None, units: str = "auto",
+                   progress: Progress | None = None) -> dict[str, Any]:
+    """``bin/verdant register SOURCE TARGET``: read both, register, write the aligned source
+    (``out``) and the union (``merged``) when the registration converged.
+
+    Raises :class:`NotConvergedError` (with the report) when it did not: a transform that did
+    not meet its tolerances is never written as a result.
+    """
+    effective = check_options(options)
+    started = time.perf_counter()
+    source, source_info = load(source_path, units)
+    target, target_info = load(target_path, units)
+    if source_info["units"] == "degree" or target_info["units"] == "degree":
+        raise UsageError("a cloud is in geographic degrees; reproject it to metres first "
+                         "(bin/verdant ingest --crs EPSG:<projected CRS>)")
+    read_ms = (time.perf_counter() - started) * 1e3
+    report = {k: v for k, v in register(source, target, effective, progress).items()
+              if not k.startswith("_")}
+    report["timings_ms"]["read"] = round(read_ms, 3)
+    report["source"] = source_info
+    report["target"] = target_info
+    report["warnings"] = (source_info["warnings"] + target_info["warnings"]
+                          + _unit_warnings([source_info, target_info]))
+    if report["degenerate"]:
+        report["warnings"].append(
+            "the alignment is ill-conditioned: the data leave " +
+            ", ".join(report["weak_directions"]) + " free (flat or featureless overlap)")
+    if not report["converged"]:
+        raise NotConvergedError(f"registration did not converge: {report['stop_reason']}", report)
+    import numpy as np
+
+    T = np.array(report["T_target_source"])
+    if out or merged:
+        _native.transform_cloud(source, T)
+    written = {}
+    if out:
+        _native.write_ply(source, os.fspath(out), _ply_options(f"{os.fspath(source_path)} "
+                                                             f"registered onto {os.fspath(target_path)}"))
+        written["aligned"] = os.fspath(out)
+    if merged:
+        union, dropped = _native.merge_clouds([target, source])
+        _native.write_ply(union, os.fspath(merged), _ply_options("merged by verdant register"))
+        written["merged"] = os.fspath(merged)
+        if dropped:
+            report["warnings"].append(f"the merged cloud lacks {', '.join(dropped)}: not every "
+                                      "input had them")
+    report["outputs"] = written
+    return report
+
+
+def _ply_options(comment: str) -> Any:
+    options = _native.PlyWriteOptions()
+    options.comment = comment
+    return options
+
+
+# --- Sequences -----------------------------------------------------------------------------
+
+def default_sequence_options() -> dict[str, Any]:
+    return {
+        # A sequential result is kept without a global search when it overlaps this much.
+        "accept_fitness": 0.7,
+        # Loop closures: pairs two or more frames apart are registered from the poses found so
+        # far and kept when they converge with this much overlap and agree with the poses.
+        "loop_min_fitness": 0.3,
+        "loop_max_rotation_deg": 3.0,
+        "loop_max_translation_voxels": 5.0,
+        "loops_per_frame": 3,  # the earliest, a middle and the second-last overlapping frame
+        "merged_voxel_size_m": 0.0,  # 0: the merged cloud keeps every point
+    }
+
+
+def _np():
+    import numpy as np
+
+    return np
+
+
+def _angle_deg(T: Any) -> float:
+    np = _np()
+    return float(np.degrees(np.arccos(np.clip((np.trace(T[:3, :3]) - 1.0) / 2.0, -1.0, 1.0))))
+
+
+def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
+                      options: dict[str, Any] | None = None,
+                      sequence_options: dict[str, Any] | None = None,
+                      log: Callable[[str], Any] | None = None) -> dict[str, Any]:
+    """Register N clouds into the first one's frame with no initial guesses.
+
+    Each cloud is registered onto the one before it, from a constant-velocity guess; when that
+    leaves little overlap a global search over every orientation runs instead. Pairs further
+    apart whose predicted poses overlap are registered too (loop closures), and a pose graph
+    over all kept pairs, weighted by their information matrices, gives the final poses.
+    Returns ``poses`` (one 4x4 ``T_world_frame`` per cloud), ``pairs`` (every registration
+    tried, kept or not) and ``pose_graph``. Raises :class:`NotConvergedError` when a cloud
+    cannot be joined to the ones before it.
+    """
+    np = _np()
+    say = log or (lambda _message: None)
+    if len(clouds) < 2:
+        raise UsageError("a sequence needs at least two clouds")
+    if len(names) != len(clouds):
+        raise UsageError("one name per cloud")
+    effective = check_options(options)
+    seq = default_sequence_options()
+    unknown = set(sequence_options or {}) - set(seq)
+    if unknown:
+        raise UsageError(f"unknown sequence option(s): {', '.join(sorted(unknown))}")
+    seq.update(sequence_options or {})
+    started = time.perf_counter()
+    # One voxel size for every pair (from the first cloud unless given), and every cloud reduced
+    # once to the fine stage's grid: each cloud is a source once and a target several times.
+    voxel = effective["voxel_size_m"] or 3.0 * _native.point_spacing(clouds[0])
+    fine = effective["fine_voxel_size_m"] or 0.5 * voxel
+    grid = _native.VoxelGridOptions()
+    grid.voxel_size_m = fine
+    full_clouds = clouds
+    clouds = [_native.voxel_grid(c, grid)[0] for c in full_clouds]
+    # Neighbours overlap by about the fixed ratio; pairs further apart by anything, so the
+    # loop closures and global searches estimate it (FICP).
+    base = dict(effective, initial=None, global_search=False, voxel_size_m=voxel,
+                fine_voxel_size_m=fine)
+    n = len(clouds)
+    poses = [np.eye(4)]
+    pairs: list[dict[str, Any]] = []
+    edges = []
+
+    def attempt(source: int, target: int, guess: Any, global_search: bool, kind: str) -> dict[str, Any]:
+        opts = dict(base, initial=guess.tolist(), global_search=global_search,
+                    auto_overlap=base["auto_overlap"] or global_search or kind != "sequential")
+        report = register(clouds[source], clouds[target], opts)
+        report.update({"source": source, "target": target, "kind": kind,
+                       "global_search": global_search})
+        pairs.append(report)
+        return report
+
+    def keep_edge(report: dict[str, Any]) -> None:
+        report["kept"] = True
+        edges.append(_native.PoseGraphEdge(report["target"], report["source"],
+                                           np.array(report["T_target_source"]),
+                                           np.array(report["_information"]),
+                                           np.array(report["_pivot"])))
+
+    for i in range(1, n):
+        velocity = np.linalg.inv(poses[i - 2]) @ poses[i - 1] if i >= 2 else np.eye(4)
+        guess = velocity  # frame i in frame i-1, moving as the last step did
+        local = attempt(i, i - 1, guess, False, "sequential")
+        best = local
+        if not (local["converged"] and local["fitness"] >= seq["accept_fitness"]):
+            searched = attempt(i, i - 1, np.eye(4), True, "sequential, global search")
+            if (searched["converged"], searched["fitness"]) > (local["converged"], local["fitness"]):
+                best = searched
+        if not best["converged"]:
+            raise NotConvergedError(
+                f"{names[i]} could not be registered onto {names[i - 1]}: {best['stop_reason']}; "
+                "the clouds may not overlap (reorder them so that neighbours overlap)",
+                {"poses": [p.tolist() for p in poses], "pairs": _public(pairs)})
+        keep_edge(best)
+        poses.append(poses[i - 1] @ np.array(best["T_target_source"]))
+        say(f"  {names[i]} onto {names[i - 1]}: fitness {best['fitness']:.3f}, "
+            f"RMSE {best['inlier_rmse_m'] * 1e3:.2f} mm{' (global search)' if best['global_search'] else ''}")
+
+    # Loop closures between frames whose poses put them over each other.
+    centres = [poses[k][:3, :3] @ _centroid(clouds[k]) + poses[k][:3, 3] for k in range(n)]
+    sizes = [_diagonal(c) for c in clouds]
+    candidates = []
+    for i in range(2, n):
+        near = [j for j in range(i - 1)
+                if np.linalg.norm(centres[i] - centres[j]) < 0.5 * (sizes[i] + sizes[j])]
+        if len(near) > seq["loops_per_frame"]:
+            # The longest spans correct the most drift; the shortest are the likeliest to hold.
+            picks = np.linspace(0, len(near) - 1, seq["loops_per_frame"]).round().astype(int)
+            near = [near[k] for k in sorted(set(picks.tolist()))]
+        candidates += [(j, i) for j in near]
+    for j, i in candidates:
+        predicted = np.linalg.inv(poses[j]) @ poses[i]
+        report = attempt(i, j, predicted, False, "loop closure")
+        correction = np.linalg.inv(predicted) @ np.array(report["T_target_source"])
+        limit = seq["loop_max_translation_voxels"] * voxel
+        agrees = (_angle_deg(correction) <= seq["loop_max_rotation_deg"]
+                  and np.linalg.norm(correction[:3, 3]) <= limit)
+        if report["converged"] and report["fitness"] >= seq["loop_min_fitness"] and agrees:
+            keep_edge(report)
+            say(f"  loop {names[i]} onto {names[j]}: fitness {report['fitness']:.3f}, correction "
+                f"{_angle_deg(correction):.2f} deg")
+        else:
+            report["kept"] = False
+            report["rejected_because"] = (
+                "did not converge" if not report["converged"] else
+                f"fitness {report['fitness']:.3f} below {seq['loop_min_fitness']}"
+                if report["fitness"] < seq["loop_min_fitness"] else
+                "disagrees with the sequential poses")
+
+    graph_options = _native.PoseGraphOptions()
+    graph = _native.optimize_pose_graph([p for p in poses], edges, graph_options)
+    final = [np.array(p) for p in graph["poses"]]
+    say(f"  pose graph: {len(edges)} edges, cost {graph['initial_cost']:.3g} -> "
+        f"{graph['final_cost']:.3g} ({graph['stop_reason']})")
+    return {
+        "voxel_size_m": voxel,
+        "poses": [p.tolist() for p in final],
+        "sequential_poses": [p.tolist() for p in poses],
+        "names": list(names),
+        "pairs": _public(pairs),
+        "pose_graph": {"edges": len(edges), "converged": graph["converged"],
+                       "stop_reason": graph["stop_reason"], "iterations": graph["iterations"],
+                       "initial_cost": graph["initial_cost"], "final_cost": graph["final_cost"],
+                       "edge_sigmas": list(graph["edge_sigmas"])},
+        "options": effective,
+        "sequence_options": seq,
+        "timings_ms": {"total": round((time.perf_counter() - started) * 1e3, 3)},
+    }
+
+
+def _public(pairs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    return [{k: v for k, v in p.items() if not k.startswith("_") and k != "options"} for p in pairs]
+
+
+def _centroid(cloud: PointCloud) -> Any:
+    np = _np()
+    return np.asarray(cloud.points, dtype=float).mean(axis=0) + np.asarray(cloud.origin)
+
+
+def _diagonal(cloud: PointCloud) -> float:
+    np = _np()
+    low, high = cloud.bounds()
+    return float(np.linalg.norm(np.asarray(high) - np.asarray(low)))
+
+
+def absolute_trajectory_error(estimated: Sequence[Any], truth: Sequence[Any]) -> dict[str, Any]:
+    """ATE (Sturm et al. 2012): RMSE of the camera positions after the rigid motion that best
+    aligns the estimated trajectory to the true one (Horn 1987, via Umeyama's SVD), with the
+    rotation error of each frame's relative pose to the first."""
+    np = _np()
+    if len(estimated) != len(truth) or len(truth) < 2:
+        raise UsageError("the ATE needs matching trajectories of at least two poses")
+    P = np.array([np.asarray(T)[:3, 3] for T in estimated])
+    Q = np.array([np.asarray(T)[:3, 3] for T in truth])
+    mp, mq = P.mean(axis=0), Q.mean(axis=0)
+    U, _, Vt = np.linalg.svd((Q - mq).T @ (P - mp))
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
+    Rm = U @ D @ Vt
+    residuals = (P - mp) @ Rm.T + mq - Q
+    errors = np.linalg.norm(residuals, axis=1)
+    t0, e0 = np.asarray(truth[0]), np.asarray(estimated[0])
+    rotation = [_angle_deg(np.linalg.inv(np.linalg.inv(t0) @ np.asarray(t)) @ (np.linalg.inv(e0) @ np.asarray(e)))
+                for t, e in zip(truth, estimated)]
+    return {"ate_rmse_m": float(np.sqrt(np.mean(errors ** 2))), "ate_max_m": float(errors.max()),
+            "position_errors_m": [float(v) for v in errors],
+            "rotation_errors_deg": [float(v) for v in rotation]}
+
+
+def load_sequence(inputs: Sequence[str | os.PathLike[str]], units: str = "auto",
+                  log: Callable[[str], Any] | None = None
+                  ) -> tuple[list[PointCloud], list[str], list[Any | None]]:
+    """Clouds, names and ground-truth poses (None where unknown) of a sequence: N cloud files,
+    a folder written by ``ingest --out-dir`` (frames.json), or an RGB-D frame folder."""
+    import json
+    from pathlib import Path
+
+    np = _np()
+    if len(inputs) == 1 and Path(inputs[0]).is_dir():
+        folder = Path(inputs[0])
+        index_file = folder / "frames.json"
+        if index_file.is_file():
+            try:
+                index = json.loads(index_file.read_text())
+                frames = index["frames"]
+            except (ValueError, KeyError, TypeError) as error:
+                raise UsageError(f"{index_file}: not a frames.json written by ingest ({error})") from error
+            clouds, names, truth = [], [], []
+            for frame in frames:
+                cloud, _ = load(folder / frame["file"], units)
+                clouds.append(cloud)
+                names.append(frame["file"])
+                gt = frame.get("T_world_frame_ground_truth")
+                truth.append(np.array(gt) if gt is not None else None)
+            return clouds, names, truth
+        from . import rgbd
+
+        sequence = rgbd.find_sequence(folder)
+        calibration, _ = rgbd.calibration_for(sequence)
+        options = _native.RgbdOptions()
+        clouds, names, truth = [], [], []
+        for frame, cloud, _report in rgbd.frames_to_clouds(sequence, calibration, options):
+            clouds.append(cloud)
+            names.append(frame.depth.name)
+            truth.append(frame.T_world_frame)
+        if log:
+            log(f"{folder}: {len(clouds)} RGB-D frames ({sequence.kind})")
+        return clouds, names, truth
+    clouds, names = [], []
+    for path in inputs:
+        if Path(path).is_dir():
+            raise UsageError(f"{path} is a folder: give either one frame folder or cloud files")
+        cloud, _ = load(path, units)
+        clouds.append(cloud)
+        names.append(os.fspath(path))
+    return clouds, names, [None] * len(clouds)
+
+
+def register_sequence_files(inputs: Sequence[str | os.PathLike[str]], out: str | None = None,
+                            options: dict[str, Any] | None = None,
+                            sequence_options: dict[str, Any] | None = None, units: str = "auto",
+                            log: Callable[[str], Any] | None = None) -> dict[str, Any]:
+    """``bin/verdant register --sequence``: register, write the merged cloud, report the poses
+    (and the trajectory error when the input carries ground truth)."""
+    np = _np()
+    started = time.perf_counter()
+    clouds, names, truth = load_sequence(inputs, units, log)
+    if len(clouds) < 2:
+        raise UsageError(f"a sequence needs at least two clouds; {len(clouds)} found")
+    read_ms = (time.perf_counter() - started) * 1e3
+    report = register_sequence(clouds, names, options, sequence_options, log)
+    report["timings_ms"]["read"] = round(read_ms, 3)
+    if all(t is not None for t in truth):
+        report["ground_truth"] = absolute_trajectory_error(report["poses"], truth)
+    if out:
+        moved = []
+        for cloud, pose in zip(clouds, report["poses"]):
+            _native.transform_cloud(cloud, np.array(pose))
+            moved.append(cloud)
+        merged, dropped = _native.merge_clouds(moved)
+        voxel = report["sequence_options"]["merged_voxel_size_m"]
+        if voxel > 0:
+            grid = _native.VoxelGridOptions()
+            grid.voxel_size_m = voxel
+            merged, _ = _native.voxel_grid(merged, grid)
+        write = _native.PlyWriteOptions()
+        write.comment = f"{len(clouds)} clouds merged by verdant register --sequence"
+        _native.write_ply(merged, os.fspath(out), write)
+        report["outputs"] = {"merged": os.fspath(out), "points": len(merged)}
+        if dropped:
+            report.setdefault("warnings", []).append(
+                f"the merged cloud lacks {', '.join(dropped)}: not every input had them")
+    report["timings_ms"]["total_with_io"] = round((time.perf_counter() - started) * 1e3, 3)
+    return report
