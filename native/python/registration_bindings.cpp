@@ -24,6 +24,7 @@ py::dict result_dict(const registration::RegistrationResult& r) {
   d["rmse_xyz_m"] = r.rmse_xyz_m;
   d["inlier_distance_m"] = r.inlier_distance_m;
   d["mean_squared_distance_m2"] = r.mean_squared_distance_m2;
+  d["alignment_score"] = r.alignment_score;
   d["degenerate"] = r.degenerate;
   d["weak_directions"] = r.weak_directions;
   d["condition_number"] = r.condition_number;

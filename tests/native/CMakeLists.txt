@@ -20,6 +20,7 @@ add_executable(verdant_tests
   registration/test_icp.cpp
   registration/test_ndt.cpp
   registration/test_pipeline.cpp
+  registration/test_pose_graph.cpp
 )
 target_include_directories(verdant_tests PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}

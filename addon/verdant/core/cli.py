@@ -134,6 +134,8 @@ def _cmd_register(args: argparse.Namespace) -> int:
             args.inputs, args.out, options, {"merged_voxel_size_m": args.merged_voxel_size},
             units=args.units, log=print)
         _write_report(args, report)
+        for warning in report["warnings"]:
+            print(f"warning: {warning}", file=sys.stderr)
         summary = f"{len(report['poses'])} clouds registered, pose graph of " \
                   f"{report['pose_graph']['edges']} pairs"
         if "ground_truth" in report:

@@ -182,6 +182,7 @@ def result_report(result: dict[str, Any]) -> dict[str, Any]:
         "rmse_xyz_m": [float(v) for v in result["rmse_xyz_m"]],
         "inlier_distance_m": float(result["inlier_distance_m"]),
         "mean_squared_distance_m2": float(result["mean_squared_distance_m2"]),
+        "alignment_score": float(result["alignment_score"]),
         "iterations": int(result["iterations"]),
         "degenerate": bool(result["degenerate"]),
         "weak_directions": list(result["weak_directions"]),
@@ -286,6 +287,9 @@ def _ply_options(comment: str) -> Any:
 
 def default_sequence_options() -> dict[str, Any]:
     return {
+        # Below this fitness the fixed overlap ratio is wrong for the pair: register again from
+        # the same guess with the overlap estimated (FICP).
+        "estimate_overlap_below": 0.9,
         # A sequential result is kept without a global search when it overlaps this much.
         "accept_fitness": 0.7,
         # Loop closures: pairs two or more frames apart are registered from the poses found so
@@ -355,7 +359,7 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
 
     def attempt(source: int, target: int, guess: Any, global_search: bool, kind: str) -> dict[str, Any]:
         opts = dict(base, initial=guess.tolist(), global_search=global_search,
-                    auto_overlap=base["auto_overlap"] or global_search or kind != "sequential")
+                    auto_overlap=base["auto_overlap"] or kind != "sequential")
         report = register(clouds[source], clouds[target], opts)
         report.update({"source": source, "target": target, "kind": kind,
                        "global_search": global_search})
@@ -372,12 +376,20 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
     for i in range(1, n):
         velocity = np.linalg.inv(poses[i - 2]) @ poses[i - 1] if i >= 2 else np.eye(4)
         guess = velocity  # frame i in frame i-1, moving as the last step did
-        local = attempt(i, i - 1, guess, False, "sequential")
-        best = local
-        if not (local["converged"] and local["fitness"] >= seq["accept_fitness"]):
-            searched = attempt(i, i - 1, np.eye(4), True, "sequential, global search")
-            if (searched["converged"], searched["fitness"]) > (local["converged"], local["fitness"]):
-                best = searched
+        best = attempt(i, i - 1, guess, False, "sequential")
+        # Less overlap than the fixed ratio assumes: estimate it (FICP) from the same guess,
+        # then search every orientation. Poses of one pair compare by their MSAC score.
+        for retry in ("sequential, estimated overlap", "sequential, global search"):
+            enough = (seq["estimate_overlap_below"] if retry.endswith("estimated overlap")
+                      else seq["accept_fitness"])
+            if best["converged"] and best["fitness"] >= enough:
+                continue
+            if retry.endswith("estimated overlap") and base["auto_overlap"]:
+                continue
+            found = attempt(i, i - 1, guess if "overlap" in retry else np.eye(4),
+                            retry.endswith("global search"), retry)
+            if (found["converged"], found["alignment_score"]) > (best["converged"], best["alignment_score"]):
+                best = found
         if not best["converged"]:
             raise NotConvergedError(
                 f"{names[i]} could not be registered onto {names[i - 1]}: {best['stop_reason']}; "
@@ -424,8 +436,13 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
     final = [np.array(p) for p in graph["poses"]]
     say(f"  pose graph: {len(edges)} edges, cost {graph['initial_cost']:.3g} -> "
         f"{graph['final_cost']:.3g} ({graph['stop_reason']})")
+    warnings = []
+    if not graph["converged"]:
+        warnings.append(f"the pose graph did not converge ({graph['stop_reason']}): the poses "
+                        "are its last iterate")
     return {
         "voxel_size_m": voxel,
+        "warnings": warnings,
         "poses": [p.tolist() for p in final],
         "sequential_poses": [p.tolist() for p in poses],
         "names": list(names),
@@ -559,7 +576,7 @@ def register_sequence_files(inputs: Sequence[str | os.PathLike[str]], out: str |
         _native.write_ply(merged, os.fspath(out), write)
         report["outputs"] = {"merged": os.fspath(out), "points": len(merged)}
         if dropped:
-            report.setdefault("warnings", []).append(
+            report["warnings"].append(
                 f"the merged cloud lacks {', '.join(dropped)}: not every input had them")
     report["timings_ms"]["total_with_io"] = round((time.perf_counter() - started) * 1e3, 3)
     return report

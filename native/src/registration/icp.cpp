@@ -230,6 +230,27 @@ RegistrationResult icp(const Buffer<Eigen::Vector3f>& source, const Target& targ
   return result;
 }
 
+double alignment_score(const Buffer<Eigen::Vector3f>& source, const Target& target, const Eigen::Matrix4d& T,
+                       double tau_m) {
+  if (source.empty() || !(tau_m > 0)) return 0.0;
+  std::vector<Pair> pairs;
+  correspond(source, target, T, pairs);
+  const float limit = static_cast<float>(tau_m * tau_m);
+  require_normals(target, pairs, pairs.size(), limit);
+  const Eigen::Matrix3f R = T.block<3, 3>(0, 0).cast<float>();
+  const Eigen::Vector3f t = T.block<3, 1>(0, 3).cast<float>();
+  double sum = 0.0;
+  for (const Pair& p : pairs) {
+    if (p.squared > limit) continue;
+    const Eigen::Vector3f n = target.normals()[p.target];
+    const Eigen::Vector3f d = R * source[p.source] + t - target.points()[p.target];
+    // Where the neighbourhood gave no normal, the point distance stands in.
+    const double r2 = n.squaredNorm() > 0.5 ? static_cast<double>(n.dot(d)) * n.dot(d) : p.squared;
+    sum += std::max(0.0, 1.0 - r2 / (tau_m * tau_m));
+  }
+  return sum / static_cast<double>(source.size());
+}
+
 void evaluate(const Buffer<Eigen::Vector3f>& source, const Target& target, double inlier_distance_m,
               RegistrationResult& result) {
   std::vector<Pair> pairs;

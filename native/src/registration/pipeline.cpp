@@ -142,6 +142,7 @@ RegistrationResult run_stages(const Prepared& p, const PipelineOptions& options,
   stage = std::chrono::steady_clock::now();
   const double inlier = options.inlier_distance_m > 0 ? options.inlier_distance_m : 3.0 * p.voxel;
   evaluate(fine_source, p.index, inlier, result);
+  result.alignment_score = alignment_score(fine_source, p.index, result.T_target_source, p.voxel);
   result.timings_ms["evaluate"] = ms_since(stage);
   if (result.fitness < options.min_fitness) {
     result.converged = false;
@@ -197,19 +198,43 @@ RegistrationResult global_search(const Prepared& p, const PipelineOptions& optio
     }
   });
   std::sort(scored.begin(), scored.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+  // Many starts fall into the same basin: refine only poses that differ (non-maximum
+  // suppression: 10 degrees or two coarse voxels apart), or the few refinements would all
+  // repeat the strongest, possibly wrong, one.
+  std::vector<std::pair<double, Eigen::Matrix4d>> distinct;
+  const std::size_t wanted = static_cast<std::size_t>(std::max(1, options.global_candidates));
+  for (const auto& candidate : scored) {
+    if (candidate.first < 0 || distinct.size() == wanted) break;
+    const bool repeat = std::any_of(distinct.begin(), distinct.end(), [&](const auto& kept) {
+      const Eigen::Matrix4d d = kept.second.inverse() * candidate.second;
+      const double angle = std::acos(std::clamp((d.block<3, 3>(0, 0).trace() - 1.0) / 2.0, -1.0, 1.0));
+      return angle < 10.0 * 3.14159265358979 / 180.0 &&
+             d.block<3, 1>(0, 3).norm() < 2.0 * levels.front();
+    });
+    if (!repeat) distinct.push_back(candidate);
+  }
+  if (distinct.empty()) distinct.push_back(scored.front());
   log.push_back("global search: " + std::to_string(rotations.size()) + " starts at " + std::to_string(levels.front()) +
-                " m in " + std::to_string(static_cast<int>(ms_since(start))) + " ms");
+                " m in " + std::to_string(static_cast<int>(ms_since(start))) + " ms, " +
+                std::to_string(distinct.size()) + " distinct poses refined");
   RegistrationResult best;
-  best.fitness = -1.0;
-  const std::size_t refine = std::min<std::size_t>(std::max(1, options.global_candidates), scored.size());
-  for (std::size_t k = 0; k < refine; ++k) {
-    RegistrationResult r = run_stages(p, options, scored[k].second, progress);
-    char line[160];
-    std::snprintf(line, sizeof(line), "  candidate %zu (coarse fitness %.3f): fitness %.3f, inlier RMSE %.6f m, %s", k + 1,
-                  scored[k].first, r.fitness, r.inlier_rmse_m, r.converged ? "converged" : "not converged");
+  double best_score = -1.0;
+  for (std::size_t k = 0; k < distinct.size(); ++k) {
+    RegistrationResult r = run_stages(p, options, distinct[k].second, progress);
+    // Ranked by the MSAC score, not by the loose fitness: with partial overlap a wrong pose can
+    // bring more of the source near the target than the right one, but not as close to its
+    // surface.
+    const double score = r.alignment_score;
+    char line[200];
+    std::snprintf(line, sizeof(line),
+                  "  candidate %zu (coarse fitness %.3f): fitness %.3f, inlier RMSE %.6f m, score %.3f, %s", k + 1,
+                  distinct[k].first, r.fitness, r.inlier_rmse_m, score, r.converged ? "converged" : "not converged");
     log.push_back(line);
-    // Converged results first, then the most overlap.
-    if ((r.converged && !best.converged) || (r.converged == best.converged && r.fitness > best.fitness)) best = std::move(r);
+    // Converged results first, then the best score.
+    if ((r.converged && !best.converged) || (r.converged == best.converged && score > best_score)) {
+      best = std::move(r);
+      best_score = score;
+    }
   }
   best.timings_ms["global_search"] = ms_since(start);
   return best;

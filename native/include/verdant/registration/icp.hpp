@@ -40,4 +40,12 @@ RegistrationResult icp(const Buffer<Eigen::Vector3f>& source, const Target& targ
 void evaluate(const Buffer<Eigen::Vector3f>& source, const Target& target, double inlier_distance_m,
               RegistrationResult& result);
 
+// How well `T` (local frame) lays the source on the target: the truncated-quadratic (MSAC,
+// Torr & Zisserman 2000) score, the mean over the source of max(0, 1 - (r / tau)^2) with r the
+// point-to-plane residual of pairs closer than tau. 1 is a perfect fit of the whole source.
+// Unlike the fitness it tells a pose that lays part of the source exactly on the target from one
+// that lays more of it loosely near it (self-similar terrain under partial overlap).
+double alignment_score(const Buffer<Eigen::Vector3f>& source, const Target& target, const Eigen::Matrix4d& T,
+                       double tau_m);
+
 }  // namespace verdant::registration

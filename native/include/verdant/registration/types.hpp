@@ -35,6 +35,9 @@ struct RegistrationResult {
   double inlier_distance_m = 0.0;  // the distance used for the three above
   // PCL's getFitnessScore: mean squared nearest-neighbour distance of the source points.
   double mean_squared_distance_m2 = 0.0;
+  // MSAC score within one voxel (see alignment_score): compares poses of the same pair where
+  // the fitness cannot, as it rewards closeness to the surface and not mere nearness.
+  double alignment_score = 0.0;
   // Ill-conditioning of the final alignment (Zhang et al. 2016): directions the data do not
   // constrain, e.g. sliding along flat terrain.
   bool degenerate = false;

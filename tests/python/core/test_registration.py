@@ -1,0 +1,329 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""verdant.core.registration and `bin/verdant register`: options, known answers, sequences,
+the trajectory error, and every way a registration can fail honestly."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from datasets import shared_file
+from verdant.core import registration
+from verdant.core.errors import UsageError
+from verdant.core.native import _native
+
+ROOT = Path(__file__).resolve().parents[3]
+VERDANT = ROOT / "bin" / "verdant"
+
+
+def verdant(*args) -> subprocess.CompletedProcess:
+    return subprocess.run([str(VERDANT), *map(str, args)], capture_output=True, text=True,
+                          timeout=600)
+
+
+def rotation(axis, degrees: float) -> np.ndarray:
+    axis = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    a = math.radians(degrees)
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + math.sin(a) * K + (1 - math.cos(a)) * K @ K
+
+
+def rigid(axis, degrees: float, shift) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = rotation(axis, degrees)
+    T[:3, 3] = shift
+    return T
+
+
+def angle_deg(T: np.ndarray) -> float:
+    return math.degrees(math.acos(max(-1.0, min(1.0, (np.trace(T[:3, :3]) - 1) / 2))))
+
+
+def terrain(x0=0.0, x1=6.0, y0=0.0, y1=4.0, step=0.04, seed=1) -> np.ndarray:
+    """A hilly site: a gentle trend and mounds of random place, height and width over the whole
+    9 x 6 m area, so that no window of it looks like another or like itself turned round."""
+    rng = np.random.default_rng(seed)
+    xs, ys = np.meshgrid(np.arange(x0, x1, step), np.arange(y0, y1, step))
+    x, y = xs.ravel(), ys.ravel()
+    z = 0.08 * x + 0.03 * y + 0.01 * x * y
+    mounds = np.random.default_rng(7).uniform((0, 0, 0.1, 0.15), (9, 6, 0.7, 0.6), (40, 4))
+    for cx, cy, h, w in mounds:
+        z += h * np.exp(-((x - cx) ** 2 + (y - cy) ** 2) / (2 * w * w))
+    return np.column_stack([x, y, z]) + rng.normal(0, 0.002, (len(x), 3))
+
+
+def cloud(points: np.ndarray, T: np.ndarray | None = None, origin=(0.0, 0.0, 0.0)):
+    if T is not None:
+        points = points @ T[:3, :3].T + T[:3, 3]
+    return _native.PointCloud(np.asarray(points, dtype=np.float64) - np.asarray(origin),
+                              origin=origin)
+
+
+def pose_error(T_est, T_gt) -> tuple[float, float]:
+    dT = np.linalg.inv(np.asarray(T_gt)) @ np.asarray(T_est)
+    return angle_deg(dT), float(np.linalg.norm(dT[:3, 3]))
+
+
+# --- options ---------------------------------------------------------------------------------
+
+def test_defaults_are_the_papers_pipeline():
+    options = registration.default_options()
+    assert options["method"] == "ndt-trimmed-icp"
+    assert options["overlap"] == pytest.approx(0.95)
+    assert set(registration.METHODS) >= {"ndt-trimmed-icp", "ndt-icp", "icp", "sacia-fpfh-icp",
+                                         "sacia-shot-icp", "sacia-3dsc-icp", "ndt"}
+
+
+@pytest.mark.parametrize("key, value, words", [
+    ("method", "magic", "not one of"),
+    ("overlap", 0.0, "overlap must be above 0"),
+    ("overlap", 1.5, "at most 1"),
+    ("voxel_size_m", -1.0, "voxel_size_m must be at least 0"),
+    ("voxel_size_m", float("nan"), "must be a number"),
+    ("max_iterations", 0, "integer of at least 1"),
+    ("icp_metric", "point-to-line", "not one of"),
+    ("colour", 1, "unknown registration option"),
+])
+def test_bad_options_name_the_key(key, value, words):
+    with pytest.raises(UsageError, match=words):
+        registration.check_options({key: value})
+
+
+def test_a_guess_that_is_not_rigid_is_refused():
+    source = cloud(terrain())
+    sheared = np.eye(4)
+    sheared[0, 1] = 0.3
+    with pytest.raises((UsageError, ValueError), match="rigid|rotation"):
+        registration.register(source, source, {"initial": sheared.tolist()})
+    with pytest.raises(UsageError, match="16 finite numbers"):
+        registration.check_options({"initial": [1, 2, 3]})
+
+
+# --- pairs -------------------------------------------------------------------------------------
+
+def test_known_pose_is_recovered_and_its_inverse_is_the_inverse():
+    points = terrain()
+    T = rigid((0.2, 0.3, 1.0), 12.0, (0.25, -0.15, 0.05))
+    target, source = cloud(points), cloud(points, np.linalg.inv(T))
+    forward = registration.register(source, target, {"voxel_size_m": 0.08})
+    assert forward["converged"], forward["stop_reason"]
+    rot, shift = pose_error(forward["T_target_source"], T)
+    assert rot < 0.05 and shift < 0.005, (rot, shift)
+    backward = registration.register(target, source, {"voxel_size_m": 0.08})
+    assert backward["converged"]
+    product = np.asarray(forward["T_target_source"]) @ np.asarray(backward["T_target_source"])
+    assert angle_deg(product) < 0.05 and np.linalg.norm(product[:3, 3]) < 0.005
+    for key in ("fitness", "inlier_rmse_m", "rmse_xyz_m", "stop_reason", "degenerate",
+                "timings_ms", "iterations"):
+        assert key in forward, key
+
+
+def test_survey_coordinates_keep_their_precision():
+    points = terrain()
+    origin = (500000.0, 3500000.0, 12.0)
+    # T_target_source is absolute: a 5 degree turn about a point of the site, written about
+    # the absolute frame's origin, carries a translation of some 300 km.
+    centre = np.array(origin) + (3.0, 2.0, 0.0)
+    T = rigid((0, 0, 1), 5.0, (0.1, 0.2, 0.0))
+    T[:3, 3] += centre - T[:3, :3] @ centre
+    shifted = points + origin
+    target = cloud(shifted, origin=origin)
+    source = cloud(shifted, np.linalg.inv(T), origin=origin)
+    report = registration.register(source, target, {"voxel_size_m": 0.08})
+    assert report["converged"]
+    rot, shift = pose_error(report["T_target_source"], T)
+    assert rot < 0.05 and shift < 0.005, (rot, shift)
+
+
+def test_clouds_that_do_not_overlap_are_not_success():
+    a = cloud(terrain(0, 3, 0, 3))
+    b = cloud(terrain(0, 3, 0, 3) + (40.0, 0.0, 0.0))
+    report = registration.register(a, b, {"voxel_size_m": 0.08})
+    assert not report["converged"]
+    assert report["no_overlap"] or report["fitness"] < 0.3
+
+
+def test_flat_ground_is_flagged_degenerate():
+    xs, ys = np.meshgrid(np.arange(0, 5, 0.05), np.arange(0, 5, 0.05))
+    flat = np.column_stack([xs.ravel(), ys.ravel(), np.zeros(xs.size)])
+    report = registration.register(cloud(flat), cloud(flat + (0.01, 0, 0)), {"voxel_size_m": 0.1})
+    assert report["degenerate"]
+    assert report["weak_directions"]
+
+
+def test_empty_cloud_gets_a_clear_error():
+    with pytest.raises(Exception, match="empty|no points|points"):
+        registration.register(_native.PointCloud(np.zeros((0, 3))), cloud(terrain()))
+
+
+# --- files and the command line ----------------------------------------------------------------
+
+def write(path: Path, points: np.ndarray) -> Path:
+    _native.write_ply(cloud(points), str(path), _native.PlyWriteOptions())
+    return path
+
+
+def test_cli_register_writes_aligned_and_merged(tmp_path):
+    points = terrain()
+    T = rigid((0.1, -0.2, 1.0), 8.0, (0.2, 0.1, 0.0))
+    source = write(tmp_path / "source.ply", points @ np.linalg.inv(T)[:3, :3].T
+                   + np.linalg.inv(T)[:3, 3])
+    target = write(tmp_path / "target.ply", points)
+    result = verdant("register", source, target, "--voxel-size", "0.08",
+                     "--out", tmp_path / "aligned.ply", "--merged", tmp_path / "merged.ply",
+                     "--json", tmp_path / "r.json")
+    assert result.returncode == 0, result.stderr
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert report["converged"] and "converged (ndt-trimmed-icp)" in result.stdout
+    rot, shift = pose_error(report["T_target_source"], T)
+    assert rot < 0.05 and shift < 0.005
+    aligned, _ = _native.read_cloud(str(tmp_path / "aligned.ply"))
+    moved = np.asarray(aligned.points, dtype=float) + np.asarray(aligned.origin)
+    assert np.abs(moved - points).max() < 0.01
+    merged, _ = _native.read_cloud(str(tmp_path / "merged.ply"))
+    assert len(merged) == 2 * len(points)
+
+
+def test_cli_not_converged_writes_the_report_and_no_outputs(tmp_path):
+    a = write(tmp_path / "a.ply", terrain(0, 3, 0, 3))
+    b = write(tmp_path / "b.ply", terrain(0, 3, 0, 3) + (40.0, 0.0, 0.0))
+    result = verdant("register", a, b, "--voxel-size", "0.08", "--out", tmp_path / "out.ply",
+                     "--json", tmp_path / "r.json")
+    assert result.returncode == 1
+    assert result.stderr.startswith("verdant: error: registration did not converge")
+    assert "Traceback" not in result.stderr
+    assert not (tmp_path / "out.ply").exists()
+    assert json.loads((tmp_path / "r.json").read_text())["converged"] is False
+
+
+@pytest.mark.parametrize("args, words", [
+    (["one.ply"], "register takes SOURCE and TARGET"),
+    (["a.ply", "b.ply", "--overlap", "2"], "overlap must be"),
+    (["a.ply", "b.ply", "--initial", "1,2,3"], "16"),
+    (["a.ply", "b.ply", "--ndt-resolutions", "1,-2"], "positive"),
+    (["a.ply", "b.ply", "--method", "magic"], "invalid choice"),
+])
+def test_cli_bad_arguments_are_usage_errors(tmp_path, args, words):
+    for name in ("one.ply", "a.ply", "b.ply"):
+        write(tmp_path / name, terrain(0, 2, 0, 2, step=0.1))
+    result = verdant("register", *[tmp_path / a if a.endswith(".ply") else a for a in args])
+    assert result.returncode == 2, result.stderr
+    assert "usage: verdant register" in result.stderr and words in result.stderr
+
+
+def test_cli_sequence_of_overlapping_windows(tmp_path):
+    points = terrain(0, 9, 0, 4)
+    truth = [np.eye(4), rigid((0, 0, 1), 6.0, (0.3, 0.1, 0.02)),
+             rigid((0.1, 0, 1), -5.0, (-0.2, 0.3, 0.0))]
+    files = []
+    # Neighbours share 60 % of their area, so the fixed overlap ratio is wrong for every pair.
+    for k, (x0, T) in enumerate(zip((0.0, 1.6, 3.2), truth)):
+        window = points[(points[:, 0] >= x0) & (points[:, 0] < x0 + 4.0)]
+        # The file holds the window in its own frame: world = T * file.
+        inverse = np.linalg.inv(T)
+        files.append(write(tmp_path / f"w{k}.ply", window @ inverse[:3, :3].T + inverse[:3, 3]))
+    result = verdant("register", "--sequence", *files, "--voxel-size", "0.08",
+                     "--out", tmp_path / "merged.ply", "--json", tmp_path / "r.json")
+    assert result.returncode == 0, result.stderr
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert len(report["poses"]) == 3 and report["pose_graph"]["converged"]
+    for estimated, expected in zip(report["poses"], truth):
+        rot, shift = pose_error(estimated, expected)
+        assert rot < 0.1 and shift < 0.01, (rot, shift)
+    assert (tmp_path / "merged.ply").is_file()
+
+
+def test_sequence_needs_two_clouds_and_no_initial(tmp_path):
+    one = write(tmp_path / "one.ply", terrain(0, 2, 0, 2, step=0.1))
+    result = verdant("register", "--sequence", one, "--out", tmp_path / "m.ply")
+    assert result.returncode == 2 and "at least two clouds" in result.stderr
+    result = verdant("register", "--sequence", one, one, "--initial",
+                     ",".join(["1", "0", "0", "0"] * 4))
+    assert result.returncode == 2 and "--initial is for one pair" in result.stderr
+
+
+# --- the trajectory error ----------------------------------------------------------------------
+
+def test_ate_is_zero_for_a_rigidly_moved_trajectory_and_known_for_an_offset():
+    truth = [rigid((0, 0, 1), 10.0 * k, (k, 0.5 * k, 0.0)) for k in range(5)]
+    world = rigid((1, 1, 0), 30.0, (3, -2, 1))
+    moved = [world @ T for T in truth]
+    assert registration.absolute_trajectory_error(moved, truth)["ate_rmse_m"] < 1e-9
+    noisy = [T.copy() for T in truth]
+    for k, T in enumerate(noisy):
+        T[2, 3] += 0.01 if k % 2 else -0.01  # zero mean, so alignment cannot absorb it
+    ate = registration.absolute_trajectory_error(noisy, truth)["ate_rmse_m"]
+    assert ate == pytest.approx(0.01 * math.sqrt(24 / 25), rel=0.05)
+    with pytest.raises(UsageError):
+        registration.absolute_trajectory_error(truth[:1], truth[:1])
+
+
+# --- pose graph and cloud helpers through the bindings --------------------------------------
+
+def test_pose_graph_spreads_a_loop_closure_over_the_chain():
+    truth = [rigid((0, 0, 1), 20.0 * k, (math.cos(k) - 1.0, math.sin(k), 0.0)) for k in range(6)]
+    information = np.eye(6) * 100.0
+    pivot = np.zeros(3)
+    edges = []
+    drift = rigid((0, 0, 1), 1.0, (0.02, 0.0, 0.0))
+    for k in range(1, 6):
+        measured = np.linalg.inv(truth[k - 1]) @ truth[k] @ drift  # each step drifts a little
+        edges.append(_native.PoseGraphEdge(k - 1, k, measured, information, pivot))
+    edges.append(_native.PoseGraphEdge(0, 5, np.linalg.inv(truth[0]) @ truth[5],
+                                       information * 10, pivot))
+    chained = [np.eye(4)]
+    for edge_index in range(5):
+        chained.append(chained[-1] @ (np.linalg.inv(truth[edge_index]) @ truth[edge_index + 1] @ drift))
+    graph = _native.optimize_pose_graph(chained, edges, _native.PoseGraphOptions())
+    assert graph["converged"]
+    before = pose_error(chained[5], truth[5])
+    after = pose_error(np.asarray(graph["poses"][5]), truth[5])
+    assert after[0] < 0.5 * before[0] and after[1] < 0.5 * before[1]
+    with pytest.raises(Exception, match="no chain of edges"):
+        _native.optimize_pose_graph(chained + [np.eye(4)], edges, _native.PoseGraphOptions())
+
+
+def test_transform_and_merge_keep_the_origin():
+    origin = (600000.0, 4000000.0, 50.0)
+    a = cloud(terrain(0, 1, 0, 1, step=0.1) + origin, origin=origin)
+    before = np.asarray(a.points, dtype=float) + np.asarray(a.origin)
+    T = rigid((0, 0, 1), 90.0, (1.0, 2.0, 3.0))
+    _native.transform_cloud(a, T)
+    after = np.asarray(a.points, dtype=float) + np.asarray(a.origin)
+    expected = before @ T[:3, :3].T + T[:3, 3]
+    assert np.abs(after - expected).max() < 1e-3
+    merged, dropped = _native.merge_clouds([a, a])
+    assert len(merged) == 2 * len(a) and list(dropped) == []
+
+
+# --- real data -------------------------------------------------------------------------------
+
+def bunny_truth(name: str) -> np.ndarray:
+    """W_name from bun.conf (SOURCE.md): 'bmesh FILE tx ty tz qx qy qz qw'; the scanner's
+    convention stores the transposed rotation, bun000 is the identity."""
+    for line in shared_file("stanford-bunny-scans/bun.conf").read_text().splitlines():
+        fields = line.split()
+        if fields[:2] == ["bmesh", name]:
+            tx, ty, tz, x, y, z, w = map(float, fields[2:9])
+            R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                          [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                          [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+            T = np.eye(4)
+            T[:3, :3], T[:3, 3] = R.T, (tx, ty, tz)
+            return T
+    raise KeyError(name)
+
+
+def test_bunny_045_onto_000_from_the_identity():
+    report = registration.register_files(shared_file("stanford-bunny-scans/bun045.ply"),
+                                         shared_file("stanford-bunny-scans/bun000.ply"),
+                                         {"voxel_size_m": 0.002})
+    truth = np.linalg.inv(bunny_truth("bun000.ply")) @ bunny_truth("bun045.ply")
+    assert report["converged"]
+    rot, shift = pose_error(report["T_target_source"], truth)
+    assert rot < 0.1 and shift < 3e-4, (rot, shift)
