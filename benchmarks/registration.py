@@ -1,0 +1,429 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""bench registration: Verdant's registration against its peers, in one run on the same data.
+
+Pairs (time and accuracy of each contender on the same clouds, from the same start):
+  * Stanford bunny bun045 onto bun000 at 2 mm voxels from the identity (ground truth: bun.conf);
+  * the pcl-test grabber frames pairwise at 1 cm voxels (no ground truth: inlier RMSE and
+    fitness by one evaluation for every contender, Open3D's evaluate_registration at 1 voxel);
+  * PCL's own test pair bun0 onto bun4 (ICP from the identity, max correspondence 5 cm, 50
+    iterations), against the transform PCL's test expects.
+Contenders: Verdant from Python and from C++, the stock PCL pipeline (VoxelGrid + NDT at 10 voxels
+and 50 iterations + ICP with the trimmed rejector at 0.95, 20 iterations), Open3D point-to-point
+ICP (5 voxels, 50 iterations) and Open3D FPFH + RANSAC + point-to-plane ICP (its tutorial's
+global pipeline). Each peer's time includes its own voxel grid, as ours does.
+
+Sequences: the six bunny scans (`register --sequence`, no guesses; each pose against bun.conf)
+and the 12 TUM fr1_rpy frames (ATE after rigid alignment against groundtruth.txt) beside Open3D's
+RGB-D odometry (hybrid term) chained over the same frames.
+
+The paper's tables (Section III): time and per-axis RMSE of SAC-IA + FPFH/3DSC/SHOT (+ICP), NDT,
+NDT+ICP and NDT+Trimmed ICP on the bunny, a TUM pair and a grabber pair.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmarks.driver import Bench, data_dir, peer_program, time_program, time_python
+
+BASELINE = "Verdant (Python)"
+PCL_TEST_EXPECTED = np.array([  # PCL's test/registration/test_registration.cpp, bun0 onto bun4
+    [0.8806, 0.036481287330389023, -0.4724, 0.03453],
+    [-0.02354, 0.9992, 0.03326, -0.001519],
+    [0.4732, -0.01817, 0.8808, 0.04116],
+    [0.0, 0.0, 0.0, 1.0]])
+
+
+def _open3d():
+    import open3d
+
+    open3d.utility.set_verbosity_level(open3d.utility.VerbosityLevel.Error)
+    return open3d
+
+
+def bunny_truth(name: str) -> np.ndarray:
+    """W_name from bun.conf ('bmesh FILE tx ty tz qx qy qz qw'; the rotation stored transposed)."""
+    for line in (data_dir() / "stanford-bunny-scans" / "bun.conf").read_text().splitlines():
+        fields = line.split()
+        if fields[:2] == ["bmesh", name]:
+            tx, ty, tz, x, y, z, w = map(float, fields[2:9])
+            R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                          [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                          [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+            T = np.eye(4)
+            T[:3, :3], T[:3, 3] = R.T, (tx, ty, tz)
+            return T
+    raise KeyError(name)
+
+
+def angle_deg(T: np.ndarray) -> float:
+    return math.degrees(math.acos(max(-1.0, min(1.0, (np.trace(T[:3, :3]) - 1) / 2))))
+
+
+def pose_error(T_est: Any, T_gt: Any) -> tuple[float, float]:
+    """Rotation angle (degrees) and translation length (metres) of inverse(T_gt) * T_est."""
+    dT = np.linalg.inv(np.asarray(T_gt, dtype=float)) @ np.asarray(T_est, dtype=float)
+    return angle_deg(dT), float(np.linalg.norm(dT[:3, 3]))
+
+
+def _o3d_cloud(o3d, cloud, origin) -> Any:
+    pcd = o3d.geometry.PointCloud()
+    pcd.points = o3d.utility.Vector3dVector(np.asarray(cloud.points, dtype=float)
+                                            + np.asarray(cloud.origin) - origin)
+    return pcd
+
+
+def _local(T: np.ndarray, origin: np.ndarray) -> np.ndarray:
+    """An absolute transform in a frame whose origin is `origin`: S(-o) T S(o)."""
+    S = np.eye(4)
+    S[:3, 3] = origin
+    return np.linalg.inv(S) @ T @ S
+
+
+def _absolute(T: np.ndarray, origin: np.ndarray) -> np.ndarray:
+    S = np.eye(4)
+    S[:3, 3] = origin
+    return S @ T @ np.linalg.inv(S)
+
+
+class Pair:
+    def __init__(self, case: str, source: Path, target: Path, voxel: float,
+                 truth: np.ndarray | None, note: str = ""):
+        from verdant.core import registration
+
+        self.case, self.source_path, self.target_path = case, source, target
+        self.voxel, self.truth, self.note = voxel, truth, note
+        self.source, _ = registration.load(source)
+        self.target, _ = registration.load(target)
+        self.origin = np.asarray(self.target.origin, dtype=float)
+
+
+def _pairs(tmp: Path, quick: bool) -> list[Pair]:
+    d = data_dir()
+    bunny = d / "stanford-bunny-scans"
+    pairs = [Pair("bunny bun045 -> bun000, 2 mm", bunny / "bun045.ply", bunny / "bun000.ply", 0.002,
+                  np.linalg.inv(bunny_truth("bun000.ply")) @ bunny_truth("bun045.ply"))]
+    frames = sorted((d / "pcl-test" / "grabber_sequences" / "pcd").glob("*.pcd"))
+    for k in range(1, len(frames) if not quick else 2):
+        pairs.append(Pair(f"grabber frame {k} -> {k - 1}, 1 cm", frames[k], frames[k - 1], 0.01, None,
+                          "Kinect frames 0.25 s apart; no ground truth"))
+    return pairs
+
+
+def _evaluate(o3d, pair: Pair, T_abs: np.ndarray) -> dict[str, float]:
+    """One evaluation for every contender: Open3D's fitness and inlier RMSE of the voxelized
+    clouds within one voxel, at the contender's transform."""
+    if not hasattr(pair, "_down"):
+        pair._down = (_o3d_cloud(o3d, pair.source, pair.origin).voxel_down_sample(pair.voxel),
+                      _o3d_cloud(o3d, pair.target, pair.origin).voxel_down_sample(pair.voxel))
+    ev = o3d.pipelines.registration.evaluate_registration(pair._down[0], pair._down[1], pair.voxel,
+                                                           _local(T_abs, pair.origin))
+    out = {"fitness": float(ev.fitness), "inlier_rmse_mm": float(ev.inlier_rmse) * 1e3}
+    if pair.truth is not None:
+        rot, shift = pose_error(T_abs, pair.truth)
+        out.update(rotation_error_deg=rot, translation_error_mm=shift * 1e3)
+    return out
+
+
+def _open3d_icp(o3d, pair: Pair):
+    source = _o3d_cloud(o3d, pair.source, pair.origin)
+    target = _o3d_cloud(o3d, pair.target, pair.origin)
+    reg = o3d.pipelines.registration
+
+    def run():
+        s, t = source.voxel_down_sample(pair.voxel), target.voxel_down_sample(pair.voxel)
+        return reg.registration_icp(s, t, 5 * pair.voxel, np.eye(4),
+                                    reg.TransformationEstimationPointToPoint(),
+                                    reg.ICPConvergenceCriteria(max_iteration=50)).transformation
+    return run
+
+
+def _open3d_global(o3d, pair: Pair):
+    source = _o3d_cloud(o3d, pair.source, pair.origin)
+    target = _o3d_cloud(o3d, pair.target, pair.origin)
+    reg = o3d.pipelines.registration
+    v = pair.voxel
+
+    def features(pcd):
+        down = pcd.voxel_down_sample(v)
+        down.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=2 * v, max_nn=30))
+        fpfh = reg.compute_fpfh_feature(down, o3d.geometry.KDTreeSearchParamHybrid(radius=5 * v, max_nn=100))
+        return down, fpfh
+
+    def run():
+        o3d.utility.random.seed(1)
+        (s, sf), (t, tf) = features(source), features(target)
+        coarse = reg.registration_ransac_based_on_feature_matching(
+            s, t, sf, tf, True, 1.5 * v, reg.TransformationEstimationPointToPoint(False), 3,
+            [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9),
+             reg.CorrespondenceCheckerBasedOnDistance(1.5 * v)],
+            reg.RANSACConvergenceCriteria(100000, 0.999))
+        return reg.registration_icp(s, t, 0.4 * v, coarse.transformation,
+                                    reg.TransformationEstimationPointToPlane()).transformation
+    return run
+
+
+def _pair_benchmarks(bench: Bench, o3d, pairs: list[Pair]) -> list[dict[str, Any]]:
+    from verdant.core import registration
+
+    program = peer_program("verdant_bench_registration")
+    accuracy = []
+    for pair in pairs:
+        bench.describe_case(pair.case, source=str(pair.source_path), target=str(pair.target_path),
+                            voxel_m=pair.voxel, ground_truth=pair.truth is not None, note=pair.note)
+        options = {"voxel_size_m": pair.voxel}
+        result: dict[str, Any] = {}
+
+        def ours():
+            result["report"] = registration.register(pair.source, pair.target, options)
+
+        bench.add(pair.case, BASELINE, len(pair.source), time_python(ours, bench.repeat))
+        report = result["report"]
+        accuracy.append({"case": pair.case, "contender": BASELINE, "converged": report["converged"],
+                         **_evaluate(o3d, pair, np.array(report["T_target_source"]))})
+        for name, impl in (("Verdant (C++)", "verdant"), ("stock PCL 1.13 (C++)", "pcl")):
+            out = time_program([program, impl, pair.source_path, pair.target_path, pair.voxel,
+                                bench.repeat])
+            bench.add(pair.case, name, len(pair.source), out["samples_ms"])
+            T = np.array(out["T"]).reshape(4, 4)
+            converged = out.get("converged", out.get("icp_converged"))
+            accuracy.append({"case": pair.case, "contender": name, "converged": bool(converged),
+                             **_evaluate(o3d, pair, T)})
+        for name, make in ((f"Open3D {o3d.__version__} p2p ICP", _open3d_icp),
+                           (f"Open3D {o3d.__version__} FPFH+RANSAC+ICP", _open3d_global)):
+            run = make(o3d, pair)
+            held: dict[str, Any] = {}
+
+            def timed():
+                held["T"] = run()
+
+            bench.add(pair.case, name, len(pair.source), time_python(timed, bench.repeat))
+            accuracy.append({"case": pair.case, "contender": name, "converged": None,
+                             **_evaluate(o3d, pair, _absolute(np.asarray(held["T"]), pair.origin))})
+    return accuracy
+
+
+def _pcl_known_answer(bench: Bench) -> dict[str, Any]:
+    """PCL's own registration test, bun0 onto bun4, with PCL's settings."""
+    from verdant.core import registration
+
+    d = data_dir() / "pcl-test"
+    source, _ = registration.load(d / "bun0.pcd")
+    target, _ = registration.load(d / "bun4.pcd")
+    options = {"method": "icp", "voxel_size_m": 0.005, "fine_on_full_source": True,
+               "icp_metric": "point-to-point", "max_correspondence_m": 0.05, "max_iterations": 50}
+    held: dict[str, Any] = {}
+
+    def ours():
+        held["r"] = registration.register(source, target, options)
+
+    case = "PCL test bun0 -> bun4, ICP"
+    bench.describe_case(case, source=str(d / "bun0.pcd"), target=str(d / "bun4.pcd"),
+                        note="PCL's settings: max correspondence 5 cm, 50 iterations")
+    bench.add(case, BASELINE, len(source), time_python(ours, bench.repeat))
+    r = held["r"]
+    rot, shift = pose_error(r["T_target_source"], PCL_TEST_EXPECTED)
+    return {"case": case, "converged": r["converged"],
+            "mean_squared_distance_m2": r["mean_squared_distance_m2"],
+            "rotation_from_pcl_expected_deg": rot, "translation_from_pcl_expected_mm": shift * 1e3}
+
+
+def _bunny_sequence(bench: Bench) -> dict[str, Any]:
+    from verdant.core import registration
+
+    bunny = data_dir() / "stanford-bunny-scans"
+    names = ["bun000.ply", "bun045.ply", "bun090.ply", "bun180.ply", "bun270.ply", "bun315.ply"]
+    clouds = [registration.load(bunny / n)[0] for n in names]
+    started = time.perf_counter()
+    report = registration.register_sequence(clouds, names, {"voxel_size_m": 0.002})
+    ms = (time.perf_counter() - started) * 1e3
+    errors = []
+    for name, pose in zip(names, report["poses"]):
+        rot, shift = pose_error(pose, bunny_truth(name))
+        errors.append({"scan": name, "rotation_error_deg": rot, "translation_error_mm": shift * 1e3})
+    case = "bunny, 6 scans as a sequence, 2 mm"
+    bench.describe_case(case, files=[str(bunny / n) for n in names], note="no initial guesses")
+    bench.add(case, BASELINE, sum(len(c) for c in clouds), [ms])
+    return {"case": case, "ms": ms, "poses": errors, "pose_graph_edges": report["pose_graph"]["edges"]}
+
+
+def _tum(bench: Bench, o3d) -> dict[str, Any]:
+    from verdant.core import registration, rgbd
+    from verdant import _native
+
+    folder = data_dir() / "tum-rgbd-fr1-rpy"
+    sequence = rgbd.find_sequence(folder)
+    calibration, _ = rgbd.calibration_for(sequence)
+    truth = [f.T_world_frame for f in sequence.frames]
+    clouds = [c for _, c, _ in rgbd.frames_to_clouds(sequence, calibration, _native.RgbdOptions())]
+    names = [f.depth.name for f in sequence.frames]
+    n = len(clouds)
+    case = f"TUM fr1_rpy, {n} frames as a sequence, 2 cm"
+    bench.describe_case(case, folder=str(folder), note="clouds made before timing; ATE vs groundtruth.txt")
+    held: dict[str, Any] = {}
+
+    def ours():
+        held["r"] = registration.register_sequence(clouds, names, {"voxel_size_m": 0.02})
+
+    repeat = 1 if bench.quick else min(bench.repeat, 3)
+    samples = time_python(ours, repeat)
+    bench.add(case, BASELINE, sum(len(c) for c in clouds), samples)
+    ours_ate = registration.absolute_trajectory_error(held["r"]["poses"], truth)
+
+    # Open3D's RGB-D odometry (Steinbruecker 2011 / Park 2017 hybrid term), chained.
+    intrinsic = o3d.camera.PinholeCameraIntrinsic(640, 480, 517.3, 516.5, 318.6, 255.3)
+    images = []
+    for f in sequence.frames:
+        color, depth = o3d.io.read_image(str(f.color)), o3d.io.read_image(str(f.depth))
+        images.append(o3d.geometry.RGBDImage.create_from_color_and_depth(
+            color, depth, depth_scale=5000.0, depth_trunc=4.0, convert_rgb_to_intensity=True))
+    odometry = o3d.pipelines.odometry
+
+    def open3d():
+        poses = [np.eye(4)]
+        for k in range(1, n):
+            ok, T, _ = odometry.compute_rgbd_odometry(
+                images[k], images[k - 1], intrinsic, np.eye(4),
+                odometry.RGBDOdometryJacobianFromHybridTerm(), odometry.OdometryOption())
+            poses.append(poses[-1] @ (T if ok else np.eye(4)))
+        held["o3d"] = poses
+
+    o3d_samples = time_python(open3d, repeat)
+    bench.add(case, f"Open3D {o3d.__version__} RGB-D odometry", sum(len(c) for c in clouds), o3d_samples)
+    o3d_ate = registration.absolute_trajectory_error(held["o3d"], truth)
+    per_frame = lambda s: float(np.median(s)) / (n - 1)  # noqa: E731 - registrations per frame
+    return {"case": case, "frames": n,
+            "verdant": {"ate_rmse_cm": ours_ate["ate_rmse_m"] * 100, "ms_per_frame": per_frame(samples),
+                        "pose_graph_edges": held["r"]["pose_graph"]["edges"]},
+            "open3d": {"ate_rmse_cm": o3d_ate["ate_rmse_m"] * 100, "ms_per_frame": per_frame(o3d_samples)}}
+
+
+PAPER_METHODS = ("sacia-fpfh-icp", "sacia-3dsc-icp", "sacia-shot-icp", "ndt", "ndt-icp",
+                 "ndt-trimmed-icp")
+
+
+def _paper_tables(bench: Bench, pairs: list[Pair]) -> list[dict[str, Any]]:
+    """Section III's comparison: every method on the same pairs, from the same start."""
+    from verdant.core import registration, rgbd
+    from verdant import _native
+
+    scenes = [pairs[0]]
+    if len(pairs) > 1:
+        scenes.append(pairs[1])
+    folder = data_dir() / "tum-rgbd-fr1-rpy"
+    sequence = rgbd.find_sequence(folder)
+    calibration, _ = rgbd.calibration_for(sequence)
+    frames = [sequence.frames[0], sequence.frames[4]]
+    tum = []
+    for frame in frames:
+        cloud, _ = _native.rgbd_to_cloud(str(frame.depth), str(frame.color), calibration,
+                                         _native.RgbdOptions())
+        tum.append(cloud)
+    tum_pair = Pair.__new__(Pair)
+    tum_pair.case, tum_pair.voxel, tum_pair.note = "TUM frame 4 -> 0, 2 cm", 0.02, ""
+    tum_pair.source, tum_pair.target = tum[1], tum[0]
+    tum_pair.truth = np.linalg.inv(frames[0].T_world_frame) @ frames[1].T_world_frame
+    tum_pair.origin = np.asarray(tum[0].origin, dtype=float)
+    scenes.insert(1, tum_pair)
+    rows = []
+    for scene in scenes:
+        for method in PAPER_METHODS:
+            options = {"method": method, "voxel_size_m": scene.voxel}
+            feature = method.startswith("sacia")
+            samples, report = [], None
+            for _ in range(1 if feature or bench.quick else min(bench.repeat, 3)):
+                started = time.perf_counter()
+                report = registration.register(scene.source, scene.target, options)
+                samples.append((time.perf_counter() - started) * 1e3)
+            row = {"scene": scene.case, "method": method, "ms": float(np.median(samples)),
+                   "converged": report["converged"], "fitness": report["fitness"],
+                   "rmse_xyz_mm": [v * 1e3 for v in report["rmse_xyz_m"]],
+                   "inlier_rmse_mm": report["inlier_rmse_m"] * 1e3}
+            if scene.truth is not None:
+                rot, shift = pose_error(report["T_target_source"], scene.truth)
+                row.update(rotation_error_deg=rot, translation_error_mm=shift * 1e3)
+            rows.append(row)
+            bench.log(f"  {scene.case:<34} {method:<20} {row['ms']:10.1f} ms")
+    return rows
+
+
+def _fmt(v: Any, digits: int = 3) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    return f"{v:.{digits}f}"
+
+
+def accuracy_table(rows: list[dict[str, Any]]) -> str:
+    lines = ["| case | contender | converged | rotation error deg | translation error mm | "
+             "fitness (1 voxel) | inlier RMSE mm |", "| --- | --- | --- | ---: | ---: | ---: | ---: |"]
+    for r in rows:
+        lines.append(f"| {r['case']} | {r['contender']} | {_fmt(r['converged'])} | "
+                     f"{_fmt(r.get('rotation_error_deg'))} | {_fmt(r.get('translation_error_mm'))} | "
+                     f"{_fmt(r['fitness'])} | {_fmt(r['inlier_rmse_mm'])} |")
+    return "\n".join(lines)
+
+
+def paper_table(rows: list[dict[str, Any]]) -> str:
+    lines = ["| scene | method | ms | converged | RMSE x / y / z mm | rotation error deg | "
+             "translation error mm |", "| --- | --- | ---: | --- | ---: | ---: | ---: |"]
+    for r in rows:
+        x, y, z = r["rmse_xyz_mm"]
+        lines.append(f"| {r['scene']} | {r['method']} | {r['ms']:.1f} | {_fmt(r['converged'])} | "
+                     f"{x:.3f} / {y:.3f} / {z:.3f} | {_fmt(r.get('rotation_error_deg'))} | "
+                     f"{_fmt(r.get('translation_error_mm'))} |")
+    return "\n".join(lines)
+
+
+def paper_claims(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """NDT + Trimmed ICP against NDT + ICP per scene, as the paper states its result: time
+    change and RMSE reduction (the paper: -2 % time, -71.4 % / -87.5 % RMSE)."""
+    out = []
+    for scene in dict.fromkeys(r["scene"] for r in rows):
+        by = {r["method"]: r for r in rows if r["scene"] == scene}
+        a, b = by["ndt-trimmed-icp"], by["ndt-icp"]
+        ra, rb = np.linalg.norm(a["rmse_xyz_mm"]), np.linalg.norm(b["rmse_xyz_mm"])
+        entry = {"scene": scene, "time_change_pct": 100 * (a["ms"] / b["ms"] - 1),
+                 "rmse_change_pct": 100 * (ra / rb - 1) if rb else None}
+        if "rotation_error_deg" in a:
+            entry["rotation_error_deg"] = {"ndt-trimmed-icp": a["rotation_error_deg"],
+                                           "ndt-icp": b["rotation_error_deg"]}
+        out.append(entry)
+    return out
+
+
+def run(bench: Bench) -> None:
+    o3d = _open3d()
+    with tempfile.TemporaryDirectory(prefix="verdant-bench-") as tmp:
+        pairs = _pairs(Path(tmp), bench.quick)
+        accuracy = _pair_benchmarks(bench, o3d, pairs)
+    known = _pcl_known_answer(bench)
+    bunny = _bunny_sequence(bench)
+    tum = _tum(bench, o3d)
+    paper = _paper_tables(bench, pairs)
+    claims = paper_claims(paper)
+    bench.extra.update(accuracy=accuracy, pcl_known_answer=known, bunny_sequence=bunny,
+                       tum_sequence=tum, paper_table=paper, paper_claims=claims)
+    bench.log("\nAccuracy of each contender (one evaluation for all: Open3D's, at one voxel):\n")
+    bench.log(accuracy_table(accuracy))
+    bench.log(f"\nPCL's test pair: mean squared distance {known['mean_squared_distance_m2']:.2e} m^2, "
+              f"{known['rotation_from_pcl_expected_deg']:.3f} deg and "
+              f"{known['translation_from_pcl_expected_mm']:.2f} mm from PCL's expected transform")
+    bench.log(f"\nBunny sequence ({bunny['ms']:.0f} ms, {bunny['pose_graph_edges']} pose-graph edges):")
+    for p in bunny["poses"]:
+        bench.log(f"  {p['scan']}: {p['rotation_error_deg']:.3f} deg, {p['translation_error_mm']:.3f} mm")
+    bench.log(f"\nTUM fr1_rpy, {tum['frames']} frames: Verdant ATE {tum['verdant']['ate_rmse_cm']:.2f} cm, "
+              f"{tum['verdant']['ms_per_frame']:.0f} ms/frame; Open3D odometry ATE "
+              f"{tum['open3d']['ate_rmse_cm']:.2f} cm, {tum['open3d']['ms_per_frame']:.0f} ms/frame")
+    bench.log("\nThe paper's comparison (Section III):\n")
+    bench.log(paper_table(paper))
+    for c in claims:
+        bench.log(f"  {c['scene']}: NDT+Trimmed ICP vs NDT+ICP: time {c['time_change_pct']:+.1f} %, "
+                  f"RMSE {_fmt(c['rmse_change_pct'], 1)} % (paper: -2 %, -71.4 % / -87.5 %)")
