@@ -46,6 +46,7 @@ extension: build
 
 bench: build
 	bin/verdant bench ingest --json out/bench/ingest.json
+	bin/verdant bench registration --json out/bench/registration.json
 
 format:
 	clang-format -i $$(git ls-files 'native/*.cpp' 'native/*.hpp' 'tests/*.cpp' 'tests/*.hpp' 'benchmarks/*.cpp')

@@ -25,6 +25,8 @@ add_library(verdant STATIC
   src/preprocess/ground_filter.cpp
   src/preprocess/normals.cpp
   src/preprocess/voxel_grid.cpp
+  src/surface/mesh.cpp
+  src/surface/terrain.cpp
 )
 add_library(verdant::verdant ALIAS verdant)
 target_include_directories(verdant

@@ -13,5 +13,6 @@ namespace verdant::bindings {
 ProgressCallback wrap_progress(const pybind11::object& callback);
 
 void bind_registration(pybind11::module_& m);
+void bind_surface(pybind11::module_& m);
 
 }  // namespace verdant::bindings

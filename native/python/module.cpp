@@ -774,4 +774,5 @@ PYBIND11_MODULE(_native, m) {
       "Write a PLY atomically (temporary file, then rename), keeping the float64 origin.");
 
   verdant::bindings::bind_registration(m);
+  verdant::bindings::bind_surface(m);
 }

@@ -20,6 +20,7 @@ from . import demo_site
 from . import ingest as ingest_stage
 from . import pipeline, preprocess
 from . import registration as registration_stage
+from . import surface as surface_stage
 from .errors import EXPECTED_ERRORS, UsageError, VerdantError
 from .files import write_json
 from .native import _native
@@ -170,6 +171,26 @@ def _rotation_deg(T: list[list[float]]) -> float:
 
     trace = T[0][0] + T[1][1] + T[2][2]
     return math.degrees(math.acos(max(-1.0, min(1.0, (trace - 1.0) / 2.0))))
+
+
+def _cmd_mesh(args: argparse.Namespace) -> int:
+    options = {
+        "method": args.method,
+        "resolution_m": args.resolution,
+        "ground": args.ground,
+        "max_gap_m": -1.0 if args.fill_all_gaps else args.max_gap,
+        "smoothing": args.smoothing,
+    }
+    report = surface_stage.mesh_file(args.cloud, args.out, options, units=args.units)
+    _write_report(args, report)
+    for warning in report["warnings"]:
+        print(f"warning: {warning}", file=sys.stderr)
+    q = report["quality"]
+    print(f"{args.out}: {report['triangles']} triangles ({report['method']}, "
+          f"{report['terrain']['resolution_m']:.3g} m cells), mean distance to the data "
+          f"{q['mean_distance_m'] * 1e3:.1f} mm, {q['fraction_outside_support'] * 100:.1f} % of the "
+          f"area outside the data's support, {report['timings_ms']['total']:.0f} ms")
+    return 0
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -396,6 +417,37 @@ def build_parser() -> argparse.ArgumentParser:
                           help="with --sequence: voxel grid of the merged cloud; 0 keeps every "
                           "point (default: %(default)s)")
     register.set_defaults(command_parser=register, handler=_cmd_register)
+
+    mesh_defaults = surface_stage.default_options()
+    mesh = commands.add_parser(
+        "mesh", parents=[common], help="reconstruct the terrain surface of a cloud",
+        description="Mesh a cloud (in metres where its units are known) and measure the mesh "
+        "against the data: distance, area outside the data's support, boundary, manifold.",
+    )
+    mesh.add_argument("cloud", metavar="CLOUD", help="PLY, PCD, LAS or text cloud")
+    mesh.add_argument("--out", required=True, metavar="MESH.ply|MESH.obj",
+                      help="the mesh, with vertex colours and confidence (PLY) or colours (OBJ)")
+    mesh.add_argument("--method", choices=surface_stage.METHODS, default=mesh_defaults["method"],
+                      help="terrain: a 2.5-D height field of the ground points "
+                      "(default: %(default)s)")
+    mesh.add_argument("--resolution", type=float, default=mesh_defaults["resolution_m"],
+                      metavar="M", help="grid step; 0: twice the ground points' spacing "
+                      "(default: %(default)s)")
+    mesh.add_argument("--ground", choices=surface_stage.GROUND_MODES,
+                      default=mesh_defaults["ground"],
+                      help="which points are ground: auto (the cloud's class 2, else the ground "
+                      "filter), classified, filter, or all (default: %(default)s)")
+    mesh.add_argument("--max-gap", type=float, default=mesh_defaults["max_gap_m"], metavar="M",
+                      help="fill holes up to this far from data; 0: five cells "
+                      "(default: %(default)s)")
+    mesh.add_argument("--fill-all-gaps", action="store_true",
+                      help="fill every hole inside the grid, however far from data")
+    mesh.add_argument("--smoothing", type=float, default=mesh_defaults["smoothing"],
+                      metavar="LAMBDA", help="membrane weight against the data; 0 keeps the "
+                      "measured heights (default: %(default)s)")
+    mesh.add_argument("--units", choices=tuple(ingest_stage.UNITS_TO_METRES), default="auto",
+                      help="units of the cloud (default: %(default)s, from the file)")
+    mesh.set_defaults(command_parser=mesh, handler=_cmd_mesh)
 
     run = commands.add_parser(
         "run", parents=[common], help="run a scene file's stages (everything but rendering)",

@@ -1,0 +1,413 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include "verdant/surface/mesh.hpp"
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <numeric>
+#include <random>
+#include <stdexcept>
+#include <vector>
+
+#include "common/file.hpp"
+#include "verdant/common/kdtree.hpp"
+#include "verdant/common/parallel.hpp"
+
+namespace verdant::surface {
+
+void TriangleMesh::check_consistent() const {
+  const auto n = vertices.size();
+  if (!colors.empty() && colors.size() != n) throw std::invalid_argument("mesh colours do not match its vertices");
+  if (!confidence.empty() && confidence.size() != n) {
+    throw std::invalid_argument("mesh confidence does not match its vertices");
+  }
+  for (const auto& t : triangles) {
+    if (t[0] >= n || t[1] >= n || t[2] >= n) {
+      throw std::invalid_argument("a mesh triangle names vertex " + std::to_string(std::max({t[0], t[1], t[2]})) +
+                                  " of " + std::to_string(n));
+    }
+  }
+}
+
+namespace {
+
+std::vector<Eigen::Vector3f> shifted_vertices(const TriangleMesh& mesh, const PointCloud& cloud) {
+  const Eigen::Vector3f shift = (mesh.origin - cloud.origin).cast<float>();
+  std::vector<Eigen::Vector3f> out(mesh.vertices.size());
+  for (std::size_t i = 0; i < out.size(); ++i) out[i] = mesh.vertices[i] + shift;
+  return out;
+}
+
+void require(const PointCloud& cloud) {
+  cloud.check_consistent();
+  if (cloud.empty()) throw std::invalid_argument("the cloud is empty: nothing to measure the mesh against");
+}
+
+// Squared distance from p to triangle abc (Ericson, Real-Time Collision Detection, 5.1.5).
+double point_triangle_squared(const Eigen::Vector3d& p, const Eigen::Vector3d& a, const Eigen::Vector3d& b,
+                              const Eigen::Vector3d& c) {
+  const Eigen::Vector3d ab = b - a, ac = c - a, ap = p - a;
+  const double d1 = ab.dot(ap), d2 = ac.dot(ap);
+  if (d1 <= 0 && d2 <= 0) return ap.squaredNorm();
+  const Eigen::Vector3d bp = p - b;
+  const double d3 = ab.dot(bp), d4 = ac.dot(bp);
+  if (d3 >= 0 && d4 <= d3) return bp.squaredNorm();
+  const double vc = d1 * d4 - d3 * d2;
+  if (vc <= 0 && d1 >= 0 && d3 <= 0) return (p - (a + d1 / (d1 - d3) * ab)).squaredNorm();
+  const Eigen::Vector3d cp = p - c;
+  const double d5 = ab.dot(cp), d6 = ac.dot(cp);
+  if (d6 >= 0 && d5 <= d6) return cp.squaredNorm();
+  const double vb = d5 * d2 - d1 * d6;
+  if (vb <= 0 && d2 >= 0 && d6 <= 0) return (p - (a + d2 / (d2 - d6) * ac)).squaredNorm();
+  const double va = d3 * d6 - d5 * d4;
+  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) {
+    return (p - (b + (d4 - d3) / ((d4 - d3) + (d5 - d6)) * (c - b))).squaredNorm();
+  }
+  const double denom = 1.0 / (va + vb + vc);
+  return (p - (a + ab * (vb * denom) + ac * (vc * denom))).squaredNorm();
+}
+
+}  // namespace
+
+Buffer<float> local_spacing(const PointCloud& cloud, int k) {
+  require(cloud);
+  if (k < 1) throw std::invalid_argument("the spacing needs at least one neighbour");
+  Buffer<float> out(cloud.size());
+  if (cloud.size() == 1) {
+    out[0] = 0.0f;
+    return out;
+  }
+  const KdTree tree(cloud.points);
+  const std::size_t want = static_cast<std::size_t>(k) + 1;
+  parallel_for(cloud.size(), 4096, [&](std::size_t begin, std::size_t end) {
+    std::vector<std::uint32_t> index(want);
+    std::vector<float> d2(want);
+    for (std::size_t i = begin; i < end; ++i) {
+      const std::size_t found = tree.knn(cloud.points[i], want, index.data(), d2.data());
+      double sum = 0.0;
+      for (std::size_t j = 1; j < found; ++j) sum += std::sqrt(d2[j]);
+      out[i] = found > 1 ? static_cast<float>(sum / static_cast<double>(found - 1)) : 0.0f;
+    }
+  });
+  return out;
+}
+
+void colour_from_cloud(TriangleMesh& mesh, const PointCloud& cloud, int k, bool colours) {
+  require(cloud);
+  mesh.check_consistent();
+  if (k < 1) throw std::invalid_argument("colour mapping needs k of at least 1");
+  if (colours && !cloud.has_colors()) throw std::invalid_argument("the cloud has no colours to map onto the mesh");
+  const KdTree tree(cloud.points);
+  const Buffer<float> spacing = local_spacing(cloud);
+  const std::vector<Eigen::Vector3f> vertices = shifted_vertices(mesh, cloud);
+  if (colours) mesh.colors.assign(vertices.size(), Rgb8{});
+  mesh.confidence.assign(vertices.size(), 0.0f);
+  const std::size_t want = static_cast<std::size_t>(k);
+  parallel_for(vertices.size(), 2048, [&](std::size_t begin, std::size_t end) {
+    std::vector<std::uint32_t> index(want);
+    std::vector<float> d2(want);
+    for (std::size_t i = begin; i < end; ++i) {
+      const std::size_t found = tree.knn(vertices[i], want, index.data(), d2.data());
+      if (colours) {
+        Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+        for (std::size_t j = 0; j < found; ++j) {
+          const Rgb8 c = cloud.colors[index[j]];
+          sum += Eigen::Vector3d(c.r, c.g, c.b);
+        }
+        sum /= static_cast<double>(found);
+        mesh.colors[i] = {static_cast<std::uint8_t>(std::lround(sum.x())), static_cast<std::uint8_t>(std::lround(sum.y())),
+                          static_cast<std::uint8_t>(std::lround(sum.z()))};
+      }
+      const double s = std::max(1e-9, static_cast<double>(spacing[index[0]]));
+      mesh.confidence[i] = static_cast<float>(1.0 / (1.0 + d2[0] / (s * s)));
+    }
+  });
+}
+
+MeshQuality mesh_quality(const TriangleMesh& mesh, const PointCloud& cloud, const MeshQualityOptions& options) {
+  require(cloud);
+  mesh.check_consistent();
+  if (mesh.empty()) throw std::invalid_argument("the mesh has no triangles");
+  if (options.samples == 0) throw std::invalid_argument("the quality measure needs at least one surface sample");
+  MeshQuality q;
+  q.vertices = mesh.vertices.size();
+  q.triangles = mesh.triangles.size();
+  const std::vector<Eigen::Vector3f> v = shifted_vertices(mesh, cloud);
+
+  // Topology: edges as sorted (low, high) keys; counts give boundary and non-manifold edges.
+  std::vector<std::uint64_t> edges;
+  edges.reserve(3 * mesh.triangles.size());
+  for (const auto& t : mesh.triangles) {
+    for (int e = 0; e < 3; ++e) {
+      std::uint64_t a = t[e], b = t[(e + 1) % 3];
+      if (a > b) std::swap(a, b);
+      edges.push_back(a << 32 | b);
+    }
+  }
+  std::sort(edges.begin(), edges.end());
+  for (std::size_t i = 0; i < edges.size();) {
+    std::size_t j = i;
+    while (j < edges.size() && edges[j] == edges[i]) ++j;
+    const std::size_t count = j - i;
+    if (count == 1) {
+      ++q.boundary_edges;
+      q.boundary_length_m += (v[edges[i] >> 32] - v[edges[i] & 0xffffffffu]).norm();
+    } else if (count > 2) {
+      ++q.non_manifold_edges;
+    }
+    i = j;
+  }
+  // Vertex manifoldness: the edges opposite a vertex (its link) must form one path or cycle, or
+  // two surfaces touch at the vertex. Union-find over the link's vertices counts its pieces.
+  std::vector<std::uint32_t> start(v.size() + 1, 0), incident(3 * mesh.triangles.size());
+  for (const auto& t : mesh.triangles) {
+    for (int e = 0; e < 3; ++e) ++start[t[e] + 1];
+  }
+  std::partial_sum(start.begin(), start.end(), start.begin());
+  {
+    std::vector<std::uint32_t> fill(start.begin(), start.end() - 1);
+    for (std::uint32_t f = 0; f < mesh.triangles.size(); ++f) {
+      for (int e = 0; e < 3; ++e) incident[fill[mesh.triangles[f][e]]++] = f;
+    }
+  }
+  std::vector<std::size_t> bad(static_cast<std::size_t>(worker_count()) + 1, 0);
+  parallel_for(v.size(), 4096, [&](std::size_t begin, std::size_t end) {
+    std::vector<std::uint32_t> nodes, parent;
+    std::size_t local = 0;
+    for (std::size_t x = begin; x < end; ++x) {
+      nodes.clear();
+      for (std::uint32_t k = start[x]; k < start[x + 1]; ++k) {
+        for (std::uint32_t w : mesh.triangles[incident[k]]) {
+          if (w != x) nodes.push_back(w);
+        }
+      }
+      if (nodes.empty()) continue;
+      std::sort(nodes.begin(), nodes.end());
+      nodes.erase(std::unique(nodes.begin(), nodes.end()), nodes.end());
+      parent.resize(nodes.size());
+      std::iota(parent.begin(), parent.end(), 0u);
+      auto find = [&](std::uint32_t a) {
+        while (parent[a] != a) a = parent[a] = parent[parent[a]];
+        return a;
+      };
+      auto id = [&](std::uint32_t w) {
+        return static_cast<std::uint32_t>(std::lower_bound(nodes.begin(), nodes.end(), w) - nodes.begin());
+      };
+      std::size_t pieces = nodes.size();
+      for (std::uint32_t k = start[x]; k < start[x + 1]; ++k) {
+        const auto& t = mesh.triangles[incident[k]];
+        std::uint32_t other[2], n = 0;
+        for (std::uint32_t w : t) {
+          if (w != x && n < 2) other[n++] = w;
+        }
+        if (n < 2) continue;  // a degenerate triangle repeating the vertex
+        const std::uint32_t a = find(id(other[0])), b = find(id(other[1]));
+        if (a != b) {
+          parent[a] = b;
+          --pieces;
+        }
+      }
+      if (pieces > 1) ++local;
+    }
+#pragma omp critical(verdant_mesh_manifold)
+    bad[0] += local;
+  });
+  q.non_manifold_vertices = bad[0];
+  q.manifold = q.non_manifold_edges == 0 && q.non_manifold_vertices == 0;
+  q.watertight = q.manifold && q.boundary_edges == 0;
+
+  // Uniform samples over the surface (area-weighted triangle, then uniform barycentrics).
+  std::vector<double> cumulative(mesh.triangles.size());
+  double area = 0.0;
+  for (std::size_t f = 0; f < mesh.triangles.size(); ++f) {
+    const auto& t = mesh.triangles[f];
+    area += 0.5 * static_cast<double>((v[t[1]] - v[t[0]]).cross(v[t[2]] - v[t[0]]).norm());
+    cumulative[f] = area;
+  }
+  q.area_m2 = area;
+  if (!(area > 0)) throw std::invalid_argument("every mesh triangle is degenerate (zero area)");
+  std::vector<Eigen::Vector3f> samples(options.samples);
+  std::mt19937_64 rng(options.seed);
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  for (auto& s : samples) {
+    const double pick = uniform(rng) * area;
+    const std::size_t f = std::min<std::size_t>(
+        static_cast<std::size_t>(std::lower_bound(cumulative.begin(), cumulative.end(), pick) - cumulative.begin()),
+        cumulative.size() - 1);
+    const auto& t = mesh.triangles[f];
+    const double r1 = std::sqrt(uniform(rng)), r2 = uniform(rng);
+    s = (static_cast<float>(1.0 - r1) * v[t[0]] + static_cast<float>(r1 * (1.0 - r2)) * v[t[1]] +
+         static_cast<float>(r1 * r2) * v[t[2]]);
+  }
+
+  const KdTree data(cloud.points);
+  const Buffer<float> spacing = local_spacing(cloud);
+  {
+    std::vector<float> sorted(spacing.begin(), spacing.end());
+    std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+    q.point_spacing_m = sorted[sorted.size() / 2];
+  }
+  std::vector<float> distance(samples.size());
+  std::vector<std::uint8_t> outside(samples.size());
+  parallel_for(samples.size(), 4096, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t i = begin; i < end; ++i) {
+      const auto [j, d2] = data.nearest(samples[i]);
+      distance[i] = std::sqrt(d2);
+      outside[i] = distance[i] > options.support_spacings * spacing[j] ? 1 : 0;
+    }
+  });
+  double sum = 0.0, worst = 0.0;
+  std::size_t out = 0;
+  for (std::size_t i = 0; i < samples.size(); ++i) {
+    sum += distance[i];
+    worst = std::max(worst, static_cast<double>(distance[i]));
+    out += outside[i];
+  }
+  q.surface_mean_distance_m = sum / static_cast<double>(samples.size());
+  q.surface_max_distance_m = worst;
+  q.fraction_outside_support = static_cast<double>(out) / static_cast<double>(samples.size());
+  q.area_outside_support_m2 = q.fraction_outside_support * area;
+
+  // Point-to-triangle distance of every input point over the triangles whose centroids are
+  // nearest (exact for meshes whose triangles are no larger than their neighbourhood).
+  std::vector<Eigen::Vector3f> centroids(mesh.triangles.size());
+  for (std::size_t f = 0; f < centroids.size(); ++f) {
+    const auto& t = mesh.triangles[f];
+    centroids[f] = (v[t[0]] + v[t[1]] + v[t[2]]) / 3.0f;
+  }
+  const KdTree faces(centroids);
+  std::vector<float> back(cloud.size());
+  constexpr std::size_t kFaces = 8;
+  parallel_for(cloud.size(), 2048, [&](std::size_t begin, std::size_t end) {
+    std::uint32_t index[kFaces];
+    float d2[kFaces];
+    for (std::size_t i = begin; i < end; ++i) {
+      const Eigen::Vector3d p = cloud.points[i].cast<double>();
+      const std::size_t found = faces.knn(cloud.points[i], kFaces, index, d2);
+      double best = std::numeric_limits<double>::infinity();
+      for (std::size_t k = 0; k < found; ++k) {
+        const auto& t = mesh.triangles[index[k]];
+        best = std::min(best, point_triangle_squared(p, v[t[0]].cast<double>(), v[t[1]].cast<double>(),
+                                                     v[t[2]].cast<double>()));
+      }
+      back[i] = static_cast<float>(std::sqrt(best));
+    }
+  });
+  q.mean_distance_m = std::accumulate(back.begin(), back.end(), 0.0) / static_cast<double>(back.size());
+  q.max_distance_m = *std::max_element(back.begin(), back.end());
+  return q;
+}
+
+namespace {
+
+std::string number(double value) {
+  char text[64];
+  std::snprintf(text, sizeof(text), "%.17g", value);
+  return text;
+}
+
+bool ends_with(const std::string& s, const char* suffix) {
+  const std::size_t n = std::strlen(suffix);
+  if (s.size() < n) return false;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (std::tolower(static_cast<unsigned char>(s[s.size() - n + i])) != suffix[i]) return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+void write_mesh(const TriangleMesh& mesh, const std::string& path, MeshFormat format, const std::string& comment) {
+  mesh.check_consistent();
+  if (comment.find_first_of("\r\n") != std::string::npos) throw std::invalid_argument("a mesh comment must be one line");
+  if (format == MeshFormat::kAuto) {
+    if (ends_with(path, ".ply")) {
+      format = MeshFormat::kPly;
+    } else if (ends_with(path, ".obj")) {
+      format = MeshFormat::kObj;
+    } else {
+      throw std::invalid_argument(path + ": give a .ply or .obj file name for the mesh");
+    }
+  }
+  const std::string origin = number(mesh.origin.x()) + " " + number(mesh.origin.y()) + " " + number(mesh.origin.z());
+  detail::AtomicFile file(path);
+  const bool colours = !mesh.colors.empty(), confidence = !mesh.confidence.empty();
+  if (format == MeshFormat::kPly) {
+    std::string header = "ply\nformat binary_little_endian 1.0\ncomment written by Verdant " VERDANT_VERSION "\n";
+    if (!comment.empty()) header += "comment " + comment + "\n";
+    header += "obj_info verdant_origin " + origin + "\n";
+    header += "element vertex " + std::to_string(mesh.vertices.size()) + "\n";
+    header += "property float x\nproperty float y\nproperty float z\n";
+    if (colours) header += "property uchar red\nproperty uchar green\nproperty uchar blue\n";
+    if (confidence) header += "property float confidence\n";
+    header += "element face " + std::to_string(mesh.triangles.size()) + "\n";
+    header += "property list uchar uint vertex_indices\nend_header\n";
+    file.write(header);
+    const std::size_t stride = 12 + (colours ? 3 : 0) + (confidence ? 4 : 0);
+    std::vector<char> block;
+    constexpr std::size_t kChunk = 65536;
+    for (std::size_t first = 0; first < mesh.vertices.size(); first += kChunk) {
+      const std::size_t last = std::min(mesh.vertices.size(), first + kChunk);
+      block.resize((last - first) * stride);
+      char* out = block.data();
+      for (std::size_t i = first; i < last; ++i) {
+        std::memcpy(out, mesh.vertices[i].data(), 12);
+        out += 12;
+        if (colours) {
+          *out++ = static_cast<char>(mesh.colors[i].r);
+          *out++ = static_cast<char>(mesh.colors[i].g);
+          *out++ = static_cast<char>(mesh.colors[i].b);
+        }
+        if (confidence) {
+          std::memcpy(out, &mesh.confidence[i], 4);
+          out += 4;
+        }
+      }
+      file.write(block.data(), block.size());
+    }
+    for (std::size_t first = 0; first < mesh.triangles.size(); first += kChunk) {
+      const std::size_t last = std::min(mesh.triangles.size(), first + kChunk);
+      block.resize((last - first) * 13);
+      char* out = block.data();
+      for (std::size_t f = first; f < last; ++f) {
+        *out++ = 3;
+        std::memcpy(out, mesh.triangles[f].data(), 12);
+        out += 12;
+      }
+      file.write(block.data(), block.size());
+    }
+  } else {
+    std::string text = "# written by Verdant " VERDANT_VERSION "\n";
+    if (!comment.empty()) text += "# " + comment + "\n";
+    text += "# verdant_origin " + origin + "\n";
+    char line[160];
+    for (std::size_t i = 0; i < mesh.vertices.size(); ++i) {
+      const auto& p = mesh.vertices[i];
+      if (colours) {
+        std::snprintf(line, sizeof(line), "v %.9g %.9g %.9g %.4f %.4f %.4f\n", p.x(), p.y(), p.z(),
+                      mesh.colors[i].r / 255.0, mesh.colors[i].g / 255.0, mesh.colors[i].b / 255.0);
+      } else {
+        std::snprintf(line, sizeof(line), "v %.9g %.9g %.9g\n", p.x(), p.y(), p.z());
+      }
+      text += line;
+      if (text.size() > (1u << 20)) {
+        file.write(text);
+        text.clear();
+      }
+    }
+    for (const auto& t : mesh.triangles) {
+      std::snprintf(line, sizeof(line), "f %u %u %u\n", t[0] + 1, t[1] + 1, t[2] + 1);
+      text += line;
+      if (text.size() > (1u << 20)) {
+        file.write(text);
+        text.clear();
+      }
+    }
+    file.write(text);
+  }
+  file.commit();
+}
+
+}  // namespace verdant::surface

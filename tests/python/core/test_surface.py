@@ -1,0 +1,126 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""verdant.core.surface and `bin/verdant mesh`: options, the terrain on known ground, the report
+and its quality figures, bad input, and real airborne LiDAR."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from datasets import shared_file
+from verdant.core import surface
+from verdant.core.errors import UsageError
+from verdant.core.native import _native
+
+ROOT = Path(__file__).resolve().parents[3]
+VERDANT = ROOT / "bin" / "verdant"
+
+
+def verdant(*args) -> subprocess.CompletedProcess:
+    return subprocess.run([str(VERDANT), *map(str, args)], capture_output=True, text=True,
+                          timeout=600)
+
+
+def hill(n: int = 40000, seed: int = 2) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    x, y = rng.uniform(0, 30, n), rng.uniform(0, 20, n)
+    return np.column_stack([x, y, height(x, y)])
+
+
+def height(x, y):
+    return 2.0 * np.exp(-((x - 15) ** 2 + (y - 10) ** 2) / 40.0) + 0.05 * x
+
+
+def write_cloud(path: Path, points: np.ndarray, colours=None, origin=(0.0, 0.0, 0.0)) -> Path:
+    cloud = _native.PointCloud(points - np.asarray(origin), colors=colours, origin=origin)
+    _native.write_ply(cloud, str(path), _native.PlyWriteOptions())
+    return path
+
+
+@pytest.mark.parametrize("key, value, words", [
+    ("method", "marching-cubes", "not one of"),
+    ("ground", "soil", "not one of"),
+    ("resolution_m", -1.0, "at least 0"),
+    ("smoothing", float("inf"), "smoothing must be"),
+    ("colour_neighbours", 0, "at least 1"),
+    ("depth", 8, "unknown mesh option"),
+])
+def test_bad_options_name_the_key(key, value, words):
+    with pytest.raises(UsageError, match=words):
+        surface.check_options({key: value})
+
+
+def test_terrain_follows_a_known_hill_and_keeps_the_origin():
+    origin = (400000.0, 5000000.0, 200.0)
+    points = hill() + origin
+    cloud = _native.PointCloud(points - origin, origin=origin)
+    mesh, report, ground = surface.terrain(cloud, {"ground": "all", "resolution_m": 0.5})
+    assert report["ground_source"] == "all points" and len(ground) == len(cloud)
+    assert tuple(mesh.origin) == origin
+    v = mesh.vertices.astype(float) + origin
+    error = v[:, 2] - origin[2] - height(v[:, 0] - origin[0], v[:, 1] - origin[1])
+    # Bilinear over 0.5 m cells of a 2 m hill: the curvature costs a few millimetres.
+    assert np.sqrt(np.mean(error ** 2)) < 0.01
+    q = surface.quality(mesh, cloud)
+    assert q["mean_distance_m"] < 0.01 and q["manifold"] and not q["watertight"]
+    assert q["fraction_outside_support"] < 0.01
+
+
+def test_cli_mesh_writes_ply_and_obj_with_the_report(tmp_path):
+    rng = np.random.default_rng(4)
+    points = hill(20000)
+    colours = rng.integers(0, 255, (len(points), 3), dtype=np.uint8)
+    cloud = write_cloud(tmp_path / "site.ply", points, colours)
+    result = verdant("mesh", cloud, "--ground", "all", "--units", "m",
+                     "--out", tmp_path / "terrain.ply", "--json", tmp_path / "r.json")
+    assert result.returncode == 0, result.stderr
+    report = json.loads((tmp_path / "r.json").read_text())
+    for key in ("vertices", "triangles", "has_color", "quality", "terrain", "timings_ms", "outputs"):
+        assert key in report, key
+    for key in ("mean_distance_m", "max_distance_m", "area_outside_support_m2", "boundary_length_m",
+                "manifold", "watertight", "triangles"):
+        assert key in report["quality"], key
+    assert report["has_color"] and report["units"] == "m"
+    header = (tmp_path / "terrain.ply").read_bytes()[:600].decode("latin-1")
+    assert "element face" in header and "property uchar red" in header
+    assert "property float confidence" in header
+    obj = verdant("mesh", cloud, "--ground", "all", "--out", tmp_path / "terrain.obj")
+    assert obj.returncode == 0, obj.stderr
+    text = (tmp_path / "terrain.obj").read_text()
+    assert "# verdant_origin" in text and text.count("\nf ") == report["triangles"]
+
+
+@pytest.mark.parametrize("args, status, words", [
+    (["--out", "x.stl"], 2, "give a .ply or .obj file name"),
+    (["--out", "x.ply", "--method", "poisson"], 2, "invalid choice"),
+    (["--out", "x.ply", "--resolution", "-2"], 2, "resolution_m must be"),
+    (["--out", "x.ply", "--ground", "classified"], 1, "no point is classified as ground"),
+    (["--out", "x.ply", "--resolution", "0.00001", "--ground", "all"], 1,
+     "use a resolution of at least"),
+])
+def test_cli_mesh_bad_input(tmp_path, args, status, words):
+    cloud = write_cloud(tmp_path / "site.ply", hill(3000))
+    result = verdant("mesh", cloud, *[str(tmp_path / a) if a.startswith("x.") else a for a in args])
+    assert result.returncode == status, result.stderr
+    assert words in result.stderr and "Traceback" not in result.stderr
+    assert not list(tmp_path.glob("x.*"))
+
+
+def test_too_few_points_is_a_clear_error(tmp_path):
+    cloud = write_cloud(tmp_path / "two.ply", np.array([[0.0, 0, 0], [1, 1, 0]]))
+    result = verdant("mesh", cloud, "--ground", "all", "--out", tmp_path / "m.ply")
+    assert result.returncode == 1 and "a terrain needs at least 3" in result.stderr
+
+
+def test_autzen_terrain_from_its_ground_class(tmp_path):
+    report = surface.mesh_file(shared_file("pdal-autzen/autzen_trim.las"), tmp_path / "a.ply")
+    assert report["units"] == "m"  # converted from the file's feet
+    assert report["terrain"]["ground_source"] == "classification"
+    q = report["quality"]
+    assert q["mean_distance_m"] < 0.1 and q["non_manifold_edges"] == 0
+    assert report["has_color"]  # the LAS carries RGB: the terrain takes the ground's colours
+    assert (tmp_path / "a.ply").is_file()
