@@ -41,7 +41,14 @@ def render_scene(scene_path: str | Path, out_dir: str | Path | None = None) -> d
     scene = bpy.context.scene
     for cloud in report["stages"].get("ingest", {}).get("clouds", []):
         bpy.ops.verdant.import_scan(filepath=cloud["output"])
-    objects = scan_objects.scan_objects(scene)
+    terrain = report["stages"].get("mesh", {}).get("outputs", {}).get("mesh")
+    if terrain:
+        bpy.ops.verdant.import_terrain(filepath=terrain)
+        # The surface stands for the ground the scans sampled: render it, keep the scans in the
+        # file for reference.
+        for obj in scan_objects.scan_objects(scene):
+            obj.hide_render = True
+    objects = scan_objects.terrain_objects(scene) or scan_objects.scan_objects(scene)
     if not objects:
         raise ValueError(f"{scene_path}: the scene produced nothing to render")
     low, high = render.world_bounds(objects)

@@ -10,6 +10,7 @@ from bpy_extras.io_utils import ImportHelper
 
 from . import scan_objects
 from .core import ingest as core_ingest
+from .core import surface as core_surface
 from .core.errors import EXPECTED_ERRORS
 
 
@@ -76,8 +77,42 @@ class VERDANT_OT_import_scan(bpy.types.Operator, ImportHelper):
         return {"FINISHED"}
 
 
+class VERDANT_OT_import_terrain(bpy.types.Operator, ImportHelper):
+    """Import a terrain mesh written by Verdant (bin/verdant mesh) with its colours"""
+
+    bl_idname = "verdant.import_terrain"
+    bl_label = "Import Terrain"
+    bl_options = {"REGISTER", "UNDO"}
+
+    filename_ext = ".ply"
+    filter_glob: bpy.props.StringProperty(default="*.ply", options={"HIDDEN"})
+
+    @classmethod
+    def poll(cls, context):
+        if context.mode != "OBJECT":
+            cls.poll_message_set("Switch to Object Mode to import a terrain")
+            return False
+        return True
+
+    def execute(self, context):
+        path = Path(self.filepath)
+        try:
+            mesh = core_surface.read_mesh(path)
+        except EXPECTED_ERRORS as error:
+            self.report({"ERROR"}, str(error))
+            return {"CANCELLED"}
+        obj = scan_objects.mesh_to_object(context, mesh, path.stem, path)
+        for other in context.selected_objects:
+            other.select_set(False)
+        obj.select_set(True)
+        context.view_layer.objects.active = obj
+        self.report({"INFO"}, f"Imported {len(mesh['triangles'])} triangles from {path.name}")
+        return {"FINISHED"}
+
+
 def menu_import(self, context):
     self.layout.operator(VERDANT_OT_import_scan.bl_idname, text="Verdant Scan (.ply, .pcd)")
+    self.layout.operator(VERDANT_OT_import_terrain.bl_idname, text="Verdant Terrain (.ply)")
 
 
-CLASSES = (VERDANT_OT_import_scan,)
+CLASSES = (VERDANT_OT_import_scan, VERDANT_OT_import_terrain)

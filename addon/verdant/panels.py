@@ -6,7 +6,7 @@ from __future__ import annotations
 import bpy
 
 from . import scan_objects
-from .operators import VERDANT_OT_import_scan
+from .operators import VERDANT_OT_import_scan, VERDANT_OT_import_terrain
 
 
 class VIEW3D_PT_verdant_scan(bpy.types.Panel):
@@ -23,6 +23,7 @@ class VIEW3D_PT_verdant_scan(bpy.types.Panel):
         column.prop(settings, "drop_non_finite")
         column.prop(settings, "point_radius")
         layout.operator(VERDANT_OT_import_scan.bl_idname, icon="IMPORT")
+        layout.operator(VERDANT_OT_import_terrain.bl_idname, icon="MESH_GRID")
 
         scans = scan_objects.scan_objects(context.scene)
         if not scans:

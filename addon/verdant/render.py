@@ -100,7 +100,8 @@ def configure_cycles(scene: bpy.types.Scene, samples: int, width: int, height: i
 
 def render_still(scene: bpy.types.Scene, path: str | os.PathLike[str]) -> Path:
     """Render the active camera to a PNG; written beside the target, then renamed into place."""
-    target = Path(path)
+    # Blender reads relative paths against the open .blend ('//'), not the working folder.
+    target = Path(path).resolve()
     target.parent.mkdir(parents=True, exist_ok=True)
     temp = target.with_name(f".{target.stem}.partial.png")
     scene.render.filepath = str(temp)
@@ -117,7 +118,7 @@ def render_still(scene: bpy.types.Scene, path: str | os.PathLike[str]) -> Path:
 
 def save_blend(path: str | os.PathLike[str]) -> Path:
     """Save the open file. Blender writes to '<path>@' and renames, so no half file remains."""
-    target = Path(path)
+    target = Path(path).resolve()  # Blender refuses a relative path here
     target.parent.mkdir(parents=True, exist_ok=True)
     bpy.ops.wm.save_as_mainfile(filepath=str(target), check_existing=False, compress=True)
     return target

@@ -142,3 +142,64 @@ def cloud_to_object(
 
     context.collection.objects.link(obj)
     return obj
+
+
+TERRAIN_MATERIAL = "Verdant Terrain Colour"
+CONFIDENCE_ATTRIBUTE = "verdant_confidence"
+
+
+def terrain_objects(scene: bpy.types.Scene) -> list[bpy.types.Object]:
+    return [obj for obj in scene.objects if obj.get(OBJECT_KIND_KEY) == "terrain"]
+
+
+def _terrain_material() -> bpy.types.Material:
+    material = bpy.data.materials.get(TERRAIN_MATERIAL)
+    if material is not None:
+        return material
+    material = bpy.data.materials.new(TERRAIN_MATERIAL)
+    material.use_nodes = True
+    nodes = material.node_tree.nodes
+    shader = nodes.get("Principled BSDF")
+    shader.inputs["Roughness"].default_value = 0.9
+    attribute = nodes.new("ShaderNodeAttribute")
+    attribute.attribute_name = COLOR_ATTRIBUTE
+    attribute.location = (-300, 200)
+    material.node_tree.links.new(attribute.outputs["Color"], shader.inputs["Base Color"])
+    return material
+
+
+def mesh_to_object(context: bpy.types.Context, mesh_data: dict, name: str,
+                   source: str | Path) -> bpy.types.Object:
+    """A terrain mesh (verdant.core.surface.read_mesh) as an object placed by the site origin,
+    with its vertex colours and confidence as attributes."""
+    vertices, triangles = mesh_data["vertices"], mesh_data["triangles"]
+    mesh = bpy.data.meshes.new(name)
+    mesh.vertices.add(len(vertices))
+    mesh.vertices.foreach_set("co", np.ascontiguousarray(vertices, dtype=np.float32).ravel())
+    mesh.loops.add(3 * len(triangles))
+    mesh.loops.foreach_set("vertex_index", np.ascontiguousarray(triangles, dtype=np.int32).ravel())
+    mesh.polygons.add(len(triangles))
+    mesh.polygons.foreach_set("loop_start", np.arange(0, 3 * len(triangles), 3, dtype=np.int32))
+    mesh.polygons.foreach_set("loop_total", np.full(len(triangles), 3, dtype=np.int32))
+    if mesh_data["colors"] is not None:
+        attribute = mesh.color_attributes.new(COLOR_ATTRIBUTE, "FLOAT_COLOR", "POINT")
+        rgba = np.ones((len(vertices), 4), dtype=np.float32)
+        rgba[:, :3] = mesh_data["colors"] / np.float32(255.0)
+        attribute.data.foreach_set("color_srgb", rgba.ravel())
+        mesh.color_attributes.active_color = attribute
+    if mesh_data["confidence"] is not None:
+        confidence = mesh.attributes.new(CONFIDENCE_ATTRIBUTE, "FLOAT", "POINT")
+        confidence.data.foreach_set("value", np.ascontiguousarray(mesh_data["confidence"]))
+    mesh.update(calc_edges=True)
+    mesh.validate(clean_customdata=False)
+    mesh.materials.append(_terrain_material())
+
+    obj = bpy.data.objects.new(name, mesh)
+    origin = np.asarray(mesh_data["origin"], dtype=np.float64)
+    base = ensure_site_origin(context.scene, origin)
+    obj.location = tuple(float(v) for v in (origin - base))
+    obj[OBJECT_ORIGIN_KEY] = [float(v) for v in origin]
+    obj[OBJECT_SOURCE_KEY] = str(source)
+    obj[OBJECT_KIND_KEY] = "terrain"
+    context.collection.objects.link(obj)
+    return obj

@@ -53,3 +53,17 @@ def test_a_scene_with_a_bad_input_fails_cleanly(tmp_path):
     with pytest.raises(ValueError, match="truncated"):
         headless.render_scene(scene_file, tmp_path / "out")
     assert not (tmp_path / "out" / "render").exists()
+
+
+def test_a_relative_output_folder_is_taken_from_the_working_folder(tmp_path, monkeypatch):
+    # `make demo` passes `--out out/demo`; Blender itself reads relative paths against the open
+    # .blend file, and refuses them when saving.
+    demo_site.generate(tmp_path / "site", seed=3, density_per_m2=2.0)
+    (tmp_path / "s.toml").write_text(
+        '[scene]\nname = "rel"\n[ingest]\ninputs = ["site/drone_lidar.ply"]\nunits = "m"\n'
+        "[render]\nsamples = 1\nresolution_x = 32\nresolution_y = 18\n")
+    monkeypatch.chdir(tmp_path)
+    report = headless.render_scene("s.toml", "out")
+    assert (tmp_path / "out" / "render" / "birdseye.png").is_file()
+    assert (tmp_path / "out" / "rel.blend").is_file()
+    assert report["render"]["blend"] == str(tmp_path / "out" / "rel.blend")

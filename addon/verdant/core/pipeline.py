@@ -18,6 +18,7 @@ from .files import write_json
 from .native import _native
 from .errors import SceneError
 from . import preprocess
+from . import surface as surface_stage
 from .scene import BOOL, CHOICE, FLOAT, FLOATS, INPUT_FILES, INT, STR, Key, Scene, define_section
 
 Log = Callable[[str], None]
@@ -110,7 +111,61 @@ def _run_ingest(scene: Scene, out_dir: Path, log: Log) -> dict[str, Any]:
     return {"clouds": clouds, "points": sum(c["points"] for c in clouds)}
 
 
-STAGES: list[Stage] = [Stage("ingest", _run_ingest)]
+_mesh_defaults = surface_stage.default_options()
+define_section(
+    "mesh",
+    "The surface the plants stand on, made from every ingested cloud together; written to "
+    "`mesh/terrain.ply` with vertex colours, confidence and the float64 origin.",
+    [
+        Key("method", CHOICE, _mesh_defaults["method"],
+            "terrain: a 2.5-D height field of the ground points", choices=surface_stage.METHODS),
+        Key("resolution_m", FLOAT, _mesh_defaults["resolution_m"],
+            "grid step; 0: twice the ground points' median spacing", minimum=0, maximum=1e4),
+        Key("ground", CHOICE, _mesh_defaults["ground"],
+            "which points are ground: the cloud's class 2 (auto falls back to the ground filter), "
+            "the filter, or every point", choices=surface_stage.GROUND_MODES),
+        Key("max_gap_m", FLOAT, _mesh_defaults["max_gap_m"],
+            "fill holes up to this far from data (0: five cells; negative: every hole)",
+            minimum=-1e9, maximum=1e9),
+        Key("smoothing", FLOAT, _mesh_defaults["smoothing"],
+            "membrane weight against the data; 0 fits the data alone", minimum=0, maximum=1e6),
+        Key("colour_neighbours", INT, _mesh_defaults["colour_neighbours"],
+            "k of the colour mapping", minimum=1, maximum=1000),
+    ],
+)
+
+
+def _run_mesh(scene: Scene, out_dir: Path, log: Log) -> dict[str, Any]:
+    section = scene.section("mesh")
+    options = {key: section[key] for key in ("method", "resolution_m", "ground", "max_gap_m",
+                                               "smoothing", "colour_neighbours")}
+    if not scene.has("ingest"):
+        raise SceneError(f"{scene.path or 'scene'}: [mesh] needs clouds: add an [ingest] section")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_json(out_dir / "options.json", scene.effective()["mesh"])
+    # The ingest stage's outputs, named as it names them.
+    clouds = [out_dir.parent / "ingest" / f"{name}.ply"
+              for name in _unique_names(scene.section("ingest")["inputs"])]
+    if len(clouds) == 1:
+        source = clouds[0]
+    else:
+        # Several scans of one site, already in one frame (registration joins them otherwise).
+        parts = [_native.read_cloud(str(p))[0] for p in clouds]
+        merged, _dropped = _native.merge_clouds(parts)
+        source = out_dir / "merged.ply"
+        _native.write_ply(merged, str(source), _native.PlyWriteOptions())
+    report = surface_stage.mesh_file(source, out_dir / "terrain.ply", options, units="m")
+    q = report["quality"]
+    log(f"  mesh {report['method']}: {report['triangles']} triangles at "
+        f"{report['terrain']['resolution_m']:.3g} m, mean distance {q['mean_distance_m'] * 1e3:.1f} mm, "
+        f"{q['fraction_outside_support'] * 100:.1f} % outside the data "
+        f"({report['timings_ms']['total']:.0f} ms)")
+    for warning in report["warnings"]:
+        log(f"  warning: {warning}")
+    return report
+
+
+STAGES: list[Stage] = [Stage("ingest", _run_ingest), Stage("mesh", _run_mesh)]
 
 # Rendering runs inside Blender (``bin/verdant render``), not in :func:`run`; its section is
 # defined here so that every scene file validates the same way under ``run`` and ``render``.

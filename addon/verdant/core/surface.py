@@ -137,3 +137,93 @@ def mesh_file(path: str | os.PathLike[str], out: str | os.PathLike[str] | None,
         report["outputs"] = {"mesh": os.fspath(out)}
     report["timings_ms"]["total"] = round((time.perf_counter() - started) * 1e3, 3)
     return report
+
+
+_PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
+              "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4",
+              "uint32": "u4", "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}
+
+
+def read_mesh(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """A triangle mesh written by :func:`mesh_file` (or any binary little-endian PLY of
+    triangles): ``vertices`` (N, 3) float32 relative to ``origin`` (float64, from the
+    ``obj_info verdant_origin`` line; zero without one), ``triangles`` (M, 3) uint32, ``colors``
+    (N, 3) uint8 or None, ``confidence`` (N,) float32 or None.
+
+    Raises ``FormatError`` (a ``ValueError``) naming the file and what is wrong.
+    """
+    import numpy as np
+
+    from .errors import FormatError
+
+    name = os.fspath(path)
+    try:
+        data = open(name, "rb").read()
+    except OSError as error:
+        raise FormatError(f"{name}: cannot read the mesh ({error.strerror})") from error
+    end = data.find(b"end_header\n")
+    if not data.startswith(b"ply\n") or end < 0:
+        raise FormatError(f"{name}: not a PLY file (no 'ply' ... 'end_header' header)")
+    header = data[:end].decode("latin-1").splitlines()
+    body = memoryview(data)[end + len(b"end_header\n"):]
+    origin = [0.0, 0.0, 0.0]
+    elements: list[tuple[str, int, list[tuple[str, ...]]]] = []
+    for line in header[1:]:
+        words = line.split()
+        if not words or words[0] == "comment":
+            continue
+        if words[0] == "format":
+            if words[1:2] != ["binary_little_endian"]:
+                raise FormatError(f"{name}: mesh reading needs binary_little_endian PLY, "
+                                  f"not {' '.join(words[1:2])}")
+        elif words[0] == "obj_info" and words[1:2] == ["verdant_origin"]:
+            try:
+                origin = [float(v) for v in words[2:5]]
+            except ValueError as error:
+                raise FormatError(f"{name}: bad verdant_origin line") from error
+        elif words[0] == "element":
+            elements.append((words[1], int(words[2]), []))
+        elif words[0] == "property" and elements:
+            elements[-1][2].append(tuple(words[1:]))
+    vertices = triangles = colors = confidence = None
+    offset = 0
+    for element, count, properties in elements:
+        if element == "face":
+            if len(properties) != 1 or properties[0][0] != "list":
+                raise FormatError(f"{name}: faces must be one list property")
+            _, count_type, index_type, _ = properties[0]
+            row = np.dtype([("n", _PLY_TYPES[count_type]), ("v", _PLY_TYPES[index_type], 3)])
+            size = row.itemsize * count
+            if offset + size > len(body):
+                raise FormatError(f"{name}: the file ends inside the faces")
+            faces = np.frombuffer(body, row, count, offset) if count else np.zeros(0, row)
+            if count and not np.all(faces["n"] == 3):
+                raise FormatError(f"{name}: only triangle meshes are read (a face has "
+                                  f"{int(faces['n'][faces['n'] != 3][0])} vertices)")
+            triangles = faces["v"].astype(np.uint32)
+        else:
+            if any(p[0] == "list" for p in properties):
+                raise FormatError(f"{name}: element {element} has a list property")
+            try:
+                row = np.dtype([(p[1], _PLY_TYPES[p[0]]) for p in properties])
+            except KeyError as error:
+                raise FormatError(f"{name}: unknown PLY type {error}") from error
+            size = row.itemsize * count
+            if offset + size > len(body):
+                raise FormatError(f"{name}: the file ends inside element {element}")
+            table = np.frombuffer(body, row, count, offset)
+            if element == "vertex":
+                vertices = np.column_stack([table[k] for k in ("x", "y", "z")]).astype(np.float32)
+                if all(k in row.names for k in ("red", "green", "blue")):
+                    colors = np.column_stack([table[k] for k in ("red", "green", "blue")]).astype(np.uint8)
+                if "confidence" in row.names:
+                    confidence = table["confidence"].astype(np.float32)
+        offset += size
+        if offset > len(body):
+            raise FormatError(f"{name}: the file ends inside element {element}")
+    if vertices is None or triangles is None:
+        raise FormatError(f"{name}: a mesh needs vertex and face elements")
+    if len(triangles) and int(triangles.max()) >= len(vertices):
+        raise FormatError(f"{name}: a face names vertex {int(triangles.max())} of {len(vertices)}")
+    return {"origin": origin, "vertices": vertices, "triangles": triangles, "colors": colors,
+            "confidence": confidence}

@@ -124,3 +124,43 @@ def test_autzen_terrain_from_its_ground_class(tmp_path):
     assert q["mean_distance_m"] < 0.1 and q["non_manifold_edges"] == 0
     assert report["has_color"]  # the LAS carries RGB: the terrain takes the ground's colours
     assert (tmp_path / "a.ply").is_file()
+
+
+def test_read_mesh_round_trips_what_mesh_writes(tmp_path):
+    origin = (600000.0, 3000000.0, 5.0)
+    cloud = write_cloud(tmp_path / "site.ply", hill(5000) + origin,
+                        np.full((5000, 3), 90, dtype=np.uint8), origin=origin)
+    surface.mesh_file(cloud, tmp_path / "m.ply", {"ground": "all"})
+    mesh = surface.read_mesh(tmp_path / "m.ply")
+    assert mesh["origin"] == list(origin)
+    assert mesh["triangles"].dtype == np.uint32 and mesh["triangles"].shape[1] == 3
+    assert (mesh["colors"] == 90).all() and mesh["confidence"].max() <= 1.0
+    truncated = tmp_path / "cut.ply"
+    truncated.write_bytes((tmp_path / "m.ply").read_bytes()[:-7])
+    with pytest.raises(ValueError, match="ends inside the faces"):
+        surface.read_mesh(truncated)
+
+
+def test_scene_mesh_stage_meshes_the_ingested_clouds(tmp_path):
+    from verdant.core import pipeline
+    from verdant.core.errors import SceneError
+    from verdant.core.scene import load_scene
+
+    write_cloud(tmp_path / "a.ply", hill(6000, seed=5))
+    write_cloud(tmp_path / "b.ply", hill(6000, seed=6))
+    scene_file = tmp_path / "s.toml"
+    scene_file.write_text('[ingest]\ninputs = ["a.ply", "b.ply"]\nunits = "m"\n'
+                          '[mesh]\nground = "all"\nresolution_m = 0.5\n')
+    report = pipeline.run(load_scene(scene_file), tmp_path / "out")
+    mesh = report["stages"]["mesh"]
+    assert mesh["terrain"]["ground_points"] == 12000  # both clouds, merged
+    assert (tmp_path / "out" / "mesh" / "terrain.ply").is_file()
+    assert (tmp_path / "out" / "mesh" / "options.json").is_file()
+    lonely = tmp_path / "m.toml"
+    lonely.write_text('[mesh]\nground = "all"\n')
+    with pytest.raises(SceneError, match=r"needs clouds: add an \[ingest\] section"):
+        pipeline.run(load_scene(lonely), tmp_path / "out2")
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[ingest]\ninputs = ["a.ply"]\n[mesh]\nresolution_m = -3\n')
+    with pytest.raises(SceneError, match="resolution_m"):
+        load_scene(bad)
