@@ -93,7 +93,8 @@ void bind_registration(py::module_& m) {
       .def_readwrite("inlier_distance_m", &PipelineOptions::inlier_distance_m)
       .def_readwrite("min_fitness", &PipelineOptions::min_fitness)
       .def_readwrite("global_search", &PipelineOptions::global_search)
-      .def_readwrite("global_candidates", &PipelineOptions::global_candidates);
+      .def_readwrite("global_candidates", &PipelineOptions::global_candidates)
+      .def_readwrite("tolerance_voxels", &PipelineOptions::tolerance_voxels);
 
   m.def(
       "point_spacing",

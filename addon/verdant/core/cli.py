@@ -481,7 +481,8 @@ def build_parser() -> argparse.ArgumentParser:
         "bench", parents=[common], help="benchmark Verdant side by side with its peers",
         description="Run a benchmark suite: Verdant and its peers on the same data in one run.",
     )
-    bench.add_argument("suite", choices=("ingest", "registration"), help="which benchmark to run")
+    bench.add_argument("suite", choices=("ingest", "registration", "surface"),
+                       help="which benchmark to run")
     bench.add_argument("--repeat", type=int, default=7, metavar="N",
                        help="timed repetitions per case (default: %(default)s)")
     bench.add_argument("--quick", action="store_true", help="fewer cases and repetitions (smoke run)")

@@ -54,6 +54,9 @@ def default_options() -> dict[str, Any]:
         "seed": o.sacia.seed,
         "initial": None,  # a 4x4 absolute T_target_source guess, or None for the identity
         "global_search": o.global_search,  # ignore the guess and search every orientation
+        # The fine stage stops when a step moves less than this many voxels (0: absolute
+        # tolerances of the native IcpOptions).
+        "tolerance_voxels": o.tolerance_voxels,
     }
 
 
@@ -115,6 +118,7 @@ def check_options(options: dict[str, Any] | None) -> dict[str, Any]:
     _number(effective, "max_correspondence_m", 0.0)
     _number(effective, "inlier_distance_m", 0.0)
     _number(effective, "min_fitness", 0.0, 1.0)
+    _number(effective, "tolerance_voxels", 0.0, 1.0)
     _integer(effective, "max_iterations", 1)
     _integer(effective, "ndt_max_iterations", 1)
     _integer(effective, "sacia_iterations", 1)
@@ -162,6 +166,7 @@ def native_options(effective: dict[str, Any]) -> Any:
     sacia.seed = effective["seed"]
     o.sacia = sacia
     o.global_search = effective["global_search"]
+    o.tolerance_voxels = effective["tolerance_voxels"]
     if effective["initial"] is not None:
         import numpy as np
 
@@ -298,6 +303,7 @@ def default_sequence_options() -> dict[str, Any]:
         "loop_max_rotation_deg": 3.0,
         "loop_max_translation_voxels": 5.0,
         "loops_per_frame": 3,  # the earliest, a middle and the second-last overlapping frame
+        "loop_max_iterations": 25,
         "merged_voxel_size_m": 0.0,  # 0: the merged cloud keeps every point
     }
 
@@ -360,6 +366,10 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
     def attempt(source: int, target: int, guess: Any, global_search: bool, kind: str) -> dict[str, Any]:
         opts = dict(base, initial=guess.tolist(), global_search=global_search,
                     auto_overlap=base["auto_overlap"] or kind != "sequential")
+        if kind == "loop closure":
+            # A loop starts at the poses found so far: one that needs many steps is drifting
+            # toward a wrong match, and would be rejected anyway.
+            opts["max_iterations"] = min(opts["max_iterations"], seq["loop_max_iterations"])
         report = register(clouds[source], clouds[target], opts)
         report.update({"source": source, "target": target, "kind": kind,
                        "global_search": global_search})

@@ -76,6 +76,7 @@ struct Prepared {
   const Target& index;
   const PointCloud& target;
   double voxel;
+  double radius;                         // half the target's bounding-box diagonal
   Buffer<Eigen::Vector3f> source_local;  // every source point
   PointCloud reduced;                    // the coarse stage's voxel grid
   PointCloud fine;                       // the fine stage's (empty: use source_local)
@@ -124,6 +125,10 @@ RegistrationResult run_stages(const Prepared& p, const PipelineOptions& options,
   } else {
     stage = std::chrono::steady_clock::now();
     IcpOptions icp_options = options.icp;
+    if (options.tolerance_voxels > 0) {
+      icp_options.convergence.translation_eps_m = options.tolerance_voxels * p.voxel;
+      icp_options.convergence.rotation_eps_rad = icp_options.convergence.translation_eps_m / p.radius;
+    }
   if (options.method != Method::kNdtTrimmedIcp) icp_options.overlap = 1.0;  // plain ICP
   if (icp_options.max_correspondence_m <= 0 && options.method != Method::kNdtTrimmedIcp) {
     icp_options.max_correspondence_m = 5.0 * p.voxel;  // plain ICP needs a distance limit
@@ -292,7 +297,9 @@ RegistrationResult register_clouds(const PointCloud& source, const PointCloud& t
                                   std::to_string((b.max - b.min).maxCoeff()) + " m across); use a smaller voxel");
     }
   }
-  Prepared p{index, *target_used, voxel, to_target_frame(source, index.origin()), {}, {}};
+  const Bounds tb = target.bounds();
+  const double radius = std::max(0.5 * (tb.max - tb.min).norm(), voxel);
+  Prepared p{index, *target_used, voxel, radius, to_target_frame(source, index.origin()), {}, {}};
   const double prepare_ms = ms_since(start);
 
   // The paper's downsampling: a voxel grid of the source for the coarse stage, and a finer one

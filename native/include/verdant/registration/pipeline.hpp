@@ -62,6 +62,11 @@ struct PipelineOptions {
   // best `global_candidates`, keeping the highest fitness. For scans with no pose at all.
   bool global_search = false;
   int global_candidates = 3;
+  // The fine stage stops once a step moves the source less than this many voxels (and turns it
+  // less than that length over the target's radius), so the tolerance follows the scale of the
+  // data: microns on a 2 mm bunny grid, a tenth of a millimetre on 2 cm RGB-D. 0 uses the
+  // absolute icp.convergence tolerances instead.
+  double tolerance_voxels = 5e-3;
 };
 
 // Registers `source` onto `target`. The transform is absolute (maps absolute source coordinates

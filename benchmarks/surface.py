@@ -1,0 +1,129 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""bench surface: Verdant's surfaces against their peers, in one run on the same points.
+
+So far: the terrain mesher on the ground points of airborne LiDAR (pdal-autzen, its ASPRS
+ground class, in metres) and of the built-in demo park, against Open3D's screened Poisson on
+the same points (normals from 16 neighbours oriented by its consistent tangent plane, depth 8,
+the vertices of lowest 2 % density removed: the issue's recipe), timed from the points to the
+mesh. Every mesh is measured the same way: 200,000 points sampled uniformly on it, the mean
+nearest-point distance from the samples to the ground points and from the ground points to the
+samples, and their average (the issue's surface distance); and by Verdant's quality measure,
+the points' point-to-triangle distance and the share of the area farther than two local point
+spacings from every point.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmarks.driver import Bench, data_dir, time_python
+
+BASELINE = "Verdant terrain (Python)"
+SAMPLES = 200000
+
+
+def _open3d():
+    import open3d
+
+    open3d.utility.set_verbosity_level(open3d.utility.VerbosityLevel.Error)
+    return open3d
+
+
+def _ground_cases(tmp: Path) -> list[tuple[str, Any]]:
+    from verdant import _native
+    from verdant.core import demo_site, ingest, surface
+
+    cases = []
+    autzen = data_dir() / "pdal-autzen" / "autzen_trim.las"
+    cloud, report = ingest.read_cloud(autzen)
+    ingest.place_in_metres(cloud, report, "auto")
+    _, _, ground = surface.terrain(cloud, {"ground": "classified"})
+    cases.append(("autzen ground (ASPRS class 2), m", ground))
+    demo_site.generate(tmp / "site", seed=7)
+    demo, _ = _native.read_cloud(str(tmp / "site" / "drone_lidar.ply"))
+    _, _, demo_ground = surface.terrain(demo, {"ground": "filter"})
+    cases.append(("demo park ground (SMRF)", demo_ground))
+    return cases
+
+
+def _o3d_points(o3d, cloud) -> Any:
+    pcd = o3d.geometry.PointCloud()
+    pcd.points = o3d.utility.Vector3dVector(np.asarray(cloud.points, dtype=float))
+    return pcd
+
+
+def _o3d_mesh(o3d, vertices: np.ndarray, triangles: np.ndarray) -> Any:
+    return o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(np.asarray(vertices, dtype=float)),
+                                     o3d.utility.Vector3iVector(np.asarray(triangles, dtype=np.int32)))
+
+
+def _distances(o3d, mesh, points, ground) -> dict[str, float]:
+    """The issue's surface distance against the points (Open3D's uniform samples both ways) and
+    Verdant's quality measure of the same mesh (point-to-triangle distance, area outside the
+    support of local spacing), the same for every contender."""
+    from verdant import _native
+
+    samples = mesh.sample_points_uniformly(number_of_points=SAMPLES)
+    to_points = np.asarray(samples.compute_point_cloud_distance(points))
+    to_mesh = np.asarray(points.compute_point_cloud_distance(samples))
+    ours = _native.TriangleMesh(np.asarray(mesh.vertices, dtype=np.float32),
+                                np.asarray(mesh.triangles, dtype=np.int64), origin=ground.origin)
+    q = _native.mesh_quality(ours, ground)
+    return {"mesh_to_points_mm": float(to_points.mean() * 1e3),
+            "points_to_mesh_mm": float(to_mesh.mean() * 1e3),
+            "distance_mm": float((to_points.mean() + to_mesh.mean()) / 2 * 1e3),
+            "point_to_triangle_mm": q["mean_distance_m"] * 1e3,
+            "fraction_outside_support": q["fraction_outside_support"],
+            "manifold": q["manifold"],
+            "triangles": int(len(mesh.triangles))}
+
+
+def run(bench: Bench) -> None:
+    from verdant.core import surface
+
+    o3d = _open3d()
+    results = []
+    with tempfile.TemporaryDirectory(prefix="verdant-bench-") as tmp:
+        for case, ground in _ground_cases(Path(tmp)):
+            bench.describe_case(case, points=len(ground))
+            held: dict[str, Any] = {}
+
+            def ours():
+                held["mesh"] = surface.terrain(ground, {"ground": "all"})[0]
+
+            bench.add(case, BASELINE, len(ground), time_python(ours, bench.repeat))
+            points = _o3d_points(o3d, ground)
+            mesh = held["mesh"]
+            row = {"case": case, "contender": BASELINE,
+                   **_distances(o3d, _o3d_mesh(o3d, mesh.vertices, mesh.triangles), points, ground)}
+            results.append(row)
+
+            def open3d():
+                pcd = _o3d_points(o3d, ground)
+                pcd.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(16))
+                pcd.orient_normals_consistent_tangent_plane(16)
+                poisson, density = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(pcd, depth=8)
+                density = np.asarray(density)
+                poisson.remove_vertices_by_mask(density < np.quantile(density, 0.02))
+                held["o3d"] = poisson
+
+            name = f"Open3D {o3d.__version__} screened Poisson, depth 8"
+            bench.add(case, name, len(ground), time_python(open3d, max(1, min(bench.repeat, 3))))
+            results.append({"case": case, "contender": name,
+                            **_distances(o3d, held["o3d"], points, ground)})
+    bench.extra["quality"] = results
+    lines = ["| case | contender | triangles | distance mm (mean of both ways) | mesh to points mm | "
+             "points to mesh mm | points to triangles mm | area outside support | manifold |",
+             "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | --- |"]
+    for r in results:
+        lines.append(f"| {r['case']} | {r['contender']} | {r['triangles']:,} | {r['distance_mm']:.1f} | "
+                     f"{r['mesh_to_points_mm']:.1f} | {r['points_to_mesh_mm']:.1f} | "
+                     f"{r['point_to_triangle_mm']:.1f} | {r['fraction_outside_support'] * 100:.2f} % | "
+                     f"{'yes' if r['manifold'] else 'no'} |")
+    bench.extra["quality_markdown"] = "\n".join(lines)
+    bench.log("\nSurface distance to the ground points (200,000 samples each way):\n")
+    bench.log(bench.extra["quality_markdown"])
