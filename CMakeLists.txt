@@ -19,7 +19,10 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 # Debian's VTK 9.1 config names MPI::MPI_C without looking for MPI itself; PCL's io component
 # loads that config, so MPI is found first.
 find_package(MPI QUIET COMPONENTS C)
-find_package(PCL 1.12 REQUIRED COMPONENTS common io features filters registration)
+find_package(PCL 1.12 REQUIRED COMPONENTS common io features filters registration search surface)
+# CGAL 5 is header-only; its Poisson reconstruction solves with Eigen.
+find_package(CGAL 5.5 REQUIRED)
+include(CGAL_Eigen3_support)
 find_package(Threads REQUIRED)
 find_package(OpenMP REQUIRED COMPONENTS CXX)
 find_package(PROJ 9 REQUIRED CONFIG)

@@ -25,6 +25,7 @@ add_library(verdant STATIC
   src/preprocess/ground_filter.cpp
   src/preprocess/normals.cpp
   src/preprocess/voxel_grid.cpp
+  src/surface/comparisons.cpp
   src/surface/mesh.cpp
   src/surface/terrain.cpp
 )
@@ -36,7 +37,8 @@ target_include_directories(verdant
 target_link_libraries(verdant
   PUBLIC Eigen3::Eigen verdant_options Threads::Threads OpenMP::OpenMP_CXX
   PRIVATE ${PCL_IO_LIBRARIES} ${PCL_FEATURES_LIBRARIES} ${PCL_FILTERS_LIBRARIES} ${PCL_REGISTRATION_LIBRARIES}
-    ${PCL_COMMON_LIBRARIES} PROJ::proj PNG::PNG JPEG::JPEG TIFF::TIFF
+    ${PCL_COMMON_LIBRARIES} ${PCL_SEARCH_LIBRARIES} ${PCL_SURFACE_LIBRARIES} CGAL::CGAL CGAL::Eigen3_support
+    PROJ::proj PNG::PNG JPEG::JPEG TIFF::TIFF
     tinyxml2::tinyxml2 nlohmann_json::nlohmann_json
 )
 target_include_directories(verdant SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})

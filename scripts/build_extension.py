@@ -47,6 +47,10 @@ def build(out_dir: Path) -> Path:
                 archive.write(path, f"verdant/{relative.as_posix()}")
             archive.write(ROOT / "blender_manifest.toml", "verdant/blender_manifest.toml")
             archive.write(ROOT / "LICENSE", "verdant/LICENSE")
+        # mkstemp's file is private (0600); a package to hand on gets the usual permissions.
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(temp, 0o666 & ~umask)
         os.replace(temp, target)
     finally:
         if os.path.exists(temp):

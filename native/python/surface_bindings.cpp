@@ -8,6 +8,7 @@
 #include <stdexcept>
 
 #include "bindings.hpp"
+#include "verdant/surface/comparisons.hpp"
 #include "verdant/surface/mesh.hpp"
 #include "verdant/surface/terrain.hpp"
 
@@ -184,6 +185,51 @@ void bind_surface(py::module_& m) {
       py::arg("cloud"), py::arg("options") = surface::TerrainOptions(), py::arg("progress") = py::none(),
       "A 2.5-D terrain mesh from the cloud's ground points; returns (mesh, report, ground "
       "points).");
+
+  auto comparison = [](surface::TriangleMesh mesh, const surface::ComparisonReport& report) {
+    py::dict d;
+    d["method"] = report.method;
+    d["normals_estimated"] = report.normals_estimated;
+    d["elapsed_ms"] = report.elapsed_ms;
+    return py::make_tuple(std::move(mesh), d);
+  };
+  m.def(
+      "poisson_cgal",
+      [comparison](const PointCloud& cloud) {
+        surface::ComparisonReport report;
+        TriangleMesh mesh;
+        {
+          py::gil_scoped_release release;
+          mesh = surface::poisson_cgal(cloud, report);
+        }
+        return comparison(std::move(mesh), report);
+      },
+      py::arg("cloud"), "Plain Poisson reconstruction by CGAL; returns (mesh, report).");
+  m.def(
+      "greedy_projection_pcl",
+      [comparison](const PointCloud& cloud, double search_radius_m) {
+        surface::ComparisonReport report;
+        TriangleMesh mesh;
+        {
+          py::gil_scoped_release release;
+          mesh = surface::greedy_projection_pcl(cloud, search_radius_m, report);
+        }
+        return comparison(std::move(mesh), report);
+      },
+      py::arg("cloud"), py::arg("search_radius_m") = 0.0,
+      "Greedy projection triangulation by PCL; returns (mesh, report).");
+  m.def(
+      "advancing_front_cgal",
+      [comparison](const PointCloud& cloud) {
+        surface::ComparisonReport report;
+        TriangleMesh mesh;
+        {
+          py::gil_scoped_release release;
+          mesh = surface::advancing_front_cgal(cloud, report);
+        }
+        return comparison(std::move(mesh), report);
+      },
+      py::arg("cloud"), "CGAL's advancing front reconstruction (ball pivoting's family); returns (mesh, report).");
 
   py::class_<surface::MeshQualityOptions>(m, "MeshQualityOptions")
       .def(py::init<>())

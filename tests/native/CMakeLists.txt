@@ -21,6 +21,7 @@ add_executable(verdant_tests
   registration/test_ndt.cpp
   registration/test_pipeline.cpp
   registration/test_pose_graph.cpp
+  surface/test_comparisons.cpp
   surface/test_mesh.cpp
   surface/test_terrain.cpp
 )

@@ -186,8 +186,9 @@ def _cmd_mesh(args: argparse.Namespace) -> int:
     for warning in report["warnings"]:
         print(f"warning: {warning}", file=sys.stderr)
     q = report["quality"]
-    print(f"{args.out}: {report['triangles']} triangles ({report['method']}, "
-          f"{report['terrain']['resolution_m']:.3g} m cells), mean distance to the data "
+    detail = (f"terrain, {report['terrain']['resolution_m']:.3g} m cells" if "terrain" in report
+              else report["mesher"]["method"])
+    print(f"{args.out}: {report['triangles']} triangles ({detail}), mean distance to the data "
           f"{q['mean_distance_m'] * 1e3:.1f} mm, {q['fraction_outside_support'] * 100:.1f} % of the "
           f"area outside the data's support, {report['timings_ms']['total']:.0f} ms")
     return 0
@@ -428,8 +429,9 @@ def build_parser() -> argparse.ArgumentParser:
     mesh.add_argument("--out", required=True, metavar="MESH.ply|MESH.obj",
                       help="the mesh, with vertex colours and confidence (PLY) or colours (OBJ)")
     mesh.add_argument("--method", choices=surface_stage.METHODS, default=mesh_defaults["method"],
-                      help="terrain: a 2.5-D height field of the ground points "
-                      "(default: %(default)s)")
+                      help="terrain: a 2.5-D height field of the ground points; poisson (CGAL), "
+                      "gpt (PCL's greedy projection), ball-pivoting (CGAL's advancing front): "
+                      "the paper's comparisons on every point (default: %(default)s)")
     mesh.add_argument("--resolution", type=float, default=mesh_defaults["resolution_m"],
                       metavar="M", help="grid step; 0: twice the ground points' spacing "
                       "(default: %(default)s)")

@@ -15,13 +15,16 @@ import time
 from typing import Any, Callable
 
 from . import ingest
-from .errors import UsageError
+from .errors import UsageError, VerdantError
 from .native import _native
 
 Progress = Callable[[float], Any]
 
-# The methods this build has; DESIGN.md's screened Poisson and its comparisons join as they land.
-METHODS: tuple[str, ...] = ("terrain",)
+# The methods this build has: the terrain mesher and the paper's comparisons through CGAL and
+# PCL; DESIGN.md's screened Poisson joins when it lands.
+METHODS: tuple[str, ...] = ("terrain", "poisson", "gpt", "ball-pivoting")
+_COMPARISONS = {"poisson": "poisson_cgal", "gpt": "greedy_projection_pcl",
+                "ball-pivoting": "advancing_front_cgal"}
 GROUND_MODES = ("auto", "classified", "filter", "all")
 
 
@@ -102,14 +105,27 @@ def mesh_file(path: str | os.PathLike[str], out: str | os.PathLike[str] | None,
         raise UsageError(f"{os.fspath(path)} is in geographic degrees; reproject it to metres first "
                          "(bin/verdant ingest --crs EPSG:<projected CRS>)")
     read_ms = (time.perf_counter() - started) * 1e3
-    mesh, mesher, ground = terrain(cloud, effective, progress)
+    if effective["method"] == "terrain":
+        mesh, mesher, ground = terrain(cloud, effective, progress)
+    else:
+        mesh, mesher = getattr(_native, _COMPARISONS[effective["method"]])(cloud)
+        if mesh.triangle_count == 0:
+            raise VerdantError(f"{mesher['method']} made no triangles from {os.fspath(path)}")
+        if cloud.has_colors:
+            _native.colour_from_cloud(mesh, cloud, effective["colour_neighbours"])
+        else:
+            _native.colour_from_cloud(mesh, cloud, effective["colour_neighbours"], colours=False)
+        ground = cloud
     mesh_ms = (time.perf_counter() - started) * 1e3 - read_ms
     # A terrain stands for the ground, not the trees and roofs above it: measured against the
-    # points it was made of.
+    # points it was made of (every point, for the other methods).
     measured = quality(mesh, ground, effective["quality_samples"])
     quality_ms = (time.perf_counter() - started) * 1e3 - read_ms - mesh_ms
     warnings = list(read_report.get("warnings", [])) + list(placed["warnings"])
-    if not mesher["solver_converged"]:
+    if mesher.get("normals_estimated"):
+        warnings.append("the cloud had no normals: PCA normals (16 neighbours, propagated) were "
+                        "estimated first; give oriented normals for a better surface")
+    if effective["method"] == "terrain" and not mesher["solver_converged"]:
         warnings.append(f"the height solver stopped after {mesher['solver_iterations']} iterations "
                         "without converging: heights in large filled gaps may be rough")
     if placed["units"] == "unknown":
@@ -122,7 +138,7 @@ def mesh_file(path: str | os.PathLike[str], out: str | os.PathLike[str] | None,
         "vertices": mesh.vertex_count,
         "triangles": mesh.triangle_count,
         "has_color": mesh.colors is not None,
-        "terrain": mesher,
+        ("terrain" if effective["method"] == "terrain" else "mesher"): mesher,
         "quality": measured,
         "options": effective,
         "warnings": warnings,

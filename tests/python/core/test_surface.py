@@ -96,7 +96,7 @@ def test_cli_mesh_writes_ply_and_obj_with_the_report(tmp_path):
 
 @pytest.mark.parametrize("args, status, words", [
     (["--out", "x.stl"], 2, "give a .ply or .obj file name"),
-    (["--out", "x.ply", "--method", "poisson"], 2, "invalid choice"),
+    (["--out", "x.ply", "--method", "marching-cubes"], 2, "invalid choice"),
     (["--out", "x.ply", "--resolution", "-2"], 2, "resolution_m must be"),
     (["--out", "x.ply", "--ground", "classified"], 1, "no point is classified as ground"),
     (["--out", "x.ply", "--resolution", "0.00001", "--ground", "all"], 1,
@@ -164,3 +164,28 @@ def test_scene_mesh_stage_meshes_the_ingested_clouds(tmp_path):
     bad.write_text('[ingest]\ninputs = ["a.ply"]\n[mesh]\nresolution_m = -3\n')
     with pytest.raises(SceneError, match="resolution_m"):
         load_scene(bad)
+
+
+def sphere_points(n: int = 2000) -> np.ndarray:
+    i = np.arange(n) + 0.5
+    z = 1 - 2 * i / n
+    r = np.sqrt(1 - z * z)
+    a = np.pi * (3 - np.sqrt(5)) * i
+    return np.column_stack([r * np.cos(a), r * np.sin(a), z])
+
+
+@pytest.mark.parametrize("method", ["poisson", "gpt", "ball-pivoting"])
+def test_cli_comparison_methods_mesh_a_sphere(tmp_path, method):
+    cloud = write_cloud(tmp_path / "ball.ply", sphere_points(), np.full((2000, 3), 200, np.uint8))
+    result = verdant("mesh", cloud, "--method", method, "--units", "m",
+                     "--out", tmp_path / "ball_mesh.ply", "--json", tmp_path / "r.json")
+    assert result.returncode == 0, result.stderr
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert report["method"] == method and report["triangles"] > 200
+    # Poisson and greedy projection need normals, and the cloud had none; the rolling ball not.
+    needs_normals = method != "ball-pivoting"
+    assert report["mesher"]["normals_estimated"] is needs_normals
+    assert ("no normals" in result.stderr) is needs_normals
+    assert report["quality"]["mean_distance_m"] < 0.02
+    mesh = surface.read_mesh(tmp_path / "ball_mesh.ply")
+    assert (mesh["colors"] == 200).all()
