@@ -82,6 +82,97 @@ def _distances(o3d, mesh, points, ground) -> dict[str, float]:
             "triangles": int(len(mesh.triangles))}
 
 
+def _merged_bunny(o3d) -> tuple[Any, Any]:
+    """The six scans moved by their ground-truth poses, on a 1 mm voxel grid, no normals; and
+    the reference surface bun_zipper.ply."""
+    from benchmarks.registration import bunny_truth
+    from verdant import _native
+
+    folder = data_dir() / "stanford-bunny-scans"
+    clouds = []
+    for name in ("bun000.ply", "bun045.ply", "bun090.ply", "bun180.ply", "bun270.ply", "bun315.ply"):
+        cloud, _ = _native.read_cloud(str(folder / name))
+        _native.transform_cloud(cloud, bunny_truth(name))
+        clouds.append(cloud)
+    merged, _ = _native.merge_clouds(clouds)
+    grid = _native.VoxelGridOptions()
+    grid.voxel_size_m = 0.001
+    merged, _ = _native.voxel_grid(merged, grid)
+    reference = o3d.io.read_triangle_mesh(str(folder / "bun_zipper.ply"))
+    return merged, reference
+
+
+def _surface_distance(o3d, mesh, reference) -> float:
+    """The issue's distance between two surfaces: 200,000 uniform samples on each, the mean
+    nearest-point distance both ways, averaged."""
+    a = mesh.sample_points_uniformly(number_of_points=SAMPLES)
+    b = reference.sample_points_uniformly(number_of_points=SAMPLES)
+    return float((np.mean(a.compute_point_cloud_distance(b)) + np.mean(b.compute_point_cloud_distance(a))) / 2)
+
+
+def _figure9(bench: Bench, o3d, scenes: list[tuple[str, Any, Any]]) -> list[dict[str, Any]]:
+    """The paper's Fig. 9: every method on the same points, timed and measured alike."""
+    from verdant import _native
+    from verdant.core.errors import VerdantError
+
+    methods = [("gpt (PCL)", _native.greedy_projection_pcl),
+               ("ball-pivoting (CGAL advancing front)", _native.advancing_front_cgal),
+               ("poisson (CGAL)", _native.poisson_cgal)]
+    rows = []
+    for case, cloud, reference in scenes:
+        bench.describe_case(case, points=len(cloud))
+        for name, method in methods:
+            held: dict[str, Any] = {}
+
+            def ours():
+                held["mesh"] = method(cloud)[0]
+
+            try:
+                samples = time_python(ours, 1)
+            except VerdantError as error:
+                rows.append({"case": case, "method": name, "failed": str(error)})
+                bench.log(f"  {case:<34} {name:<20} failed: {error}")
+                continue
+            bench.add(case, name, len(cloud), samples)
+            mesh = held["mesh"]
+            q = _native.mesh_quality(mesh, cloud)
+            row = {"case": case, "method": name, "ms": float(np.median(samples)),
+                   "triangles": mesh.triangle_count, "mean_distance_mm": q["mean_distance_m"] * 1e3,
+                   "max_distance_mm": q["max_distance_m"] * 1e3,
+                   "fraction_outside_support": q["fraction_outside_support"],
+                   "manifold": q["manifold"], "watertight": q["watertight"]}
+            if reference is not None:
+                row["distance_to_reference_mm"] = _surface_distance(
+                    o3d, _o3d_mesh(o3d, mesh.vertices, mesh.triangles), reference) * 1e3
+            rows.append(row)
+
+        def open3d():
+            pcd = _o3d_points(o3d, cloud)
+            pcd.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(16))
+            pcd.orient_normals_consistent_tangent_plane(16)
+            poisson, density = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(pcd, depth=8)
+            density = np.asarray(density)
+            poisson.remove_vertices_by_mask(density < np.quantile(density, 0.02))
+            held["o3d"] = poisson
+
+        name = f"Open3D {o3d.__version__} screened Poisson, depth 8"
+        samples = time_python(open3d, 1)
+        bench.add(case, name, len(cloud), samples)
+        o3d_mesh = held["o3d"]
+        ours_mesh = _native.TriangleMesh(np.asarray(o3d_mesh.vertices, dtype=np.float32),
+                                         np.asarray(o3d_mesh.triangles, dtype=np.int64), origin=cloud.origin)
+        q = _native.mesh_quality(ours_mesh, cloud)
+        row = {"case": case, "method": name, "ms": float(np.median(samples)),
+               "triangles": len(o3d_mesh.triangles), "mean_distance_mm": q["mean_distance_m"] * 1e3,
+               "max_distance_mm": q["max_distance_m"] * 1e3,
+               "fraction_outside_support": q["fraction_outside_support"],
+               "manifold": q["manifold"], "watertight": q["watertight"]}
+        if reference is not None:
+            row["distance_to_reference_mm"] = _surface_distance(o3d, o3d_mesh, reference) * 1e3
+        rows.append(row)
+    return rows
+
+
 def run(bench: Bench) -> None:
     from verdant.core import surface
 
@@ -127,3 +218,26 @@ def run(bench: Bench) -> None:
     bench.extra["quality_markdown"] = "\n".join(lines)
     bench.log("\nSurface distance to the ground points (200,000 samples each way):\n")
     bench.log(bench.extra["quality_markdown"])
+
+    merged, reference = _merged_bunny(o3d)
+    autzen_ground = None
+    with tempfile.TemporaryDirectory(prefix="verdant-bench-") as tmp:
+        autzen_ground = _ground_cases(Path(tmp))[0][1]
+    rows = _figure9(bench, o3d, [("merged bunny, 1 mm, no normals", merged, reference),
+                                 ("autzen ground, m", autzen_ground, None)])
+    bench.extra["figure9"] = rows
+    lines = ["| case | method | ms | triangles | points to surface mm (mean / max) | "
+             "distance to bun_zipper mm | area outside support | manifold | watertight |",
+             "| --- | --- | ---: | ---: | ---: | ---: | ---: | --- | --- |"]
+    for r in rows:
+        if "failed" in r:
+            lines.append(f"| {r['case']} | {r['method']} | failed: {r['failed']} | | | | | | |")
+            continue
+        reference_mm = f"{r['distance_to_reference_mm']:.3f}" if "distance_to_reference_mm" in r else "-"
+        lines.append(f"| {r['case']} | {r['method']} | {r['ms']:.0f} | {r['triangles']:,} | "
+                     f"{r['mean_distance_mm']:.3f} / {r['max_distance_mm']:.1f} | {reference_mm} | "
+                     f"{r['fraction_outside_support'] * 100:.2f} % | {'yes' if r['manifold'] else 'no'} | "
+                     f"{'yes' if r['watertight'] else 'no'} |")
+    bench.extra["figure9_markdown"] = "\n".join(lines)
+    bench.log("\nThe paper's Fig. 9 comparison (one run each):\n")
+    bench.log(bench.extra["figure9_markdown"])

@@ -17,6 +17,7 @@
 #include <utility>
 #include <vector>
 
+#include "verdant/common/errors.hpp"
 #include "verdant/preprocess/normals.hpp"
 
 namespace verdant::surface {
@@ -51,6 +52,15 @@ PointCloud with_normals(const PointCloud& cloud, ComparisonReport& report) {
   return out;
 }
 
+// CGAL's messages end in a newline; errors here are one line.
+std::string one_line(std::string text) {
+  for (char& c : text) {
+    if (c == '\n' || c == '\r') c = ' ';
+  }
+  while (!text.empty() && text.back() == ' ') text.pop_back();
+  return text;
+}
+
 double elapsed(std::chrono::steady_clock::time_point t) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t).count();
 }
@@ -74,10 +84,17 @@ TriangleMesh poisson_cgal(const PointCloud& cloud, ComparisonReport& report) {
   const double spacing = CGAL::compute_average_spacing<CGAL::Sequential_tag>(
       points, 6, CGAL::parameters::point_map(CGAL::First_of_pair_property_map<std::pair<Point3, Vector3>>()));
   CGAL::Surface_mesh<Point3> surface;
-  const bool ok = CGAL::poisson_surface_reconstruction_delaunay(
-      points.begin(), points.end(), CGAL::First_of_pair_property_map<std::pair<Point3, Vector3>>(),
-      CGAL::Second_of_pair_property_map<std::pair<Point3, Vector3>>(), surface, spacing);
-  if (!ok) throw std::runtime_error("CGAL's Poisson solver failed (it found no inside point or did not converge)");
+  bool ok = false;
+  try {
+    ok = CGAL::poisson_surface_reconstruction_delaunay(
+        points.begin(), points.end(), CGAL::First_of_pair_property_map<std::pair<Point3, Vector3>>(),
+        CGAL::Second_of_pair_property_map<std::pair<Point3, Vector3>>(), surface, spacing);
+  } catch (const CGAL::Failure_exception& e) {
+    // CGAL's surface mesher asserts on some open or nearly flat clouds (terrain above all).
+    throw Error("CGAL's Poisson reconstruction failed on this cloud (" + one_line(e.message()) +
+                "); open surfaces such as terrain suit --method terrain");
+  }
+  if (!ok) throw Error("CGAL's Poisson solver failed (it found no inside point or did not converge)");
   TriangleMesh mesh;
   mesh.origin = cloud.origin;
   std::vector<std::uint32_t> index(surface.number_of_vertices() + surface.number_of_removed_vertices());
@@ -134,7 +151,11 @@ TriangleMesh greedy_projection_pcl(const PointCloud& cloud, double search_radius
   gp3.setInputCloud(points);
   gp3.setSearchMethod(tree);
   std::vector<pcl::Vertices> polygons;
-  gp3.reconstruct(polygons);
+  try {
+    gp3.reconstruct(polygons);
+  } catch (const pcl::PCLException& e) {
+    throw Error("PCL's greedy projection failed on this cloud (" + one_line(e.what()) + ")");
+  }
   TriangleMesh mesh;
   mesh.origin = cloud.origin;
   mesh.vertices = oriented.points;
@@ -155,7 +176,11 @@ TriangleMesh advancing_front_cgal(const PointCloud& cloud, ComparisonReport& rep
   points.reserve(cloud.size());
   for (const auto& p : cloud.points) points.emplace_back(p.x(), p.y(), p.z());
   std::vector<std::array<std::size_t, 3>> facets;
-  CGAL::advancing_front_surface_reconstruction(points.begin(), points.end(), std::back_inserter(facets));
+  try {
+    CGAL::advancing_front_surface_reconstruction(points.begin(), points.end(), std::back_inserter(facets));
+  } catch (const CGAL::Failure_exception& e) {
+    throw Error("CGAL's advancing front reconstruction failed on this cloud (" + one_line(e.message()) + ")");
+  }
   TriangleMesh mesh;
   mesh.origin = cloud.origin;
   mesh.vertices = cloud.points;

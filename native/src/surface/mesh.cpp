@@ -45,6 +45,13 @@ void require(const PointCloud& cloud) {
   if (cloud.empty()) throw std::invalid_argument("the cloud is empty: nothing to measure the mesh against");
 }
 
+double segment_squared(const Eigen::Vector3d& p, const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+  const Eigen::Vector3d ab = b - a;
+  const double length = ab.squaredNorm();
+  const double s = length > 0 ? std::clamp((p - a).dot(ab) / length, 0.0, 1.0) : 0.0;
+  return (p - (a + s * ab)).squaredNorm();
+}
+
 // Squared distance from p to triangle abc (Ericson, Real-Time Collision Detection, 5.1.5).
 double point_triangle_squared(const Eigen::Vector3d& p, const Eigen::Vector3d& a, const Eigen::Vector3d& b,
                               const Eigen::Vector3d& c) {
@@ -65,7 +72,13 @@ double point_triangle_squared(const Eigen::Vector3d& p, const Eigen::Vector3d& a
   if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) {
     return (p - (b + (d4 - d3) / ((d4 - d3) + (d5 - d6)) * (c - b))).squaredNorm();
   }
-  const double denom = 1.0 / (va + vb + vc);
+  const double sum = va + vb + vc;
+  if (!(sum > 1e-12 * (ab.squaredNorm() * ac.squaredNorm()))) {
+    // A sliver or a triangle of coincident vertices: its closest point lies on an edge, and the
+    // barycentric division would blow up.
+    return std::min({segment_squared(p, a, b), segment_squared(p, b, c), segment_squared(p, c, a)});
+  }
+  const double denom = 1.0 / sum;
   return (p - (a + ab * (vb * denom) + ac * (vc * denom))).squaredNorm();
 }
 

@@ -21,7 +21,7 @@ struct ComparisonReport {
 // Plain Poisson (Kazhdan, Bolitho & Hoppe 2006) by CGAL's Poisson_reconstruction_function over
 // a Delaunay refinement, with CGAL's defaults (spacing from 6 neighbours; surface angle 20 deg,
 // radius 30 and distance 0.375 spacings). Throws std::invalid_argument for fewer than 30 points
-// and std::runtime_error when CGAL's solver fails.
+// and verdant::Error when CGAL fails (its surface mesher asserts on some open clouds).
 TriangleMesh poisson_cgal(const PointCloud& cloud, ComparisonReport& report);
 
 // Greedy projection triangulation (Marton, Rusu & Beetz 2009) by PCL: search radius 3 local
