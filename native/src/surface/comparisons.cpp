@@ -81,6 +81,17 @@ TriangleMesh poisson_cgal(const PointCloud& cloud, ComparisonReport& report) {
     points.emplace_back(Point3(p.x(), p.y(), p.z()), Vector3(n.x(), n.y(), n.z()));
   }
   if (points.size() < 30) throw std::invalid_argument("fewer than 30 points have a normal: nothing for Poisson to integrate");
+  // Poisson closes every surface; on an open, one-sided cloud (terrain, a facade) the implicit
+  // function has no inside, and CGAL's surface mesher refines without end or asserts. Such a
+  // cloud shows itself by normals that mostly agree: their mean has a length near one, where a
+  // closed object's is near zero.
+  Vector3 mean(0, 0, 0);
+  for (const auto& pn : points) mean = mean + pn.second;
+  const double agreement = std::sqrt(mean.squared_length()) / static_cast<double>(points.size());
+  if (agreement > 0.7) {
+    throw Error("the cloud is an open, one-sided surface (its normals agree to " + std::to_string(agreement) +
+                "), which CGAL's Poisson cannot close; open surfaces such as terrain suit --method terrain");
+  }
   const double spacing = CGAL::compute_average_spacing<CGAL::Sequential_tag>(
       points, 6, CGAL::parameters::point_map(CGAL::First_of_pair_property_map<std::pair<Point3, Vector3>>()));
   CGAL::Surface_mesh<Point3> surface;

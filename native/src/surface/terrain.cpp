@@ -138,6 +138,10 @@ TriangleMesh terrain_mesh(const PointCloud& cloud, const TerrainOptions& options
   // neighbours: a 3 x 3 stencil per node, plus the right-hand side.
   std::vector<std::array<double, 9>> stencil(N);
   std::vector<double> rhs(N, 0.0);
+  // The mean height of the points nearest each node: the solver's first guess (the stencil's
+  // own weighted mean can divide by nearly zero where the weights extrapolate).
+  std::vector<double> guess_sum(N, 0.0);
+  std::vector<std::uint32_t> guess_count(N, 0);
   for (const auto& p : ground.points) {
     double u = (p.x() - lo.x()) / res - 0.5, v = (p.y() - lo.y()) / res - 0.5;
     const double cu = std::clamp(std::floor(u), 0.0, static_cast<double>(W - 2));
@@ -150,6 +154,9 @@ TriangleMesh terrain_mesh(const PointCloud& cloud, const TerrainOptions& options
     const std::size_t node[4] = {r * W + c, r * W + c + 1, (r + 1) * W + c, (r + 1) * W + c + 1};
     const int dr[4] = {0, 0, 1, 1}, dc[4] = {0, 1, 0, 1};
     const double w[4] = {(1 - u) * (1 - v), u * (1 - v), (1 - u) * v, u * v};
+    const std::size_t nearest = node[(v >= 0.5 ? 2 : 0) + (u >= 0.5 ? 1 : 0)];
+    guess_sum[nearest] += p.z();
+    ++guess_count[nearest];
     for (int j = 0; j < 4; ++j) {
       rhs[node[j]] += w[j] * p.z();
       for (int k = 0; k < 4; ++k) {
@@ -168,11 +175,13 @@ TriangleMesh terrain_mesh(const PointCloud& cloud, const TerrainOptions& options
   std::vector<float> distance(N, std::numeric_limits<float>::infinity());
   std::vector<double> z(N, 0.0);
   for (std::size_t i = 0; i < N; ++i) {
-    if (has_data(i)) {
+    if (guess_count[i] > 0) {
       distance[i] = 0.0f;
-      z[i] = rhs[i] / std::accumulate(stencil[i].begin(), stencil[i].end(), 0.0);  // a weighted mean
+      z[i] = guess_sum[i] / guess_count[i];
     }
   }
+  // Nodes the data touch without being any point's nearest take their guess from a neighbour
+  // through the distance transform; they are data nodes all the same.
   auto relax = [&](std::size_t i, std::size_t j, float step) {
     if (distance[j] + step < distance[i]) {
       distance[i] = distance[j] + step;
@@ -203,7 +212,7 @@ TriangleMesh terrain_mesh(const PointCloud& cloud, const TerrainOptions& options
   }
   std::vector<std::uint8_t> valid(N, 0);
   for (std::size_t i = 0; i < N; ++i) {
-    valid[i] = distance[i] <= gap_cells ? 1 : 0;
+    valid[i] = has_data(i) || distance[i] <= gap_cells ? 1 : 0;
     if (has_data(i)) {
       ++report.data_cells;
     } else if (valid[i]) {

@@ -191,18 +191,15 @@ def test_cli_comparison_methods_mesh_a_sphere(tmp_path, method):
     assert (mesh["colors"] == 200).all()
 
 
-def test_a_library_failure_is_a_clear_error_not_a_crash(tmp_path):
-    # CGAL's surface mesher asserts on the open, nearly flat ground of autzen; the assertion
-    # must come back as an error that names the way out, with no mesh written.
+def test_poisson_refuses_an_open_one_sided_cloud(tmp_path):
+    # CGAL's surface mesher never finishes (or asserts) on open ground: refused up front, with
+    # the way out, and no mesh written.
     from verdant.core.errors import VerdantError
 
-    ground = tmp_path / "ground.ply"
-    cloud, report = _native.read_cloud(str(shared_file("pdal-autzen/autzen_trim.las")))
-    from verdant.core import ingest
-
-    ingest.place_in_metres(cloud, report, "auto")
-    _, _, points = surface.terrain(cloud, {"ground": "classified"})
-    _native.write_ply(points, str(ground), _native.PlyWriteOptions())
-    with pytest.raises(VerdantError, match="suit --method terrain"):
-        surface.mesh_file(ground, tmp_path / "poisson.ply", {"method": "poisson"}, units="m")
+    rng = np.random.default_rng(1)
+    flat = np.column_stack([rng.uniform(0, 10, 2000), rng.uniform(0, 10, 2000),
+                            0.01 * rng.normal(size=2000)])
+    cloud = write_cloud(tmp_path / "flat.ply", flat)
+    with pytest.raises(VerdantError, match="open, one-sided surface.*suit --method terrain"):
+        surface.mesh_file(cloud, tmp_path / "poisson.ply", {"method": "poisson"}, units="m")
     assert not (tmp_path / "poisson.ply").exists()
