@@ -177,6 +177,7 @@ void bind_surface(py::module_& m) {
         d["data_cells"] = report.data_cells;
         d["filled_cells"] = report.filled_cells;
         d["empty_cells"] = report.empty_cells;
+        d["split_vertices"] = report.split_vertices;
         d["solver_iterations"] = report.solver_iterations;
         d["solver_converged"] = report.solver_converged;
         d["elapsed_ms"] = report.elapsed_ms;
@@ -250,6 +251,10 @@ void bind_surface(py::module_& m) {
       py::arg("mesh"), py::arg("cloud"), py::arg("options") = surface::MeshQualityOptions(),
       "Distances between the mesh and the cloud, area outside the data's support, boundary and "
       "manifold tests.");
+
+  m.def(
+      "split_nonmanifold_vertices", [](TriangleMesh& mesh) { return surface::split_nonmanifold_vertices(mesh); },
+      py::arg("mesh"), "Gives each fan of triangles round a vertex its own copy; returns the copies made.");
 
   m.def(
       "colour_from_cloud",

@@ -172,7 +172,9 @@ TriangleMesh greedy_projection_pcl(const PointCloud& cloud, double search_radius
   mesh.vertices = oriented.points;
   for (const auto& polygon : polygons) {
     if (polygon.vertices.size() == 3) {
-      mesh.triangles.push_back({polygon.vertices[0], polygon.vertices[1], polygon.vertices[2]});
+      mesh.triangles.push_back({static_cast<std::uint32_t>(polygon.vertices[0]),
+                                static_cast<std::uint32_t>(polygon.vertices[1]),
+                                static_cast<std::uint32_t>(polygon.vertices[2])});
     }
   }
   report.elapsed_ms = elapsed(start);

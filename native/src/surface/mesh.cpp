@@ -139,6 +139,72 @@ void colour_from_cloud(TriangleMesh& mesh, const PointCloud& cloud, int k, bool 
   });
 }
 
+std::size_t split_nonmanifold_vertices(TriangleMesh& mesh) {
+  mesh.check_consistent();
+  const std::size_t n = mesh.vertices.size();
+  std::vector<std::uint32_t> start(n + 1, 0), incident(3 * mesh.triangles.size());
+  for (const auto& t : mesh.triangles) {
+    for (std::uint32_t v : t) ++start[v + 1];
+  }
+  std::partial_sum(start.begin(), start.end(), start.begin());
+  {
+    std::vector<std::uint32_t> fill(start.begin(), start.end() - 1);
+    for (std::uint32_t f = 0; f < mesh.triangles.size(); ++f) {
+      for (std::uint32_t v : mesh.triangles[f]) incident[fill[v]++] = f;
+    }
+  }
+  std::size_t copies = 0;
+  std::vector<std::uint32_t> parent;
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> neighbour_face;  // (neighbour, local face)
+  for (std::uint32_t x = 0; x < n; ++x) {
+    const std::uint32_t first = start[x], count = start[x + 1] - start[x];
+    if (count < 2) continue;
+    parent.resize(count);
+    std::iota(parent.begin(), parent.end(), 0u);
+    auto find = [&](std::uint32_t a) {
+      while (parent[a] != a) a = parent[a] = parent[parent[a]];
+      return a;
+    };
+    // Two faces round x share a piece when they share an edge (x, w).
+    neighbour_face.clear();
+    for (std::uint32_t k = 0; k < count; ++k) {
+      for (std::uint32_t w : mesh.triangles[incident[first + k]]) {
+        if (w != x) neighbour_face.emplace_back(w, k);
+      }
+    }
+    std::sort(neighbour_face.begin(), neighbour_face.end());
+    for (std::size_t i = 1; i < neighbour_face.size(); ++i) {
+      if (neighbour_face[i].first == neighbour_face[i - 1].first) {
+        parent[find(neighbour_face[i].second)] = find(neighbour_face[i - 1].second);
+      }
+    }
+    // The piece of the first face keeps x; every other piece gets a copy.
+    std::vector<std::pair<std::uint32_t, std::uint32_t>> piece_vertex;  // (root, vertex)
+    piece_vertex.emplace_back(find(0), x);
+    for (std::uint32_t k = 0; k < count; ++k) {
+      const std::uint32_t root = find(k);
+      std::uint32_t target = x;
+      auto it = std::find_if(piece_vertex.begin(), piece_vertex.end(), [&](const auto& pv) { return pv.first == root; });
+      if (it == piece_vertex.end()) {
+        target = static_cast<std::uint32_t>(mesh.vertices.size());
+        mesh.vertices.push_back(mesh.vertices[x]);
+        if (!mesh.colors.empty()) mesh.colors.push_back(mesh.colors[x]);
+        if (!mesh.confidence.empty()) mesh.confidence.push_back(mesh.confidence[x]);
+        piece_vertex.emplace_back(root, target);
+        ++copies;
+      } else {
+        target = it->second;
+      }
+      if (target != x) {
+        for (auto& v : mesh.triangles[incident[first + k]]) {
+          if (v == x) v = target;
+        }
+      }
+    }
+  }
+  return copies;
+}
+
 MeshQuality mesh_quality(const TriangleMesh& mesh, const PointCloud& cloud, const MeshQualityOptions& options) {
   require(cloud);
   mesh.check_consistent();

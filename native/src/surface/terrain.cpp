@@ -329,6 +329,9 @@ TriangleMesh terrain_mesh(const PointCloud& cloud, const TerrainOptions& options
     throw std::invalid_argument("the ground points cover no two adjacent cells of a " + std::to_string(res) +
                                 " m grid; use a coarser resolution");
   }
+  // Two filled regions that meet only at a corner share a vertex between two fans: split it so
+  // that the terrain is manifold (Blender's tools and our quality test both expect it).
+  report.split_vertices = split_nonmanifold_vertices(mesh);
   colour_from_cloud(mesh, ground, options.colour_neighbours, ground.has_colors());
   report.elapsed_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - started).count();
   if (ground_out != nullptr) *ground_out = std::move(ground);

@@ -85,6 +85,24 @@ TEST(MeshQuality, TopologyFlags) {
   EXPECT_EQ(mesh_quality(fin, data).non_manifold_edges, 1u);
 }
 
+TEST(SplitNonmanifoldVertices, ABowTieBecomesTwoFans) {
+  TriangleMesh bowtie;
+  bowtie.vertices = {{0, 0, 0}, {1, 0, 0}, {1, 1, 0}, {-1, 0, 0}, {-1, -1, 0}};
+  bowtie.triangles = {{0, 1, 2}, {0, 3, 4}};
+  bowtie.confidence = {1, 1, 1, 1, 0.5f};
+  EXPECT_EQ(split_nonmanifold_vertices(bowtie), 1u);
+  ASSERT_EQ(bowtie.vertices.size(), 6u);
+  EXPECT_EQ(bowtie.vertices[5], bowtie.vertices[0]);
+  EXPECT_EQ(bowtie.confidence.size(), 6u);
+  PointCloud data;
+  data.points = {{0, 0, 0}, {1, 0, 0}, {-1, 0, 0}};
+  EXPECT_TRUE(mesh_quality(bowtie, data).manifold);
+  // A manifold mesh is left alone.
+  TriangleMesh closed = tetrahedron();
+  EXPECT_EQ(split_nonmanifold_vertices(closed), 0u);
+  EXPECT_EQ(closed.vertices.size(), 4u);
+}
+
 TEST(MeshQuality, BadInputGetsAClearError) {
   EXPECT_THROW(mesh_quality(TriangleMesh{}, grid_on_square(0)), std::invalid_argument);
   EXPECT_THROW(mesh_quality(square(), PointCloud{}), std::invalid_argument);

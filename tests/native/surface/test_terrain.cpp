@@ -153,7 +153,7 @@ TEST(TerrainRealData, AutzenGroundClass) {
   ASSERT_FALSE(mesh.colors.empty());
   const auto q = mesh_quality(mesh, ground);
   EXPECT_LT(q.mean_distance_m, 0.1);  // ground points to the mesh, at ~1.8 m cells
-  EXPECT_EQ(q.non_manifold_edges, 0u);
+  EXPECT_TRUE(q.manifold) << q.non_manifold_edges << " edges, " << q.non_manifold_vertices << " vertices";
 }
 
 }  // namespace

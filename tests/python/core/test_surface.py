@@ -121,7 +121,7 @@ def test_autzen_terrain_from_its_ground_class(tmp_path):
     assert report["units"] == "m"  # converted from the file's feet
     assert report["terrain"]["ground_source"] == "classification"
     q = report["quality"]
-    assert q["mean_distance_m"] < 0.1 and q["non_manifold_edges"] == 0
+    assert q["mean_distance_m"] < 0.1 and q["manifold"]  # corners split, see split_vertices
     assert report["has_color"]  # the LAS carries RGB: the terrain takes the ground's colours
     assert (tmp_path / "a.ply").is_file()
 

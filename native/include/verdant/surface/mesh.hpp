@@ -32,6 +32,11 @@ struct TriangleMesh {
 // first; confidence is set either way. Throws std::invalid_argument for an empty cloud or k = 0.
 void colour_from_cloud(TriangleMesh& mesh, const PointCloud& cloud, int k = 8, bool colours = true);
 
+// Makes every vertex manifold: where the triangles round a vertex form several fans that touch
+// only at it (two patches meeting at a corner), each fan beyond the first gets its own copy of
+// the vertex (position, colour and confidence alike). Returns how many copies were made.
+std::size_t split_nonmanifold_vertices(TriangleMesh& mesh);
+
 struct MeshQualityOptions {
   std::size_t samples = 200000;  // points sampled uniformly over the surface
   std::uint64_t seed = 1;

@@ -39,6 +39,7 @@ struct TerrainReport {
   double resolution_m = 0.0;
   std::size_t width = 0, height = 0;  // grid cells
   std::size_t data_cells = 0, filled_cells = 0, empty_cells = 0;
+  std::size_t split_vertices = 0;  // copies made where regions touched at a corner
   int solver_iterations = 0;
   bool solver_converged = false;
   double elapsed_ms = 0.0;
