@@ -61,6 +61,18 @@ def _o3d_mesh(o3d, vertices: np.ndarray, triangles: np.ndarray) -> Any:
                                      o3d.utility.Vector3iVector(np.asarray(triangles, dtype=np.int32)))
 
 
+def _open3d_poisson(o3d, cloud) -> Any:
+    """The issue's Open3D recipe: normals from 16 neighbours oriented by the consistent tangent
+    plane, screened Poisson at depth 8, the vertices of lowest 2 % density removed."""
+    pcd = _o3d_points(o3d, cloud)
+    pcd.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(16))
+    pcd.orient_normals_consistent_tangent_plane(16)
+    poisson, density = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(pcd, depth=8)
+    density = np.asarray(density)
+    poisson.remove_vertices_by_mask(density < np.quantile(density, 0.02))
+    return poisson
+
+
 def _distances(o3d, mesh, points, ground) -> dict[str, float]:
     """The issue's surface distance against the points (Open3D's uniform samples both ways) and
     Verdant's quality measure of the same mesh (point-to-triangle distance, area outside the
@@ -121,6 +133,23 @@ def _figure9(bench: Bench, o3d, scenes: list[tuple[str, Any, Any]]) -> list[dict
     rows = []
     for case, cloud, reference in scenes:
         bench.describe_case(case, points=len(cloud))
+
+        def row(name: str, samples: list[float], mesh: Any) -> dict[str, Any]:
+            """One evaluation for every method: Verdant's quality measure of the mesh against
+            the points, and the distance to the reference surface where there is one."""
+            measured = _native.TriangleMesh(np.asarray(mesh.vertices, dtype=np.float32),
+                                            np.asarray(mesh.triangles, dtype=np.int64),
+                                            origin=cloud.origin)
+            q = _native.mesh_quality(measured, cloud)
+            out = {"case": case, "method": name, "ms": float(np.median(samples)),
+                   "triangles": len(mesh.triangles), "mean_distance_mm": q["mean_distance_m"] * 1e3,
+                   "max_distance_mm": q["max_distance_m"] * 1e3,
+                   "fraction_outside_support": q["fraction_outside_support"],
+                   "manifold": q["manifold"], "watertight": q["watertight"]}
+            if reference is not None:
+                out["distance_to_reference_mm"] = _surface_distance(o3d, mesh, reference) * 1e3
+            return out
+
         for name, method in methods:
             held: dict[str, Any] = {}
 
@@ -135,41 +164,15 @@ def _figure9(bench: Bench, o3d, scenes: list[tuple[str, Any, Any]]) -> list[dict
                 continue
             bench.add(case, name, len(cloud), samples)
             mesh = held["mesh"]
-            q = _native.mesh_quality(mesh, cloud)
-            row = {"case": case, "method": name, "ms": float(np.median(samples)),
-                   "triangles": mesh.triangle_count, "mean_distance_mm": q["mean_distance_m"] * 1e3,
-                   "max_distance_mm": q["max_distance_m"] * 1e3,
-                   "fraction_outside_support": q["fraction_outside_support"],
-                   "manifold": q["manifold"], "watertight": q["watertight"]}
-            if reference is not None:
-                row["distance_to_reference_mm"] = _surface_distance(
-                    o3d, _o3d_mesh(o3d, mesh.vertices, mesh.triangles), reference) * 1e3
-            rows.append(row)
+            rows.append(row(name, samples, _o3d_mesh(o3d, mesh.vertices, mesh.triangles)))
 
         def open3d():
-            pcd = _o3d_points(o3d, cloud)
-            pcd.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(16))
-            pcd.orient_normals_consistent_tangent_plane(16)
-            poisson, density = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(pcd, depth=8)
-            density = np.asarray(density)
-            poisson.remove_vertices_by_mask(density < np.quantile(density, 0.02))
-            held["o3d"] = poisson
+            held["o3d"] = _open3d_poisson(o3d, cloud)
 
         name = f"Open3D {o3d.__version__} screened Poisson, depth 8"
         samples = time_python(open3d, 1)
         bench.add(case, name, len(cloud), samples)
-        o3d_mesh = held["o3d"]
-        ours_mesh = _native.TriangleMesh(np.asarray(o3d_mesh.vertices, dtype=np.float32),
-                                         np.asarray(o3d_mesh.triangles, dtype=np.int64), origin=cloud.origin)
-        q = _native.mesh_quality(ours_mesh, cloud)
-        row = {"case": case, "method": name, "ms": float(np.median(samples)),
-               "triangles": len(o3d_mesh.triangles), "mean_distance_mm": q["mean_distance_m"] * 1e3,
-               "max_distance_mm": q["max_distance_m"] * 1e3,
-               "fraction_outside_support": q["fraction_outside_support"],
-               "manifold": q["manifold"], "watertight": q["watertight"]}
-        if reference is not None:
-            row["distance_to_reference_mm"] = _surface_distance(o3d, o3d_mesh, reference) * 1e3
-        rows.append(row)
+        rows.append(row(name, samples, held["o3d"]))
     return rows
 
 
@@ -194,13 +197,7 @@ def run(bench: Bench) -> None:
             results.append(row)
 
             def open3d():
-                pcd = _o3d_points(o3d, ground)
-                pcd.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(16))
-                pcd.orient_normals_consistent_tangent_plane(16)
-                poisson, density = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(pcd, depth=8)
-                density = np.asarray(density)
-                poisson.remove_vertices_by_mask(density < np.quantile(density, 0.02))
-                held["o3d"] = poisson
+                held["o3d"] = _open3d_poisson(o3d, ground)
 
             name = f"Open3D {o3d.__version__} screened Poisson, depth 8"
             bench.add(case, name, len(ground), time_python(open3d, max(1, min(bench.repeat, 3))))

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from benchmarks.registration import bunny_truth  # bun.conf's poses, shared with the benchmark
 from datasets import shared_file
 from verdant.core import registration
 from verdant.core.errors import UsageError
@@ -302,22 +303,6 @@ def test_transform_and_merge_keep_the_origin():
 
 
 # --- real data -------------------------------------------------------------------------------
-
-def bunny_truth(name: str) -> np.ndarray:
-    """W_name from bun.conf (SOURCE.md): 'bmesh FILE tx ty tz qx qy qz qw'; the scanner's
-    convention stores the transposed rotation, bun000 is the identity."""
-    for line in shared_file("stanford-bunny-scans/bun.conf").read_text().splitlines():
-        fields = line.split()
-        if fields[:2] == ["bmesh", name]:
-            tx, ty, tz, x, y, z, w = map(float, fields[2:9])
-            R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                          [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                          [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-            T = np.eye(4)
-            T[:3, :3], T[:3, 3] = R.T, (tx, ty, tz)
-            return T
-    raise KeyError(name)
-
 
 def test_bunny_045_onto_000_from_the_identity():
     report = registration.register_files(shared_file("stanford-bunny-scans/bun045.ply"),
