@@ -42,19 +42,26 @@ def scan_objects(scene: bpy.types.Scene) -> list[bpy.types.Object]:
     return [obj for obj in scene.objects if obj.get(OBJECT_KIND_KEY) == "scan"]
 
 
-def _points_material() -> bpy.types.Material:
-    material = bpy.data.materials.get(POINTS_MATERIAL)
+def _colour_material(name: str, roughness: float | None = None) -> bpy.types.Material:
+    """A material whose base colour is the colour attribute `Col` (made once, then reused)."""
+    material = bpy.data.materials.get(name)
     if material is not None:
         return material
-    material = bpy.data.materials.new(POINTS_MATERIAL)
+    material = bpy.data.materials.new(name)
     material.use_nodes = True
     nodes = material.node_tree.nodes
     shader = nodes.get("Principled BSDF")
+    if roughness is not None:
+        shader.inputs["Roughness"].default_value = roughness
     attribute = nodes.new("ShaderNodeAttribute")
     attribute.attribute_name = COLOR_ATTRIBUTE
     attribute.location = (-300, 200)
     material.node_tree.links.new(attribute.outputs["Color"], shader.inputs["Base Color"])
     return material
+
+
+def _points_material() -> bpy.types.Material:
+    return _colour_material(POINTS_MATERIAL)
 
 
 def _new_group_socket(group: bpy.types.NodeTree, in_out: str, socket_type: str, name: str):
@@ -153,19 +160,7 @@ def terrain_objects(scene: bpy.types.Scene) -> list[bpy.types.Object]:
 
 
 def _terrain_material() -> bpy.types.Material:
-    material = bpy.data.materials.get(TERRAIN_MATERIAL)
-    if material is not None:
-        return material
-    material = bpy.data.materials.new(TERRAIN_MATERIAL)
-    material.use_nodes = True
-    nodes = material.node_tree.nodes
-    shader = nodes.get("Principled BSDF")
-    shader.inputs["Roughness"].default_value = 0.9
-    attribute = nodes.new("ShaderNodeAttribute")
-    attribute.attribute_name = COLOR_ATTRIBUTE
-    attribute.location = (-300, 200)
-    material.node_tree.links.new(attribute.outputs["Color"], shader.inputs["Base Color"])
-    return material
+    return _colour_material(TERRAIN_MATERIAL, roughness=0.9)
 
 
 def mesh_to_object(context: bpy.types.Context, mesh_data: dict, name: str,

@@ -187,7 +187,14 @@ void bind_surface(py::module_& m) {
       "A 2.5-D terrain mesh from the cloud's ground points; returns (mesh, report, ground "
       "points).");
 
-  auto comparison = [](surface::TriangleMesh mesh, const surface::ComparisonReport& report) {
+  // Each comparison runs with the GIL released and returns (mesh, report).
+  auto comparison = [](auto&& reconstruct) {
+    surface::ComparisonReport report;
+    TriangleMesh mesh;
+    {
+      py::gil_scoped_release release;
+      mesh = reconstruct(report);
+    }
     py::dict d;
     d["method"] = report.method;
     d["normals_estimated"] = report.normals_estimated;
@@ -197,38 +204,21 @@ void bind_surface(py::module_& m) {
   m.def(
       "poisson_cgal",
       [comparison](const PointCloud& cloud) {
-        surface::ComparisonReport report;
-        TriangleMesh mesh;
-        {
-          py::gil_scoped_release release;
-          mesh = surface::poisson_cgal(cloud, report);
-        }
-        return comparison(std::move(mesh), report);
+        return comparison([&](surface::ComparisonReport& r) { return surface::poisson_cgal(cloud, r); });
       },
       py::arg("cloud"), "Plain Poisson reconstruction by CGAL; returns (mesh, report).");
   m.def(
       "greedy_projection_pcl",
       [comparison](const PointCloud& cloud, double search_radius_m) {
-        surface::ComparisonReport report;
-        TriangleMesh mesh;
-        {
-          py::gil_scoped_release release;
-          mesh = surface::greedy_projection_pcl(cloud, search_radius_m, report);
-        }
-        return comparison(std::move(mesh), report);
+        return comparison(
+            [&](surface::ComparisonReport& r) { return surface::greedy_projection_pcl(cloud, search_radius_m, r); });
       },
       py::arg("cloud"), py::arg("search_radius_m") = 0.0,
       "Greedy projection triangulation by PCL; returns (mesh, report).");
   m.def(
       "advancing_front_cgal",
       [comparison](const PointCloud& cloud) {
-        surface::ComparisonReport report;
-        TriangleMesh mesh;
-        {
-          py::gil_scoped_release release;
-          mesh = surface::advancing_front_cgal(cloud, report);
-        }
-        return comparison(std::move(mesh), report);
+        return comparison([&](surface::ComparisonReport& r) { return surface::advancing_front_cgal(cloud, r); });
       },
       py::arg("cloud"), "CGAL's advancing front reconstruction (ball pivoting's family); returns (mesh, report).");
 

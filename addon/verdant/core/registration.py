@@ -17,6 +17,7 @@ from typing import Any, Callable, Sequence
 from . import ingest
 from .errors import UsageError, VerdantError
 from .native import _native
+from .options import with_defaults
 
 PointCloud = _native.PointCloud
 Progress = Callable[[float], Any]
@@ -101,12 +102,7 @@ def matrix(value: Any, what: str = "initial") -> list[list[float]]:
 
 def check_options(options: dict[str, Any] | None) -> dict[str, Any]:
     """The effective options: defaults updated by ``options``, every value checked."""
-    effective = default_options()
-    unknown = set(options or {}) - set(effective)
-    if unknown:
-        raise UsageError(f"unknown registration option(s): {', '.join(sorted(unknown))}; "
-                         f"known: {', '.join(sorted(effective))}")
-    effective.update(options or {})
+    effective = with_defaults(default_options(), options, "registration")
     if effective["method"] not in METHODS:
         raise UsageError(f"method '{effective['method']}' is not one of {', '.join(METHODS)}")
     if effective["icp_metric"] not in ICP_METRICS:
@@ -340,11 +336,7 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
     if len(names) != len(clouds):
         raise UsageError("one name per cloud")
     effective = check_options(options)
-    seq = default_sequence_options()
-    unknown = set(sequence_options or {}) - set(seq)
-    if unknown:
-        raise UsageError(f"unknown sequence option(s): {', '.join(sorted(unknown))}")
-    seq.update(sequence_options or {})
+    seq = with_defaults(default_sequence_options(), sequence_options, "sequence")
     started = time.perf_counter()
     # One voxel size for every pair (from the first cloud unless given), and every cloud reduced
     # once to the fine stage's grid: each cloud is a source once and a target several times.

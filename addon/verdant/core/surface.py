@@ -17,6 +17,7 @@ from typing import Any, Callable
 from . import ingest
 from .errors import UsageError, VerdantError
 from .native import _native
+from .options import with_defaults
 
 Progress = Callable[[float], Any]
 
@@ -45,12 +46,7 @@ def default_options() -> dict[str, Any]:
 
 def check_options(options: dict[str, Any] | None) -> dict[str, Any]:
     """The effective options: defaults updated by ``options``, every value checked."""
-    effective = default_options()
-    unknown = set(options or {}) - set(effective)
-    if unknown:
-        raise UsageError(f"unknown mesh option(s): {', '.join(sorted(unknown))}; "
-                         f"known: {', '.join(sorted(effective))}")
-    effective.update(options or {})
+    effective = with_defaults(default_options(), options, "mesh")
     if effective["method"] not in METHODS:
         raise UsageError(f"mesh method '{effective['method']}' is not one of {', '.join(METHODS)}")
     if effective["ground"] not in GROUND_MODES:
