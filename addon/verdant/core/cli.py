@@ -16,7 +16,7 @@ import traceback
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from . import demo_site
+from . import cli_plants, demo_site
 from . import ingest as ingest_stage
 from . import pipeline, preprocess
 from . import registration as registration_stage
@@ -489,6 +489,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="timed repetitions per case (default: %(default)s)")
     bench.add_argument("--quick", action="store_true", help="fewer cases and repetitions (smoke run)")
     bench.set_defaults(command_parser=bench, handler=_cmd_bench)
+
+    cli_plants.add_parser(commands, common)
     return parser
 
 

@@ -17,9 +17,12 @@ from . import ingest as ingest_stage
 from .files import write_json
 from .native import _native
 from .errors import SceneError
+from . import plants as plants_stage
 from . import preprocess
 from . import surface as surface_stage
-from .scene import BOOL, CHOICE, FLOAT, FLOATS, INPUT_FILES, INT, STR, Key, Scene, define_section
+from .errors import VerdantError
+from .scene import (BOOL, CHOICE, FLOAT, FLOATS, INPUT_FILES, INT, PATH, STR, Key, Scene,
+                    define_section)
 
 Log = Callable[[str], None]
 
@@ -165,7 +168,83 @@ def _run_mesh(scene: Scene, out_dir: Path, log: Log) -> dict[str, Any]:
     return report
 
 
-STAGES: list[Stage] = [Stage("ingest", _run_ingest), Stage("mesh", _run_mesh)]
+def _plant_conditions(section: dict[str, Any]) -> dict[str, Any]:
+    return {key: section[key] for key in plants_stage.CONDITION_KEYS}
+
+
+def _check_plants(section: dict[str, Any]) -> str | None:
+    try:
+        plants_stage.conditions_from(_plant_conditions(section))
+    except (VerdantError, ValueError) as error:
+        return str(error)
+    return None
+
+
+_k = plants_stage.CONDITION_KEYS
+_rules = plants_stage.Rules()  # the defaults, defined once there
+_diversity = "-".join(f"{share * 100:g}" for share in (
+    _rules.max_species_share, _rules.max_genus_share, _rules.max_family_share))
+define_section(
+    "plants",
+    "Site conditions and planting rules: species and communities are screened and ranked "
+    "from the plant database, and a mix is composed when `plants` > 0; written to "
+    "`plants/plants.json`. Empty strings and zeros mean \"not given\".",
+    [
+        Key("zone", STR, "", _k["zone"]),
+        Key("light", CHOICE, "", _k["light"], choices=("",) + plants_stage.LIGHTS),
+        Key("region", STR, "", _k["region"]),
+        Key("water", CHOICE, "", _k["water"],
+            choices=("", "VL", "L", "M", "H", "very-low", "low", "moderate", "high")),
+        Key("soil", CHOICE, "", _k["soil"], choices=("",) + plants_stage.SOILS),
+        Key("ph", FLOAT, 0.0, _k["ph"] + "; 0: not given", minimum=0, maximum=11),
+        Key("drought", BOOL, False, _k["drought"]),
+        Key("flood", BOOL, False, _k["flood"]),
+        Key("salt", BOOL, False, _k["salt"]),
+        Key("habitat", CHOICE, "", _k["habitat"], choices=("",) + plants_stage.HABITATS),
+        Key("forms", STR, "", _k["forms"]),
+        Key("max_height_m", FLOAT, 0.0, _k["max_height_m"] + "; 0: no limit", minimum=0,
+            maximum=200),
+        Key("plants", INT, 0, _k["plants"], minimum=0, maximum=10_000_000),
+        Key("mix_forms", STR, ",".join(_rules.mix_forms), _k["mix_forms"]),
+        Key("diversity", STR, _diversity, _k["diversity"]),
+        Key("native_share", FLOAT, 0.0, _k["native_share"], minimum=0, maximum=1),
+        Key("budget", FLOAT, 0.0, _k["budget"] + "; 0: no limit", minimum=0, maximum=1e12),
+        Key("distribution", CHOICE, _rules.distribution, _k["distribution"],
+            choices=("native", "any")),
+        Key("database", PATH, None, "plant database file; default: $VERDANT_PLANT_DB or the "
+            "user's data folder, created from the built-in catalogue"),
+    ],
+    check=_check_plants,
+)
+
+
+def _run_plants(scene: Scene, out_dir: Path, log: Log) -> dict[str, Any]:
+    section = scene.section("plants")
+    site, rules = plants_stage.conditions_from(_plant_conditions(section))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_json(out_dir / "options.json", scene.effective()["plants"])
+    with plants_stage.open_database(section["database"]) as db:
+        answer = plants_stage.query(db, site, rules)
+    write_json(out_dir / "plants.json", answer)
+    counts = answer["counts"]
+    log(f"  plants: {counts['B_sg']} of {counts['species']} species and {counts['G_sg']} "
+        f"communities suit the site")
+    if not answer["species"]:
+        log(f"  warning: no species suits the site; the {answer['eliminated_by']['screen']} "
+            "screen eliminated the last candidates")
+    if "mix" in answer:
+        mix = answer["mix"]
+        unmet = [c["rule"] for c in mix["checks"] if not c["met"]]
+        log(f"  mix: {mix['allocated']} of {mix['plants']} plants, {len(mix['species'])} species"
+            + (f"; NOT met: {', '.join(unmet)}" if unmet else "; every rule met"))
+    return {"counts": counts, "species": len(answer["species"]),
+            "communities": [c["key"] for c in answer["communities"]],
+            "mix_met": answer["mix"]["met"] if "mix" in answer else None,
+            "output": str(out_dir / "plants.json")}
+
+
+STAGES: list[Stage] = [Stage("ingest", _run_ingest), Stage("mesh", _run_mesh),
+                       Stage("plants", _run_plants)]
 
 # Rendering runs inside Blender (``bin/verdant render``), not in :func:`run`; its section is
 # defined here so that every scene file validates the same way under ``run`` and ``render``.

@@ -15,7 +15,7 @@ import os
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from .errors import SceneError
 
@@ -50,16 +50,20 @@ class Section:
     name: str
     doc: str
     keys: dict[str, Key] = field(default_factory=dict)
+    # Checks across keys or of values richer than a kind (a zone "8b", a region name): takes the
+    # section's converted values, returns the reason they are wrong or None.
+    check: Callable[[dict[str, Any]], str | None] | None = None
 
 
 SCHEMA: dict[str, Section] = {}
 
 
-def define_section(name: str, doc: str, keys: list[Key]) -> Section:
+def define_section(name: str, doc: str, keys: list[Key],
+                   check: Callable[[dict[str, Any]], str | None] | None = None) -> Section:
     """Add a section to the scene schema (each stage defines its own, once)."""
     if name in SCHEMA:
         raise RuntimeError(f"scene section [{name}] is defined twice")
-    section = Section(name, doc, {key.name: key for key in keys})
+    section = Section(name, doc, {key.name: key for key in keys}, check)
     SCHEMA[name] = section
     return section
 
@@ -231,6 +235,11 @@ def parse_scene(text: str, base_dir: Path, source: str = "<scene>",
             else:
                 checked[key.name] = key.default
         values[section_name] = checked
+        if section.check is not None and not any(p.startswith(f"[{section_name}]")
+                                                 for p in problems):
+            reason = section.check(checked)
+            if reason:
+                problems.append(f"[{section_name}] {reason}")
 
     if problems:
         more = f" (and {len(problems) - 1} more: {'; '.join(problems[1:])})" if len(problems) > 1 else ""
