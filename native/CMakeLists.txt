@@ -28,6 +28,8 @@ add_library(verdant STATIC
   src/surface/comparisons.cpp
   src/surface/mesh.cpp
   src/surface/terrain.cpp
+  src/layout/layout.cpp
+  src/layout/zones.cpp
 )
 add_library(verdant::verdant ALIAS verdant)
 target_include_directories(verdant

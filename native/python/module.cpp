@@ -775,4 +775,5 @@ PYBIND11_MODULE(_native, m) {
 
   verdant::bindings::bind_registration(m);
   verdant::bindings::bind_surface(m);
+  verdant::bindings::bind_layout(m);
 }

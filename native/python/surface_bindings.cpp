@@ -93,6 +93,22 @@ py::dict quality_dict(const surface::MeshQuality& q) {
 }  // namespace
 
 void bind_surface(py::module_& m) {
+
+  m.def(
+      "sample_heights",
+      [](const TriangleMesh& mesh, py::handle xy) {
+        const auto a = rows_in<double>(xy, 2, "xy");
+        std::vector<std::array<double, 2>> points(static_cast<std::size_t>(a.shape(0)));
+        if (!points.empty()) std::memcpy(points.data(), a.data(), points.size() * 16);
+        std::vector<double> z;
+        {
+          py::gil_scoped_release release;
+          z = surface::sample_heights(mesh, points);
+        }
+        return py::array_t<double>(static_cast<py::ssize_t>(z.size()), z.data());
+      },
+      py::arg("mesh"), py::arg("xy"),
+      "Heights of the mesh under (N, 2) absolute x, y (NaN where no triangle is below).");
   py::class_<TriangleMesh>(m, "TriangleMesh",
                            "Triangles over float32 vertices relative to a float64 origin, with optional "
                            "8-bit vertex colours and a per-vertex confidence.")

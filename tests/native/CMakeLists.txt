@@ -24,6 +24,8 @@ add_executable(verdant_tests
   surface/test_comparisons.cpp
   surface/test_mesh.cpp
   surface/test_terrain.cpp
+  layout/test_layout.cpp
+  layout/test_zones.cpp
 )
 target_include_directories(verdant_tests PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}

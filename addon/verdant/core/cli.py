@@ -17,6 +17,8 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from . import cli_plants, demo_site
+from . import layout as layout_stage
+from . import site as site_stage
 from . import ingest as ingest_stage
 from . import pipeline, preprocess
 from . import registration as registration_stage
@@ -191,6 +193,43 @@ def _cmd_mesh(args: argparse.Namespace) -> int:
     print(f"{args.out}: {report['triangles']} triangles ({detail}), mean distance to the data "
           f"{q['mean_distance_m'] * 1e3:.1f} mm, {q['fraction_outside_support'] * 100:.1f} % of the "
           f"area outside the data's support, {report['timings_ms']['total']:.0f} ms")
+    return 0
+
+
+def _cmd_site(args: argparse.Namespace) -> int:
+    options = {"cell_size_m": args.cell_size, "label_property": args.label_property or "",
+               "units": args.units, "background": args.background}
+    report = site_stage.site_file(args.input, args.out, options)
+    _write_report(args, report)
+    for warning in report["warnings"]:
+        print(f"warning: {warning}", file=sys.stderr)
+    print(site_stage.describe(report))
+    return 0
+
+
+def _cmd_layout(args: argparse.Namespace) -> int:
+    conditions = cli_plants.read_conditions(args.conditions)
+    options = {"seed": args.seed}
+    if args.no_pso:
+        options["optimise"] = False
+    doc = layout_stage.layout_file(args.site, args.out, conditions, options, terrain=args.terrain,
+                                   database=args.db)
+    m = doc["metrics"]
+    _write_report(args, {"layout": str(args.out), "metrics": m, "pso": {
+        k: v for k, v in doc["pso"].items() if k != "history"}, "timings_ms": doc["timings_ms"]})
+    o = m["objective"]
+    print(f"{args.out}: {m['polygons']['placed']} planting polygons, {m['trees']} trees, "
+          f"{m['shrubs']} shrubs, {m['herbaceous_plants']} herbaceous plants; canopy cover "
+          f"{m['canopy_cover'] * 100:.1f} % of the lawn; objective {o['heuristic']['objective']:.4f}"
+          f" -> {o['final']['objective']:.4f} after PSO ({o['improvement'] * 100:.1f} %, "
+          f"{doc['pso']['stop_reason']}); rule violations {m['violations']['total']}; "
+          f"{doc['timings_ms']['total']:.0f} ms")
+    for check in m["tree_diversity"]:
+        if not check["met"]:
+            print(f"warning: NOT met: {check['rule']} ({check['largest']} {check['share'] * 100:.0f} %)",
+                  file=sys.stderr)
+    for why in m["mix"]["why_short"]:
+        print(f"warning: {why}", file=sys.stderr)
     return 0
 
 
@@ -451,6 +490,40 @@ def build_parser() -> argparse.ArgumentParser:
                       help="units of the cloud (default: %(default)s, from the file)")
     mesh.set_defaults(command_parser=mesh, handler=_cmd_mesh)
 
+    site_defaults = site_stage.default_options()
+    site = commands.add_parser(
+        "site", parents=[common], help="site zones (the scene matrix M) from a site plan",
+        description="Rasterise a GeoJSON site plan (polygons labelled lawn, building, water, "
+        "road, path, paving, steep, outside; existing trees as points) into zones.json.")
+    site.add_argument("input", metavar="INPUT", help="GeoJSON site plan, or a zones.json")
+    site.add_argument("--out", required=True, metavar="ZONES.json")
+    site.add_argument("--cell-size", type=float, default=site_defaults["cell_size_m"], metavar="M",
+                      help="zone cell size in metres (default: %(default)s)")
+    site.add_argument("--label-property", metavar="NAME",
+                      help="the feature property naming the zone (default: the first of "
+                      + ", ".join(site_stage.LABEL_PROPERTIES) + ")")
+    site.add_argument("--units", choices=("auto", "m", "ft", "us-ft"), default="auto",
+                      help="units of the plan (default: from its CRS; longitude/latitude is "
+                      "projected to UTM)")
+    site.add_argument("--background", choices=site_stage.LABELS, default=site_defaults["background"],
+                      help="zone of cells no polygon covers (default: %(default)s)")
+    site.set_defaults(command_parser=site, handler=_cmd_site)
+
+    layout = commands.add_parser(
+        "layout", parents=[common], help="plan the planting: polygons, trees, shrubs, PSO",
+        description="Place planting polygons on the lawn (the paper's heuristic, Eqs. 8-10), "
+        "fill them with trees and shrubs under the canopy rules, choose species from the plant "
+        "knowledge network, refine by PSO (Eq. 13) and write layout.json with a plan PNG.")
+    layout.add_argument("--site", required=True, metavar="ZONES.json")
+    layout.add_argument("--terrain", metavar="MESH.ply", help="set plants on this terrain")
+    layout.add_argument("--conditions", metavar="FILE",
+                        help="site conditions and rules (TOML: a scene's [plants] keys)")
+    layout.add_argument("--out", required=True, metavar="LAYOUT.json")
+    layout.add_argument("--seed", type=int, default=0, help="random seed (default: %(default)s)")
+    layout.add_argument("--no-pso", action="store_true", help="the heuristic layout only")
+    layout.add_argument("--db", metavar="FILE", help="plant database (default: as `plants`)")
+    layout.set_defaults(command_parser=layout, handler=_cmd_layout)
+
     run = commands.add_parser(
         "run", parents=[common], help="run a scene file's stages (everything but rendering)",
         description="Validate a scene file, then run the stages it has sections for.",
@@ -483,7 +556,7 @@ def build_parser() -> argparse.ArgumentParser:
         "bench", parents=[common], help="benchmark Verdant side by side with its peers",
         description="Run a benchmark suite: Verdant and its peers on the same data in one run.",
     )
-    bench.add_argument("suite", choices=("ingest", "registration", "surface"),
+    bench.add_argument("suite", choices=("ingest", "registration", "surface", "layout"),
                        help="which benchmark to run")
     bench.add_argument("--repeat", type=int, default=7, metavar="N",
                        help="timed repetitions per case (default: %(default)s)")

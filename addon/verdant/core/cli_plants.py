@@ -56,18 +56,23 @@ def _cmd_show(args: argparse.Namespace) -> int:
     return 0
 
 
+def read_conditions(path: str | None) -> dict[str, Any]:
+    """The plant conditions of a TOML file: a scene file's [plants] section, or the same keys
+    at the top of a file of their own (the database key is the scene's business)."""
+    if not path:
+        return {}
+    try:
+        with open(path, "rb") as stream:
+            raw = tomllib.load(stream)
+    except tomllib.TOMLDecodeError as error:
+        raise UsageError(f"conditions file {path} is not valid TOML: {error}") from None
+    values = dict(raw.get("plants", raw))
+    values.pop("database", None)
+    return values
+
+
 def _conditions(args: argparse.Namespace) -> tuple[plants.SiteConditions, plants.Rules]:
-    values: dict[str, Any] = {}
-    if args.conditions:
-        try:
-            with open(args.conditions, "rb") as stream:
-                raw = tomllib.load(stream)
-        except tomllib.TOMLDecodeError as error:
-            raise UsageError(f"conditions file {args.conditions} is not valid TOML: {error}"
-                             ) from None
-        # A scene file's [plants] section, or the keys at the top of a file of their own.
-        values = dict(raw.get("plants", raw))
-        values.pop("database", None)
+    values = read_conditions(args.conditions)
     flags = {"zone": args.zone, "light": args.light, "region": args.region,
              "water": args.water, "soil": args.soil, "ph": args.ph, "habitat": args.habitat,
              "max_height_m": args.max_height, "plants": args.plants,

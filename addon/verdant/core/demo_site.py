@@ -86,6 +86,42 @@ class DemoSite:
         x0, y0, x1, y1 = self.building
         return (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
 
+    def site_plan(self) -> dict[str, Any]:
+        """The site plan a surveyor hands over with the scan: zones as GeoJSON polygons and the
+        existing trees as points, in survey coordinates (UTM 51N)."""
+        ox, oy, _ = SITE_ORIGIN
+
+        def absolute(points):
+            return [[round(ox + x, 4), round(oy + y, 4)] for x, y in points]
+
+        x0, y0, x1, y1 = self.building
+        cx, cy = self.pond_centre
+        rx, ry = self.pond_radii
+        pond = [(cx + rx * math.cos(t), cy + ry * math.sin(t))
+                for t in np.linspace(0, 2 * math.pi, 48, endpoint=False)]
+        half = self.path_width_m / 2
+        xs = np.linspace(0.0, self.width_m, 41)
+        centre = 20.0 + 6.0 * np.sin(xs / self.width_m * math.pi)
+        walk = [(x, y - half) for x, y in zip(xs, centre)] + [
+            (x, y + half) for x, y in zip(xs[::-1], centre[::-1])]
+        spur = [(9.5 - half, 20.0), (9.5 + half, 20.0), (9.5 + half, 26.0), (9.5 - half, 26.0)]
+        features = [
+            _feature("lawn", absolute([(0, 0), (self.width_m, 0), (self.width_m, self.depth_m),
+                                       (0, self.depth_m)])),
+            _feature("water", absolute(pond)),
+            _feature("path", absolute(walk)),
+            _feature("path", absolute(spur)),
+            _feature("building", absolute([(x0, y0), (x1, y0), (x1, y1), (x0, y1)])),
+        ]
+        for tree in self.trees:
+            features.append({"type": "Feature", "properties": {
+                "zone": "tree", "crown_diameter_m": 2 * tree.crown_radius_m,
+                "height_m": tree.height_m, "trunk_diameter_m": tree.trunk_diameter_m},
+                "geometry": {"type": "Point", "coordinates": absolute([(tree.x, tree.y)])[0]}})
+        return {"type": "FeatureCollection", "name": "demo_park site plan",
+                "crs": {"type": "name", "properties": {"name": "urn:ogc:def:crs:EPSG::32651"}},
+                "features": features}
+
     def truth(self) -> dict[str, Any]:
         """The site as it was made, in site coordinates (metres from the origin)."""
         x0, y0, x1, y1 = self.building
@@ -100,6 +136,11 @@ class DemoSite:
             "path_width_m": self.path_width_m,
             "trees": [asdict(tree) for tree in self.trees],
         }
+
+
+def _feature(zone: str, ring: list[list[float]]) -> dict[str, Any]:
+    return {"type": "Feature", "properties": {"zone": zone},
+            "geometry": {"type": "Polygon", "coordinates": [ring + ring[:1]]}}
 
 
 def _lawn_colour(rng: np.random.Generator, n: int, x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -174,9 +215,11 @@ def generate(out_dir: str | Path, seed: int = 7, density_per_m2: float = 40.0) -
         "points_per_class": {name: int((label == i).sum()) for i, name in enumerate(classes)},
     }
     write_json(out / "site_truth.json", truth)
+    write_json(out / "site_plan.geojson", site.site_plan())
     return {
         "lidar": str(lidar_path),
         "truth": str(out / "site_truth.json"),
+        "site_plan": str(out / "site_plan.geojson"),
         "points": len(cloud),
         "crs": CRS,
         "origin": list(SITE_ORIGIN),

@@ -17,7 +17,9 @@ from . import ingest as ingest_stage
 from .files import write_json
 from .native import _native
 from .errors import SceneError
+from . import layout as layout_stage
 from . import plants as plants_stage
+from . import site as site_stage
 from . import preprocess
 from . import surface as surface_stage
 from .errors import VerdantError
@@ -243,8 +245,93 @@ def _run_plants(scene: Scene, out_dir: Path, log: Log) -> dict[str, Any]:
             "output": str(out_dir / "plants.json")}
 
 
+_site_defaults = site_stage.default_options()
+define_section(
+    "site",
+    "The site zones (the scene matrix M): a GeoJSON site plan rasterised to `site/zones.json` "
+    "(lawn, building, water, road, path, paving, steep, outside; existing trees as points with "
+    "their root protection zones).",
+    [
+        Key("plan", INPUT_FILES, doc="GeoJSON site plan, relative to the scene file (one file)"),
+        Key("cell_size_m", FLOAT, _site_defaults["cell_size_m"], "zone cell size", minimum=0.05,
+            maximum=100),
+        Key("label_property", STR, _site_defaults["label_property"],
+            "feature property naming the zone; empty: the first of "
+            + ", ".join(site_stage.LABEL_PROPERTIES)),
+        Key("units", CHOICE, _site_defaults["units"], "units of the plan; auto: from its CRS",
+            choices=("auto", "m", "ft", "us-ft")),
+        Key("background", CHOICE, _site_defaults["background"],
+            "zone of cells no polygon covers", choices=site_stage.LABELS),
+    ],
+)
+
+
+def _run_site(scene: Scene, out_dir: Path, log: Log) -> dict[str, Any]:
+    section = scene.section("site")
+    plans = section["plan"]
+    if len(plans) != 1:
+        raise SceneError(f"{scene.path or 'scene'}: [site] plan takes one file, not {len(plans)}")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_json(out_dir / "options.json", scene.effective()["site"])
+    options = {k: section[k] for k in ("cell_size_m", "label_property", "units", "background")}
+    report = site_stage.site_file(plans[0], out_dir / "zones.json", options)
+    log(f"  {site_stage.describe(report)}")
+    return report
+
+
+_layout_defaults = layout_stage.default_options()
+define_section(
+    "layout",
+    "The planting layout (paper Eqs. 8-13) on the [site] zones with the [plants] conditions and "
+    "rules, set on the [mesh] terrain when there is one: `layout/layout.json` and "
+    "`layout/layout.png`. The seed is the scene's.",
+    [
+        Key("fill_fraction", FLOAT, _layout_defaults["fill_fraction"],
+            "share of the lawn the planting polygons aim to cover", minimum=0.01, maximum=1),
+        Key("mean_polygon_area_m2", FLOAT, _layout_defaults["mean_polygon_area_m2"],
+            "mean planting-polygon area; 0 chooses one from the lawn area", minimum=0,
+            maximum=1e6),
+        Key("gap_m", FLOAT, _layout_defaults["gap_m"],
+            "clearance the polygons keep from one another (d of Eq. 10)", minimum=0, maximum=100),
+        Key("rotations", INT, _layout_defaults["rotations"], "|Omega|: rotations a polygon may take",
+            minimum=1, maximum=360),
+        Key("optimise", BOOL, _layout_defaults["optimise"], "refine the heuristic layout by PSO"),
+        Key("max_iterations", INT, _layout_defaults["max_iterations"], "PSO iteration cap",
+            minimum=1, maximum=100000),
+        Key("particles", INT, _layout_defaults["particles"], "PSO swarm size", minimum=2,
+            maximum=1000),
+    ],
+)
+
+
+def _run_layout(scene: Scene, out_dir: Path, log: Log) -> dict[str, Any]:
+    for needed in ("site", "plants"):
+        if not scene.has(needed):
+            raise SceneError(f"{scene.path or 'scene'}: [layout] needs a [{needed}] section")
+    section = scene.section("layout")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_json(out_dir / "options.json", scene.effective()["layout"])
+    options = {**dict(section), "seed": scene.values["scene"]["seed"]}
+    terrain = out_dir.parent / "mesh" / "terrain.ply" if scene.has("mesh") else None
+    plants_section = scene.section("plants")
+    doc = layout_stage.layout_file(out_dir.parent / "site" / "zones.json", out_dir / "layout.json",
+                                   _plant_conditions(plants_section), options, terrain=terrain,
+                                   database=plants_section["database"])
+    m = doc["metrics"]
+    o = m["objective"]
+    log(f"  layout: {m['polygons']['placed']} polygons, {m['trees']} trees, {m['shrubs']} shrubs, "
+        f"{m['herbaceous_plants']} herbaceous plants; objective {o['heuristic']['objective']:.4f} "
+        f"-> {o['final']['objective']:.4f} by PSO; rule violations {m['violations']['total']}")
+    for check in m["tree_diversity"]:
+        if not check["met"]:
+            log(f"  warning: NOT met: {check['rule']} ({check['largest']} {check['share'] * 100:.0f} %)")
+    return {"layout": str(out_dir / "layout.json"), "trees": m["trees"], "shrubs": m["shrubs"],
+            "violations": m["violations"]["total"], "objective": o}
+
+
 STAGES: list[Stage] = [Stage("ingest", _run_ingest), Stage("mesh", _run_mesh),
-                       Stage("plants", _run_plants)]
+                       Stage("plants", _run_plants), Stage("site", _run_site),
+                       Stage("layout", _run_layout)]
 
 # Rendering runs inside Blender (``bin/verdant render``), not in :func:`run`; its section is
 # defined here so that every scene file validates the same way under ``run`` and ``render``.

@@ -490,3 +490,59 @@ void write_mesh(const TriangleMesh& mesh, const std::string& path, MeshFormat fo
 }
 
 }  // namespace verdant::surface
+
+namespace verdant::surface {
+
+std::vector<double> sample_heights(const TriangleMesh& mesh,
+                                   const std::vector<std::array<double, 2>>& xy) {
+  mesh.check_consistent();
+  std::vector<double> out(xy.size(), std::numeric_limits<double>::quiet_NaN());
+  if (mesh.triangles.empty() || xy.empty()) return out;
+  // Triangles bucketed by their bounding boxes on a grid of about one triangle per cell.
+  double x0 = std::numeric_limits<double>::infinity(), y0 = x0, x1 = -x0, y1 = -x0;
+  for (const auto& v : mesh.vertices) {
+    x0 = std::min(x0, static_cast<double>(v.x()));
+    y0 = std::min(y0, static_cast<double>(v.y()));
+    x1 = std::max(x1, static_cast<double>(v.x()));
+    y1 = std::max(y1, static_cast<double>(v.y()));
+  }
+  const double area = std::max((x1 - x0) * (y1 - y0), 1e-12);
+  const double cell = std::max(std::sqrt(area / static_cast<double>(mesh.triangles.size())) * 2.0, 1e-6);
+  const int w = static_cast<int>((x1 - x0) / cell) + 1, h = static_cast<int>((y1 - y0) / cell) + 1;
+  std::vector<std::vector<std::uint32_t>> buckets(static_cast<std::size_t>(w) * static_cast<std::size_t>(h));
+  for (std::uint32_t t = 0; t < mesh.triangles.size(); ++t) {
+    double tx0 = std::numeric_limits<double>::infinity(), ty0 = tx0, tx1 = -tx0, ty1 = -tx0;
+    for (std::uint32_t i : mesh.triangles[t]) {
+      tx0 = std::min(tx0, static_cast<double>(mesh.vertices[i].x()));
+      ty0 = std::min(ty0, static_cast<double>(mesh.vertices[i].y()));
+      tx1 = std::max(tx1, static_cast<double>(mesh.vertices[i].x()));
+      ty1 = std::max(ty1, static_cast<double>(mesh.vertices[i].y()));
+    }
+    for (int r = static_cast<int>((ty0 - y0) / cell); r <= std::min(h - 1, static_cast<int>((ty1 - y0) / cell)); ++r) {
+      for (int c = static_cast<int>((tx0 - x0) / cell); c <= std::min(w - 1, static_cast<int>((tx1 - x0) / cell)); ++c) {
+        buckets[static_cast<std::size_t>(r) * w + c].push_back(t);
+      }
+    }
+  }
+  for (std::size_t k = 0; k < xy.size(); ++k) {
+    const double px = xy[k][0] - mesh.origin.x(), py = xy[k][1] - mesh.origin.y();
+    const int c = static_cast<int>(std::floor((px - x0) / cell)), r = static_cast<int>(std::floor((py - y0) / cell));
+    if (c < 0 || r < 0 || c >= w || r >= h) continue;
+    for (std::uint32_t t : buckets[static_cast<std::size_t>(r) * w + c]) {
+      const auto& a = mesh.vertices[mesh.triangles[t][0]];
+      const auto& b = mesh.vertices[mesh.triangles[t][1]];
+      const auto& d = mesh.vertices[mesh.triangles[t][2]];
+      const double det = (b.y() - d.y()) * (a.x() - d.x()) + (d.x() - b.x()) * (a.y() - d.y());
+      if (std::abs(det) < 1e-18) continue;  // vertical or degenerate seen from above
+      const double l1 = ((b.y() - d.y()) * (px - d.x()) + (d.x() - b.x()) * (py - d.y())) / det;
+      const double l2 = ((d.y() - a.y()) * (px - d.x()) + (a.x() - d.x()) * (py - d.y())) / det;
+      const double l3 = 1.0 - l1 - l2;
+      if (l1 < -1e-9 || l2 < -1e-9 || l3 < -1e-9) continue;
+      out[k] = mesh.origin.z() + l1 * a.z() + l2 * b.z() + l3 * d.z();
+      break;
+    }
+  }
+  return out;
+}
+
+}  // namespace verdant::surface

@@ -81,3 +81,13 @@ void write_mesh(const TriangleMesh& mesh, const std::string& path, MeshFormat fo
                 const std::string& comment = {});
 
 }  // namespace verdant::surface
+
+namespace verdant::surface {
+
+// Heights of the mesh under points (x, y in absolute site coordinates), by barycentric
+// interpolation in the triangle below each point (seen from above); NaN where no triangle
+// lies under a point. For planting plants on the terrain.
+std::vector<double> sample_heights(const TriangleMesh& mesh,
+                                   const std::vector<std::array<double, 2>>& xy);
+
+}  // namespace verdant::surface

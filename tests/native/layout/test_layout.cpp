@@ -1,0 +1,165 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// The planting layout: canopy rules recounted independently, determinism, PSO never worse than
+// the heuristic, the species shares kept, and sites where nothing can be planted.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <map>
+#include <stdexcept>
+
+#include "verdant/common/errors.hpp"
+#include "verdant/layout/layout.hpp"
+
+namespace verdant::layout {
+namespace {
+
+// A 120 m x 80 m lawn crossed by a 6 m road, with a 20 m x 15 m building: 0.5 m cells.
+ZoneRaster park() {
+  ZoneRaster z;
+  z.cell_size_m = 0.5;
+  z.width = 240;
+  z.height = 160;
+  z.cells.assign(static_cast<std::size_t>(z.width * z.height), static_cast<std::uint8_t>(Zone::Lawn));
+  for (int r = 0; r < z.height; ++r) {
+    for (int c = 0; c < z.width; ++c) {
+      const double x = (c + 0.5) * 0.5, y = (r + 0.5) * 0.5;
+      auto& cell = z.cells[static_cast<std::size_t>(r * z.width + c)];
+      if (std::abs(y - 40.0) < 3.0) cell = static_cast<std::uint8_t>(Zone::Road);
+      if (x > 80 && x < 100 && y > 55 && y < 70) cell = static_cast<std::uint8_t>(Zone::Building);
+    }
+  }
+  return z;
+}
+
+std::vector<SpeciesSpec> palette() {
+  std::vector<SpeciesSpec> s;
+  const double tree_crowns[] = {4.0, 3.5, 3.0, 2.5, 2.0, 1.8};
+  for (int i = 0; i < 6; ++i) {
+    s.push_back({"tree" + std::to_string(i), Layer::Tree, tree_crowns[i], 0.6 + 0.05 * i, 1.0, {i % 2}});
+  }
+  const double shrub_crowns[] = {1.2, 1.0, 0.8, 0.6};
+  for (int i = 0; i < 4; ++i) {
+    s.push_back({"shrub" + std::to_string(i), Layer::Shrub, shrub_crowns[i], 0.7, 1.0, {i % 2}});
+  }
+  return s;
+}
+
+LayoutOptions options(std::uint64_t seed, bool optimise) {
+  LayoutOptions o;
+  o.seed = seed;
+  o.communities = 2;
+  o.optimise = optimise;
+  o.max_iterations = 60;
+  o.particles = 8;
+  return o;
+}
+
+TEST(Layout, CanopyRulesHoldWhenRecountedIndependently) {
+  const ZoneRaster z = park();
+  const auto species = palette();
+  const LayoutResult r = plan_layout(z, species, options(3, true));
+  ASSERT_GT(r.plants.size(), 50u);
+  ASSERT_GT(r.polygons.size(), 5u);
+  EXPECT_EQ(r.violations.total(), 0);
+  // Recount by brute force: every pair of crowns of the layers the rules constrain.
+  int overlaps = 0;
+  for (std::size_t i = 0; i < r.plants.size(); ++i) {
+    for (std::size_t j = i + 1; j < r.plants.size(); ++j) {
+      const auto& a = r.plants[i];
+      const auto& b = r.plants[j];
+      const double d = std::hypot(a.position.x - b.position.x, a.position.y - b.position.y);
+      if (d < a.crown_radius_m + b.crown_radius_m - 1e-6) ++overlaps;
+    }
+  }
+  EXPECT_EQ(overlaps, 0);
+  // Every crown lies inside its own polygon, and every polygon on lawn cells only.
+  EXPECT_EQ(check_layout(z, r.polygons, r.plants, species, 1.0).total(), 0);
+}
+
+TEST(Layout, TheIndependentCheckFindsAPlantedOverlap) {
+  const ZoneRaster z = park();
+  const auto species = palette();
+  LayoutResult r = plan_layout(z, species, options(3, false));
+  std::size_t tree = 0;
+  while (tree < r.plants.size() && species[static_cast<std::size_t>(r.plants[tree].species)].layer != Layer::Tree) ++tree;
+  ASSERT_LT(tree, r.plants.size());
+  PlacedPlant copy = r.plants[tree];
+  copy.position.x += 0.5;  // a second tree half a metre from the first
+  r.plants.push_back(copy);
+  EXPECT_GE(check_layout(z, r.polygons, r.plants, species, 1.0).tree_overlap, 1);
+}
+
+TEST(Layout, SameSeedSameLayoutOtherSeedAnother) {
+  const ZoneRaster z = park();
+  const auto species = palette();
+  const LayoutResult a = plan_layout(z, species, options(11, true));
+  const LayoutResult b = plan_layout(z, species, options(11, true));
+  const LayoutResult c = plan_layout(z, species, options(12, true));
+  ASSERT_EQ(a.plants.size(), b.plants.size());
+  for (std::size_t i = 0; i < a.plants.size(); ++i) {
+    EXPECT_EQ(a.plants[i].species, b.plants[i].species);
+    EXPECT_EQ(a.plants[i].position.x, b.plants[i].position.x);
+    EXPECT_EQ(a.plants[i].position.y, b.plants[i].position.y);
+  }
+  EXPECT_EQ(a.history, b.history);
+  bool differs = a.plants.size() != c.plants.size();
+  for (std::size_t i = 0; !differs && i < a.plants.size(); ++i) {
+    differs = a.plants[i].position.x != c.plants[i].position.x;
+  }
+  EXPECT_TRUE(differs);
+}
+
+TEST(Layout, PsoIsNeverWorseThanTheHeuristicAndReportsWhyItStopped) {
+  const LayoutResult r = plan_layout(park(), palette(), options(5, true));
+  EXPECT_LE(r.final.objective, r.heuristic.objective + 1e-12);
+  ASSERT_FALSE(r.history.empty());
+  for (std::size_t i = 1; i < r.history.size(); ++i) EXPECT_LE(r.history[i], r.history[i - 1]);
+  EXPECT_FALSE(r.stop_reason.empty());
+  if (!r.converged) EXPECT_EQ(r.iterations, 60);
+}
+
+TEST(Layout, SpeciesSharesAreKeptAndNoSpeciesExceedsTheCap) {
+  auto species = palette();
+  species[0].share = 5.0;  // asks for far more of one tree than a 25 % cap allows
+  LayoutOptions o = options(2, false);
+  o.max_species_share = 0.25;  // six tree species can meet it (6 x 25 % > 100 %)
+  const LayoutResult r = plan_layout(park(), species, o);
+  std::map<int, int> trees;
+  int total = 0;
+  for (const auto& p : r.plants) {
+    if (species[static_cast<std::size_t>(p.species)].layer == Layer::Tree) {
+      ++trees[p.species];
+      ++total;
+    }
+  }
+  ASSERT_GT(total, 10);
+  EXPECT_EQ(r.over_quota, 0);
+  // The cap moves the excess to smaller-crowned species (they fit its rooms).
+  EXPECT_LE(trees[0], static_cast<int>(std::floor(0.25 * total)));
+  EXPECT_GE(trees[0], static_cast<int>(std::floor(0.25 * total)) - 1);  // and no further
+}
+
+TEST(Layout, SiteWithoutLawnOrRoomIsAnError) {
+  ZoneRaster z = park();
+  std::fill(z.cells.begin(), z.cells.end(), static_cast<std::uint8_t>(Zone::Paving));
+  EXPECT_THROW(plan_layout(z, palette(), options(1, false)), verdant::Error);
+  // A lawn strip one cell wide: no polygon fits.
+  for (int c = 0; c < z.width; ++c) z.cells[static_cast<std::size_t>(10 * z.width + c)] = 0;
+  EXPECT_THROW(plan_layout(z, palette(), options(1, false)), verdant::Error);
+}
+
+TEST(Layout, BadOptionsAndSpeciesAreRefused) {
+  const ZoneRaster z = park();
+  LayoutOptions o = options(1, false);
+  o.tree_spacing = 0.9;  // crowns would overlap
+  EXPECT_THROW(plan_layout(z, palette(), o), std::invalid_argument);
+  auto species = palette();
+  species[0].crown_radius_m = 0.0;
+  EXPECT_THROW(plan_layout(z, species, options(1, false)), std::invalid_argument);
+  species = palette();
+  species[1].communities = {7};
+  EXPECT_THROW(plan_layout(z, species, options(1, false)), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace verdant::layout

@@ -1,0 +1,172 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""verdant.core.layout and `bin/verdant layout`: layout.json read back and its canopy rules
+recounted from the file alone, same seed same bytes, terrain heights, and bad input."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from verdant.core import demo_site, layout, plants, site, surface
+from verdant.core.errors import VerdantError
+
+ROOT = Path(__file__).resolve().parents[3]
+VERDANT = ROOT / "bin" / "verdant"
+CONDITIONS = {"zone": "9a", "light": "full-sun", "region": "yangtze-delta", "habitat": "park",
+              "native_share": 0.5}
+
+
+def park_zones(tmp_path, side=90.0):
+    """A square lawn with a building and a path through it, as a site plan."""
+    def square(x0, y0, w, h):
+        return [[x0, y0], [x0 + w, y0], [x0 + w, y0 + h], [x0, y0 + h], [x0, y0]]
+
+    features = [
+        {"type": "Feature", "properties": {"zone": "lawn"},
+         "geometry": {"type": "Polygon", "coordinates": [square(0, 0, side, side)]}},
+        {"type": "Feature", "properties": {"zone": "path"},
+         "geometry": {"type": "Polygon", "coordinates": [square(0, side / 2 - 1.5, side, 3)]}},
+        {"type": "Feature", "properties": {"zone": "building"},
+         "geometry": {"type": "Polygon", "coordinates": [square(10, 10, 15, 12)]}},
+    ]
+    path = tmp_path / "plan.geojson"
+    path.write_text(json.dumps({"type": "FeatureCollection", "features": features}))
+    site.site_file(path, tmp_path / "zones.json", {**site.default_options(), "units": "m"})
+    return tmp_path / "zones.json"
+
+
+def run_layout(tmp_path, zones, seed=1, **options):
+    out = tmp_path / f"layout_{seed}.json"
+    doc = layout.layout_file(zones, out, CONDITIONS, {"seed": seed, **options},
+                             database=tmp_path / "plants.sqlite")
+    return out, doc
+
+
+def test_layout_json_contract_and_rules_recounted_from_the_file(tmp_path):
+    zones = park_zones(tmp_path)
+    out, _ = run_layout(tmp_path, zones)
+    doc = json.loads(out.read_text())
+    for key in ("units", "crs", "origin", "plants", "polygons", "metrics"):
+        assert key in doc
+    assert doc["plants"], "a 0.8 ha lawn must get plants"
+    for p in doc["plants"]:
+        for key in ("species", "common_name", "symbol", "form", "x", "y", "z", "crown_diameter_m",
+                    "height_m", "planting_size"):
+            assert key in p
+    # Canopy rules, from the JSON alone: no two tree or shrub crowns overlap (shrubs never
+    # under trees), every crown inside its polygon, polygons apart and on lawn only.
+    xy = np.array([[p["x"], p["y"]] for p in doc["plants"]])
+    r = np.array([p["crown_diameter_m"] / 2 for p in doc["plants"]])
+    d = np.hypot(xy[:, None, 0] - xy[None, :, 0], xy[:, None, 1] - xy[None, :, 1])
+    np.fill_diagonal(d, np.inf)
+    assert (d >= r[:, None] + r[None, :] - 1e-6).all()
+    zones_doc = site.read_zones(zones)
+    grid, cell = zones_doc["_grid"], zones_doc["cell_size"]
+    ox, oy = zones_doc["origin"][0] - doc["origin"][0], zones_doc["origin"][1] - doc["origin"][1]
+    owner = np.full(grid.shape, -1)
+    rows, cols = np.mgrid[0:grid.shape[0], 0:grid.shape[1]]
+    centres = np.column_stack([(ox + (cols.ravel() + 0.5) * cell), (oy + (rows.ravel() + 0.5) * cell)])
+    for poly in doc["polygons"]:
+        ring = np.asarray(poly["vertices"])
+        inside = inside_ring(ring, centres).reshape(grid.shape)
+        assert (grid[inside] == site.LAWN).all(), f"polygon {poly['id']} covers non-lawn cells"
+        assert (owner[inside] < 0).all(), f"polygon {poly['id']} overlaps another"
+        owner[inside] = poly["id"]
+        mine = np.array([p["polygon"] == poly["id"] for p in doc["plants"]])
+        if mine.any():
+            assert inside_ring(ring, xy[mine]).all()
+            assert (edge_distance(ring, xy[mine]) >= r[mine] - 1e-6).all()
+    m = doc["metrics"]
+    assert m["violations"]["total"] == 0
+    assert m["trees"] == sum(1 for p in doc["plants"] if p["form"] in ("tree", "palm"))
+    assert sum(m["trees_per_species"].values()) == m["trees"]
+    assert m["objective"]["final"]["objective"] <= m["objective"]["heuristic"]["objective"]
+    assert doc["pso"]["history"] == sorted(doc["pso"]["history"], reverse=True)
+    png = out.with_suffix(".png").read_bytes()
+    assert png.startswith(b"\x89PNG")
+
+
+def inside_ring(ring, points):
+    x, y = points[:, 0], points[:, 1]
+    inside = np.zeros(len(points), dtype=bool)
+    for (ax, ay), (bx, by) in zip(ring, np.roll(ring, 1, axis=0)):
+        crosses = (ay > y) != (by > y)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xi = (bx - ax) * (y - ay) / (by - ay) + ax
+        inside ^= crosses & (x < xi)
+    return inside
+
+
+def edge_distance(ring, points):
+    best = np.full(len(points), np.inf)
+    for a, b in zip(np.roll(ring, 1, axis=0), ring):
+        e = b - a
+        t = np.clip(((points - a) @ e) / max(e @ e, 1e-12), 0, 1)
+        best = np.minimum(best, np.hypot(*(points - (a + t[:, None] * e)).T))
+    return best
+
+
+def test_same_seed_same_bytes_other_seed_other_layout(tmp_path):
+    zones = park_zones(tmp_path)
+    a, _ = run_layout(tmp_path, zones, seed=4)
+    first = a.read_bytes()
+    first_png = a.with_suffix(".png").read_bytes()
+    b, _ = run_layout(tmp_path, zones, seed=4)
+    assert b.read_bytes() == first and b.with_suffix(".png").read_bytes() == first_png
+    c, _ = run_layout(tmp_path, zones, seed=5)
+    assert json.loads(c.read_text())["plants"] != json.loads(first)["plants"]
+
+
+def test_plants_stand_on_the_terrain(tmp_path):
+    demo_site.generate(tmp_path, seed=7, density_per_m2=20.0)
+    site.site_file(tmp_path / "site_plan.geojson", tmp_path / "zones.json", site.default_options())
+    surface.mesh_file(tmp_path / "drone_lidar.ply", tmp_path / "terrain.ply", {})
+    doc = layout.layout_file(tmp_path / "zones.json", tmp_path / "layout.json", CONDITIONS,
+                             {"seed": 2}, terrain=tmp_path / "terrain.ply",
+                             database=tmp_path / "plants.sqlite")
+    mesh = surface.read_mesh(tmp_path / "terrain.ply")
+    z = mesh["vertices"][:, 2] + mesh["origin"][2]
+    heights = [p["z"] for p in doc["plants"]] + [0]
+    assert doc["plants"] and min(heights[:-1]) >= z.min() - 0.01 and max(heights) <= z.max() + 0.01
+    assert doc["terrain"]["plants_beyond_the_mesh"] == 0
+
+
+def test_site_without_lawn_and_contradictory_budget(tmp_path):
+    zones = json.loads(park_zones(tmp_path).read_text())
+    zones["cells"] = [zones["labels"].index("paving")] * len(zones["cells"])
+    (tmp_path / "paved.json").write_text(json.dumps(zones))
+    with pytest.raises(VerdantError, match="no lawn"):
+        layout.layout_file(tmp_path / "paved.json", tmp_path / "l.json", CONDITIONS, {},
+                           database=tmp_path / "plants.sqlite")
+    with pytest.raises(VerdantError, match="over the budget"):
+        layout.layout_file(park_zones(tmp_path), tmp_path / "l.json", {**CONDITIONS, "budget": 1},
+                           {}, database=tmp_path / "plants.sqlite")
+    assert not (tmp_path / "l.json").exists()
+
+
+def test_no_species_suits_the_site(tmp_path):
+    with pytest.raises(VerdantError, match="hardiness screen"):
+        layout.layout_file(park_zones(tmp_path), tmp_path / "l.json", {"zone": 1, "forms": "palm"},
+                           {}, database=tmp_path / "plants.sqlite")
+
+
+def test_command_line(tmp_path):
+    zones = park_zones(tmp_path)
+    conditions = tmp_path / "c.toml"
+    conditions.write_text('zone = "9a"\nlight = "full-sun"\nregion = "yangtze-delta"\n')
+    run = subprocess.run([str(VERDANT), "layout", "--site", str(zones), "--conditions",
+                          str(conditions), "--out", str(tmp_path / "l.json"), "--seed", "3",
+                          "--db", str(tmp_path / "p.sqlite"), "--json", str(tmp_path / "r.json")],
+                         capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr
+    assert "rule violations 0" in run.stdout
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert report["metrics"]["violations"]["total"] == 0
+    bad = subprocess.run([str(VERDANT), "layout", "--site", str(tmp_path / "missing.json"),
+                          "--out", str(tmp_path / "x.json")], capture_output=True, text=True)
+    assert bad.returncode == 1 and "Traceback" not in bad.stderr

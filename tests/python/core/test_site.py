@@ -1,0 +1,122 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""verdant.core.site and `bin/verdant site`: site plans into zones, root protection zones,
+projection of longitude/latitude plans, and bad plans."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from verdant.core import demo_site, site
+from verdant.core.errors import FormatError
+
+
+def square(x0, y0, side):
+    return [[x0, y0], [x0 + side, y0], [x0 + side, y0 + side], [x0, y0 + side], [x0, y0]]
+
+
+def plan(tmp_path, features, crs="EPSG:32651", name="plan.geojson"):
+    doc = {"type": "FeatureCollection", "features": features}
+    if crs:
+        doc["crs"] = {"type": "name", "properties": {"name": f"urn:ogc:def:crs:{crs.replace(':', '::')}"}}
+    path = tmp_path / name
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def polygon(zone, ring, key="zone"):
+    return {"type": "Feature", "properties": {key: zone},
+            "geometry": {"type": "Polygon", "coordinates": [ring]}}
+
+
+def test_known_areas_and_labels(tmp_path):
+    path = plan(tmp_path, [polygon("grass", square(500000, 3500000, 20)),
+                           polygon("building", square(500000, 3500000, 5)),
+                           polygon("pond", square(500010, 3500010, 4))])
+    report = site.site_file(path, tmp_path / "zones.json", site.default_options())
+    assert report["area_m2"]["lawn"] == pytest.approx(400 - 25 - 16)
+    assert report["area_m2"]["building"] == 25 and report["area_m2"]["water"] == 16
+    zones = site.read_zones(tmp_path / "zones.json")
+    assert zones["units"] == "m" and zones["crs"] == "EPSG:32651"
+    assert zones["origin"] == [500000.0, 3500000.0]
+    assert zones["_grid"].shape == (40, 40)
+
+
+def test_existing_tree_gets_its_root_protection_zone(tmp_path):
+    tree = {"type": "Feature", "properties": {"zone": "tree", "trunk_diameter_m": 0.25,
+                                              "crown_diameter_m": 6},
+            "geometry": {"type": "Point", "coordinates": [500010, 3500010]}}
+    path = plan(tmp_path, [polygon("lawn", square(500000, 3500000, 20)), tree])
+    report = site.site_file(path, tmp_path / "zones.json", {**site.default_options(),
+                                                              "cell_size_m": 0.25})
+    # BS 5837: radius 12 x trunk diameter = 3 m, so pi 3^2 m2 of the lawn is protected.
+    assert report["area_m2"]["tree"] == pytest.approx(math.pi * 9, rel=0.03)
+    zones = json.loads((tmp_path / "zones.json").read_text())
+    assert zones["trees"][0]["protection_radius_m"] == pytest.approx(3.0)
+
+
+def test_longitude_latitude_plan_is_projected_to_utm(tmp_path):
+    # About 100 m x 100 m near Wuxi (UTM zone 51N).
+    lon, lat = 120.3, 31.57
+    dlon = 100 / (111320 * math.cos(math.radians(lat)))
+    dlat = 100 / 110574
+    ring = [[lon, lat], [lon + dlon, lat], [lon + dlon, lat + dlat], [lon, lat + dlat], [lon, lat]]
+    path = plan(tmp_path, [polygon("lawn", ring)], crs=None)
+    report = site.site_file(path, tmp_path / "zones.json", {**site.default_options(),
+                                                              "cell_size_m": 1.0})
+    assert report["crs"] == "EPSG:32651" and report["units"] == "m"
+    assert report["area_m2"]["lawn"] == pytest.approx(10000, rel=0.02)
+
+
+def test_demo_site_plan(tmp_path):
+    demo_site.generate(tmp_path, seed=7, density_per_m2=2.0)
+    report = site.site_file(tmp_path / "site_plan.geojson", tmp_path / "zones.json",
+                            site.default_options())
+    truth = json.loads((tmp_path / "site_truth.json").read_text())
+    x0, y0, x1, y1 = (*truth["building"]["polygon"][0], *truth["building"]["polygon"][2])
+    assert report["area_m2"]["building"] == pytest.approx((x1 - x0) * (y1 - y0), rel=0.02)
+    rx, ry = truth["pond"]["radii"]
+    assert report["area_m2"]["water"] == pytest.approx(math.pi * rx * ry, rel=0.03)
+    assert report["trees"] == 4
+
+
+@pytest.mark.parametrize("features, message", [
+    ([polygon("lava", square(0, 0, 10))], "zone 'lava' is not one Verdant knows"),
+    ([polygon("lawn", square(0, 0, 10), key="colour")], "no zone property"),
+    ([], "holds no polygons"),
+    ([{"type": "Feature", "properties": {"zone": "building"},
+       "geometry": {"type": "Point", "coordinates": [1, 1]}}], "a point is an existing tree"),
+    ([polygon("lawn", square(0, 0, 10)),
+      {"type": "Feature", "properties": {"zone": "tree"},
+       "geometry": {"type": "Point", "coordinates": [1, 1]}}], "needs crown_diameter_m"),
+])
+def test_bad_plans_are_refused(tmp_path, features, message):
+    path = plan(tmp_path, features)
+    with pytest.raises(FormatError, match=message):
+        site.site_file(path, tmp_path / "zones.json", site.default_options())
+    assert not (tmp_path / "zones.json").exists()
+
+
+def test_self_intersecting_polygon_is_refused(tmp_path):
+    bowtie = [[0, 0], [10, 10], [10, 0], [0, 10], [0, 0]]
+    path = plan(tmp_path, [polygon("lawn", bowtie)])
+    with pytest.raises(ValueError, match="crosses itself"):
+        site.site_file(path, tmp_path / "zones.json", site.default_options())
+
+
+def test_zones_json_with_unknown_labels_or_wrong_size(tmp_path):
+    good = {"units": "m", "crs": None, "origin": [0, 0], "cell_size": 1.0, "width": 2,
+            "height": 2, "labels": ["lawn", "building"], "cells": [0, 1, 0, 0]}
+    path = tmp_path / "z.json"
+    path.write_text(json.dumps({**good, "labels": ["lawn", "volcano"]}))
+    with pytest.raises(FormatError, match="unknown zone labels volcano"):
+        site.read_zones(path)
+    path.write_text(json.dumps({**good, "cells": [0, 1, 0]}))
+    with pytest.raises(FormatError, match="not width x height"):
+        site.read_zones(path)
+    path.write_text(json.dumps(good))
+    zones = site.read_zones(path)
+    assert np.array_equal(zones["_grid"], [[0, 1], [0, 0]])
