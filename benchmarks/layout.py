@@ -68,8 +68,84 @@ def _plan(db, zones, seed: int, optimise: bool) -> tuple[dict[str, Any], float]:
     return doc, (time.perf_counter() - started) * 1e3
 
 
+GROUND = ("lawn", "path", "paving", "road", "water", "steep", "tree")
+
+
+def _stripped_recall(cloud_path: Path, units: str, tmp: Path) -> dict[str, Any]:
+    """Classify a real scan with its classes hidden, and score the zones against them: ground
+    (class 2) should land in ground zones, water (class 9) in water."""
+    from verdant.core import site
+    from verdant.core.native import _native
+
+    cloud, _ = _native.read_cloud(str(cloud_path))
+    classes = np.asarray(cloud.classification)
+    colours = np.asarray(cloud.colors) if cloud.colors is not None else None
+    stripped = _native.PointCloud(np.asarray(cloud.points), colors=colours, origin=tuple(cloud.origin))
+    path = tmp / f"{cloud_path.stem}.ply"
+    _native.write_ply(stripped, str(path), _native.PlyWriteOptions())
+    started = time.perf_counter()
+    report = site.site_file(path, tmp / f"{cloud_path.stem}.zones.json",
+                            {**site.default_options(), "units": units})
+    ms = (time.perf_counter() - started) * 1e3
+    zones = site.read_zones(tmp / f"{cloud_path.stem}.zones.json")
+    scale = 0.3048 if units == "ft" else 1.0
+    xy = (np.asarray(cloud.points)[:, :2] + np.asarray(cloud.origin)[:2]) * scale
+    cell = zones["cell_size"]
+    c = np.clip(((xy[:, 0] - zones["origin"][0]) / cell).astype(int), 0, zones["width"] - 1)
+    r = np.clip(((xy[:, 1] - zones["origin"][1]) / cell).astype(int), 0, zones["height"] - 1)
+    labels = zones["_grid"][r, c]
+    out = {"points": len(classes), "cell_m": round(cell, 3), "ms": round(ms, 1),
+           "trees_found": report["trees"], "area_m2": report["area_m2"]}
+    ground = classes == 2
+    out["ground_recall"] = round(float(np.isin(labels[ground], [site.LABELS.index(n) for n in GROUND]).mean()), 4)
+    water = classes == 9
+    if water.any():
+        out["water_recall"] = round(float((labels[water] == site.LABELS.index("water")).mean()), 4)
+    return out
+
+
+def _site_recall(bench: Bench, tmp: Path) -> None:
+    from benchmarks.driver import data_dir
+    from verdant.core import demo_site, site
+
+    demo = tmp / "demo"
+    demo_site.generate(demo, seed=7)
+    started = time.perf_counter()
+    report = site.site_file(demo / "drone_lidar.ply", demo / "zones.json", site.default_options())
+    ms = (time.perf_counter() - started) * 1e3
+    zones = site.read_zones(demo / "zones.json")
+    truth = demo_site.truth_labels(zones, __import__("json").loads((demo / "site_truth.json").read_text()))
+    rows = []
+    recall = {}
+    for name, also in (("lawn", ("tree",)), ("path", ()), ("water", ()), ("building", ())):
+        wanted = truth == site.LABELS.index(name)
+        recall[name] = round(float(np.isin(zones["_grid"][wanted],
+                                           [site.LABELS.index(n) for n in (name, *also)]).mean()), 4)
+    rows.append({"site": "demo park (simulated drone LiDAR, true zones)", "ms": round(ms, 1),
+                 "recall": recall, "trees_found": report["trees"], "trees_true": 4})
+    for relative, units in (("pdal-autzen/autzen_trim.las", "ft"), ("lidr-extdata/Topography.las", "auto")):
+        r = _stripped_recall(data_dir() / relative, units, tmp)
+        recall = {"ground (class 2)": r["ground_recall"]}
+        if "water_recall" in r:
+            recall["water (class 9)"] = r["water_recall"]
+        rows.append({"site": f"{relative} (its classes hidden)", "ms": r["ms"], "recall": recall,
+                     "trees_found": r["trees_found"], "trees_true": None})
+    lines = ["| scan | recall per class | existing trees found | ms |", "| --- | --- | ---: | ---: |"]
+    for r in rows:
+        rec = ", ".join(f"{k} {v * 100:.1f} %" for k, v in r["recall"].items())
+        found = f"{r['trees_found']}" + (f" of {r['trees_true']}" if r["trees_true"] else "")
+        lines.append(f"| {r['site']} | {rec} | {found} | {r['ms']:.0f} |")
+    bench.extra["site"] = rows
+    bench.extra["site_markdown"] = "\n".join(lines)
+    bench.log("\nSite zones from scans:\n")
+    bench.log(bench.extra["site_markdown"])
+
+
 def run(bench: Bench) -> None:
     from verdant.core import plants
+
+    with tempfile.TemporaryDirectory(prefix="verdant-bench-") as tmp:
+        _site_recall(bench, Path(tmp))
 
     sizes = (1.0, 10.0) if bench.quick else (1.0, 10.0, 100.0)
     scaling, pso_rows = [], []

@@ -30,6 +30,7 @@ add_library(verdant STATIC
   src/surface/terrain.cpp
   src/layout/layout.cpp
   src/layout/zones.cpp
+  src/site/classify.cpp
 )
 add_library(verdant::verdant ALIAS verdant)
 target_include_directories(verdant

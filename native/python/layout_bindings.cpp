@@ -7,7 +7,9 @@
 #include <stdexcept>
 
 #include "bindings.hpp"
+#include "verdant/common/point_cloud.hpp"
 #include "verdant/layout/layout.hpp"
+#include "verdant/site/classify.hpp"
 
 namespace py = pybind11;
 
@@ -167,6 +169,48 @@ void bind_layout(py::module_& m) {
       .def_readwrite("lambda1", &LayoutOptions::lambda1)
       .def_readwrite("lambda2", &LayoutOptions::lambda2)
       .def_readwrite("max_shift_m", &LayoutOptions::max_shift_m);
+
+  py::class_<site::ClassifyOptions>(m, "ClassifyOptions", "Options of the site classifier.")
+      .def(py::init<>())
+      .def_readwrite("cell_m", &site::ClassifyOptions::cell_m)
+      .def_readwrite("object_height_m", &site::ClassifyOptions::object_height_m)
+      .def_readwrite("building_roughness_m", &site::ClassifyOptions::building_roughness_m)
+      .def_readwrite("building_max_ground_share", &site::ClassifyOptions::building_max_ground_share)
+      .def_readwrite("min_building_m2", &site::ClassifyOptions::min_building_m2)
+      .def_readwrite("steep_slope", &site::ClassifyOptions::steep_slope)
+      .def_readwrite("path_half_width_m", &site::ClassifyOptions::path_half_width_m)
+      .def_readwrite("min_water_m2", &site::ClassifyOptions::min_water_m2)
+      .def_readwrite("green_index", &site::ClassifyOptions::green_index)
+      .def_readwrite("grey_saturation", &site::ClassifyOptions::grey_saturation);
+  m.def(
+      "classify_site",
+      [](const PointCloud& cloud, const site::ClassifyOptions& options, py::object progress) {
+        const ProgressCallback callback = wrap_progress(progress);
+        site::ClassifyResult r;
+        {
+          py::gil_scoped_release release;
+          r = site::classify_site(cloud, options, callback);
+        }
+        py::list trees;
+        for (const auto& t : r.trees) {
+          py::dict d;
+          d["x"] = t.x;
+          d["y"] = t.y;
+          d["height_m"] = t.height_m;
+          d["crown_diameter_m"] = t.crown_diameter_m;
+          trees.append(d);
+        }
+        py::dict out;
+        out["zones"] = r.zones;
+        out["trees"] = trees;
+        out["ground_from_file"] = r.ground_from_file;
+        out["colour_used"] = r.colour_used;
+        out["buildings"] = r.buildings;
+        out["elapsed_ms"] = r.elapsed_ms;
+        return out;
+      },
+      py::arg("cloud"), py::arg("options") = site::ClassifyOptions{}, py::arg("progress") = py::none(),
+      "Site zones and existing trees from a cloud (absolute coordinates).");
 
   m.def(
       "plan_layout",

@@ -26,6 +26,7 @@ add_executable(verdant_tests
   surface/test_terrain.cpp
   layout/test_layout.cpp
   layout/test_zones.cpp
+  site/test_classify.cpp
 )
 target_include_directories(verdant_tests PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}

@@ -197,7 +197,8 @@ def _cmd_mesh(args: argparse.Namespace) -> int:
 
 
 def _cmd_site(args: argparse.Namespace) -> int:
-    options = {"cell_size_m": args.cell_size, "label_property": args.label_property or "",
+    options = {"cell_size_m": args.cell_size or site_stage.default_options()["cell_size_m"],
+               "scan_cell_m": args.cell_size or 0.0, "label_property": args.label_property or "",
                "units": args.units, "background": args.background}
     report = site_stage.site_file(args.input, args.out, options)
     _write_report(args, report)
@@ -494,11 +495,14 @@ def build_parser() -> argparse.ArgumentParser:
     site = commands.add_parser(
         "site", parents=[common], help="site zones (the scene matrix M) from a site plan",
         description="Rasterise a GeoJSON site plan (polygons labelled lawn, building, water, "
-        "road, path, paving, steep, outside; existing trees as points) into zones.json.")
-    site.add_argument("input", metavar="INPUT", help="GeoJSON site plan, or a zones.json")
+        "road, path, paving, steep, outside; existing trees as points), or classify a scan, "
+        "into zones.json.")
+    site.add_argument("input", metavar="INPUT",
+                      help="GeoJSON site plan, a scan (PLY, PCD, LAS, XYZ) or a zones.json")
     site.add_argument("--out", required=True, metavar="ZONES.json")
-    site.add_argument("--cell-size", type=float, default=site_defaults["cell_size_m"], metavar="M",
-                      help="zone cell size in metres (default: %(default)s)")
+    site.add_argument("--cell-size", type=float, metavar="M",
+                      help=f"zone cell size in metres (default: {site_defaults['cell_size_m']} "
+                      "for a plan; twice the point spacing for a scan)")
     site.add_argument("--label-property", metavar="NAME",
                       help="the feature property naming the zone (default: the first of "
                       + ", ".join(site_stage.LABEL_PROPERTIES) + ")")

@@ -228,9 +228,31 @@ def generate(out_dir: str | Path, seed: int = 7, density_per_m2: float = 40.0) -
     }
 
 
+def truth_labels(zones: dict[str, Any], truth: dict[str, Any]) -> np.ndarray:
+    """The demo park's true zone of every cell of a zones document (as read by
+    ``site.read_zones``): -1 beyond the park. For scoring the site classifier."""
+    from . import site as site_stage
+
+    grid = zones["_grid"]
+    h, w = grid.shape
+    cell = float(zones["cell_size"])
+    ox, oy = zones["origin"][0] - truth["origin"][0], zones["origin"][1] - truth["origin"][1]
+    rows, cols = np.mgrid[0:h, 0:w]
+    x, y = ox + (cols + 0.5) * cell, oy + (rows + 0.5) * cell
+    park = DemoSite()
+    label = {name: i for i, name in enumerate(site_stage.LABELS)}
+    out = np.full(grid.shape, -1)
+    inside = (x >= 0) & (y >= 0) & (x <= park.width_m) & (y <= park.depth_m)
+    out[inside] = label["lawn"]
+    out[inside & (park.path_distance(x, y) < park.path_width_m / 2)] = label["path"]
+    out[inside & (park._pond_r(x, y) < 1.0)] = label["water"]
+    out[park.in_building(x, y)] = label["building"]
+    return out
+
+
 def describe(summary: dict[str, Any]) -> str:
     classes = ", ".join(f"{k} {v}" for k, v in summary["points_per_class"].items())
     return f"{summary['lidar']}: {summary['points']} points ({classes}); {summary['crs']}"
 
 
-__all__ = ["DemoSite", "generate", "describe"]
+__all__ = ["DemoSite", "generate", "describe", "truth_labels"]

@@ -252,7 +252,8 @@ define_section(
     "(lawn, building, water, road, path, paving, steep, outside; existing trees as points with "
     "their root protection zones).",
     [
-        Key("plan", INPUT_FILES, doc="GeoJSON site plan, relative to the scene file (one file)"),
+        Key("plan", INPUT_FILES, doc="GeoJSON site plan or a scan to classify (PLY, PCD, LAS), "
+            "relative to the scene file (one file)"),
         Key("cell_size_m", FLOAT, _site_defaults["cell_size_m"], "zone cell size", minimum=0.05,
             maximum=100),
         Key("label_property", STR, _site_defaults["label_property"],

@@ -40,7 +40,8 @@ MAX_CELLS = 200_000_000
 
 
 def default_options() -> dict[str, Any]:
-    return {"cell_size_m": 0.5, "label_property": "", "units": "auto", "background": "outside"}
+    return {"cell_size_m": 0.5, "scan_cell_m": 0.0, "label_property": "", "units": "auto",
+            "background": "outside"}
 
 
 def _label_of(properties: dict[str, Any], chosen: str, where: str) -> str:
@@ -216,6 +217,38 @@ def _protect_roots(cells: np.ndarray, x0: float, y0: float, cell: float,
         block[inside] = tree
 
 
+CLOUD_SUFFIXES = (".ply", ".pcd", ".las", ".xyz", ".csv", ".txt", ".pts")
+
+
+def zones_from_cloud(path: str | os.PathLike[str], options: dict[str, Any]) -> dict[str, Any]:
+    """A zones.json document classified from a scan (the file's ground class, else SMRF)."""
+    from .ingest import place_in_metres, read_cloud
+
+    cloud, report = read_cloud(path)
+    placed = place_in_metres(cloud, report, units=options["units"])
+    classify = _native.ClassifyOptions()
+    classify.cell_m = float(options.get("scan_cell_m") or 0.0)  # 0: from the point density
+    result = _native.classify_site(cloud, classify)
+    raster = result["zones"]
+    cells = np.array(raster.cells)
+    trees = [{"x": t["x"], "y": t["y"], "crown_diameter_m": round(t["crown_diameter_m"], 3),
+              "height_m": round(t["height_m"], 3), "trunk_diameter_m": None, "species": None,
+              "protection_radius_m": round(t["crown_diameter_m"] / 2, 3)} for t in result["trees"]]
+    crs = placed.get("crs")
+    crs = crs.get("definition") if isinstance(crs, dict) else crs
+    return {
+        "units": placed["units"], "source_units": placed.get("source_units", "unknown"),
+        "crs": crs or None,
+        "origin": [raster.origin_x, raster.origin_y], "cell_size": raster.cell_size_m,
+        "width": raster.width, "height": raster.height, "labels": list(LABELS),
+        "cells": cells.ravel().tolist(), "trees": trees,
+        "counts": {name: int((cells == i).sum()) for i, name in enumerate(LABELS)},
+        "classified": {"ground_from_file": result["ground_from_file"],
+                       "colour_used": result["colour_used"], "buildings": result["buildings"],
+                       "elapsed_ms": round(result["elapsed_ms"], 3)},
+    }
+
+
 def read_zones(path: str | os.PathLike[str]) -> dict[str, Any]:
     """A zones.json, checked: sizes, labels, cell size."""
     try:
@@ -260,11 +293,14 @@ def site_file(source: str | os.PathLike[str], out: str | os.PathLike[str],
         doc = zones_from_geojson(path, options)
     elif path.suffix.lower() == ".json":
         doc = read_zones(path)
-        doc.pop("_grid")
+        grid = doc.pop("_grid")
+        doc["counts"] = {name: int((grid == i).sum()) for i, name in enumerate(LABELS)}
+    elif path.suffix.lower() in CLOUD_SUFFIXES:
+        doc = zones_from_cloud(path, options)
     else:
-        raise UsageError(f"{path}: site zones come from a GeoJSON site plan or a zones.json "
-                         "(zones from scans arrive with the site classifier)")
-    if doc["counts"].get("lawn", 0) == 0 if "counts" in doc else False:
+        raise UsageError(f"{path}: site zones come from a GeoJSON site plan, a scan "
+                         f"({', '.join(CLOUD_SUFFIXES)}) or a zones.json")
+    if doc["counts"].get("lawn", 0) == 0:
         doc["warnings"] = ["the site has no lawn: nothing can be planted"]
     write_json(out, {k: v for k, v in doc.items() if not k.startswith("_")})
     area = doc["cell_size"] ** 2

@@ -120,3 +120,55 @@ def test_zones_json_with_unknown_labels_or_wrong_size(tmp_path):
     path.write_text(json.dumps(good))
     zones = site.read_zones(path)
     assert np.array_equal(zones["_grid"], [[0, 1], [0, 0]])
+
+
+def recall(zones, truth, name, also=()):
+    wanted = truth == site.LABELS.index(name)
+    got = np.isin(zones["_grid"][wanted], [site.LABELS.index(n) for n in (name, *also)])
+    return float(got.mean())
+
+
+def test_classified_demo_scan_against_its_truth(tmp_path):
+    demo_site.generate(tmp_path, seed=7, density_per_m2=40.0)
+    report = site.site_file(tmp_path / "drone_lidar.ply", tmp_path / "zones.json",
+                            site.default_options())
+    zones = site.read_zones(tmp_path / "zones.json")
+    truth_doc = json.loads((tmp_path / "site_truth.json").read_text())
+    truth = demo_site.truth_labels(zones, truth_doc)
+    # Lawn under an existing tree is protected (zone tree), not lost.
+    assert recall(zones, truth, "lawn", also=("tree",)) >= 0.95
+    assert recall(zones, truth, "building") >= 0.9
+    assert recall(zones, truth, "path") >= 0.6
+    assert recall(zones, truth, "water") >= 0.5
+    assert report["trees"] == 4
+    found = zones["trees"]
+    for t in truth_doc["trees"]:
+        x, y = t["x"] + truth_doc["origin"][0], t["y"] + truth_doc["origin"][1]
+        near = min(found, key=lambda f: math.hypot(f["x"] - x, f["y"] - y))
+        assert math.hypot(near["x"] - x, near["y"] - y) < 1.0
+        assert near["crown_diameter_m"] == pytest.approx(2 * t["crown_radius_m"], rel=0.25)
+
+
+def test_classified_airborne_lidar_ground_against_the_files_classes(tmp_path):
+    from datasets import shared_file
+    from verdant.core.native import _native
+
+    cloud, _ = _native.read_cloud(str(shared_file("pdal-autzen/autzen_trim.las")))
+    classes = np.asarray(cloud.classification)
+    # Hide the file's classes so the ground filter decides; score it against them.
+    stripped = _native.PointCloud(np.asarray(cloud.points), colors=np.asarray(cloud.colors),
+                                  origin=tuple(cloud.origin))
+    path = tmp_path / "autzen.ply"
+    _native.write_ply(stripped, str(path), _native.PlyWriteOptions())
+    site.site_file(path, tmp_path / "zones.json", {**site.default_options(), "units": "ft"})
+    zones = site.read_zones(tmp_path / "zones.json")
+    xy = (np.asarray(cloud.points)[:, :2] + np.asarray(cloud.origin)[:2]) * 0.3048
+    cell = zones["cell_size"]
+    c = np.clip(((xy[:, 0] - zones["origin"][0]) / cell).astype(int), 0, zones["width"] - 1)
+    r = np.clip(((xy[:, 1] - zones["origin"][1]) / cell).astype(int), 0, zones["height"] - 1)
+    labels = zones["_grid"][r, c]
+    ground_labels = [site.LABELS.index(n) for n in ("lawn", "path", "paving", "road", "water",
+                                                   "steep", "tree")]
+    ground_points = classes == 2
+    assert np.isin(labels[ground_points], ground_labels).mean() >= 0.9
+    assert len(zones["trees"]) > 20
