@@ -22,7 +22,7 @@ if __name__ == "__main__":
 import bpy  # noqa: E402
 
 import verdant  # noqa: E402
-from verdant import render, scan_objects  # noqa: E402
+from verdant import planting, render, scan_objects  # noqa: E402
 from verdant.core import pipeline  # noqa: E402
 from verdant.core.errors import EXPECTED_ERRORS  # noqa: E402
 from verdant.core.files import write_json  # noqa: E402
@@ -48,6 +48,8 @@ def render_scene(scene_path: str | Path, out_dir: str | Path | None = None) -> d
         # file for reference.
         for obj in scan_objects.scan_objects(scene):
             obj.hide_render = True
+    layout_json = report["stages"].get("layout", {}).get("layout")
+    plants = planting.instance_layout(scene, layout_json) if layout_json else None
     objects = scan_objects.terrain_objects(scene) or scan_objects.scan_objects(scene)
     if not objects:
         raise ValueError(f"{scene_path}: the scene produced nothing to render")
@@ -68,6 +70,7 @@ def render_scene(scene_path: str | Path, out_dir: str | Path | None = None) -> d
         "images": {"birdseye": str(png)},
         "blend": str(blend),
         "objects": [obj.name for obj in objects],
+        "plant_instances": planting.instance_count(plants) if plants else 0,
         "timings_ms": {
             "build": round((built - started) * 1e3, 3),
             "render": round((rendered - built) * 1e3, 3),

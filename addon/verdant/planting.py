@@ -1,0 +1,209 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Plants of a layout as instances on the terrain (geometry nodes, one point per plant).
+
+The layout's plants become the vertices of one point mesh, with the asset each shows, its size
+(crown diameter across, mature height up) and its turn as attributes; a geometry-nodes modifier
+instances the asset collection on them. So 100,000 plants are one object, and a new layout
+replaces the points in place.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import bpy
+import numpy as np
+
+from . import scan_objects
+from .core import assets
+
+ASSET_COLLECTION = "Verdant Plant Assets"
+PLANTS_OBJECT = "Verdant Plants"
+PLANTS_NODE_GROUP = "Verdant Instance Plants"
+KIND_ATTRIBUTE, SCALE_ATTRIBUTE, TURN_ATTRIBUTE = "verdant_asset", "verdant_scale", "verdant_turn"
+LAYOUT_KEY = "verdant_layout"
+
+COLOURS = {"bark": (0.23, 0.15, 0.09, 1), "leaf": (0.16, 0.36, 0.12, 1),
+           "needle": (0.10, 0.26, 0.13, 1), "frond": (0.22, 0.42, 0.15, 1),
+           "shrub": (0.24, 0.45, 0.17, 1), "grass": (0.45, 0.55, 0.25, 1),
+           "perennial": (0.55, 0.35, 0.55, 1)}
+
+
+def _material(name: str) -> bpy.types.Material:
+    key = f"Verdant {name}"
+    material = bpy.data.materials.get(key)
+    if material is None:
+        material = bpy.data.materials.new(key)
+        material.use_nodes = True
+        shader = material.node_tree.nodes.get("Principled BSDF")
+        shader.inputs["Base Color"].default_value = COLOURS[name]
+        shader.inputs["Roughness"].default_value = 0.8
+        material.diffuse_color = COLOURS[name]
+    return material
+
+
+def _mesh_object(name: str, parts: list[tuple[bpy.types.Mesh, str]]) -> bpy.types.Object:
+    """One object from (mesh, material) parts, joined without operators (works headless)."""
+    vertices, faces, materials, offset = [], [], [], 0
+    for mesh, material in parts:
+        vertices += [tuple(v.co) for v in mesh.vertices]
+        for polygon in mesh.polygons:
+            faces.append([i + offset for i in polygon.vertices])
+            materials.append(material)
+        offset += len(mesh.vertices)
+        bpy.data.meshes.remove(mesh)
+    mesh = bpy.data.meshes.new(name)
+    mesh.from_pydata(vertices, [], faces)
+    names = sorted(set(materials))
+    for material in names:
+        mesh.materials.append(_material(material))
+    mesh.polygons.foreach_set("material_index", [names.index(m) for m in materials])
+    for polygon in mesh.polygons:
+        polygon.use_smooth = True
+    mesh.update()
+    return bpy.data.objects.new(name, mesh)
+
+
+def _primitive(kind: str, **shape: Any) -> bpy.types.Mesh:
+    import bmesh
+
+    bm = bmesh.new()
+    if kind == "sphere":
+        bmesh.ops.create_icosphere(bm, subdivisions=2, radius=0.5)
+    elif kind == "cone":
+        bmesh.ops.create_cone(bm, cap_ends=True, segments=12, radius1=0.5, radius2=0.0, depth=1.0)
+    else:
+        bmesh.ops.create_cone(bm, cap_ends=True, segments=8, radius1=0.5, radius2=0.5, depth=1.0)
+    sx, sy, sz = shape.get("scale", (1, 1, 1))
+    tx, ty, tz = shape.get("at", (0, 0, 0))
+    for v in bm.verts:
+        v.co.x, v.co.y, v.co.z = v.co.x * sx + tx, v.co.y * sy + ty, v.co.z * sz + tz
+    mesh = bpy.data.meshes.new(f"verdant_part_{kind}")
+    bm.to_mesh(mesh)
+    bm.free()
+    return mesh
+
+
+def _build(kind: str) -> bpy.types.Object:
+    """A unit asset: 1 m across its crown, 1 m tall, standing on its origin."""
+    if kind == "tree_round":
+        parts = [(_primitive("cylinder", scale=(0.06, 0.06, 0.45), at=(0, 0, 0.225)), "bark"),
+                 (_primitive("sphere", scale=(1.0, 1.0, 0.7), at=(0, 0, 0.62)), "leaf")]
+    elif kind == "tree_conical":
+        parts = [(_primitive("cylinder", scale=(0.05, 0.05, 0.2), at=(0, 0, 0.1)), "bark"),
+                 (_primitive("cone", scale=(1.0, 1.0, 0.85), at=(0, 0, 0.575)), "needle")]
+    elif kind == "tree_columnar":
+        parts = [(_primitive("cylinder", scale=(0.08, 0.08, 0.1), at=(0, 0, 0.05)), "bark"),
+                 (_primitive("sphere", scale=(1.0, 1.0, 0.92), at=(0, 0, 0.54)), "needle")]
+    elif kind == "palm":
+        parts = [(_primitive("cylinder", scale=(0.05, 0.05, 0.85), at=(0, 0, 0.425)), "bark"),
+                 (_primitive("sphere", scale=(1.0, 1.0, 0.25), at=(0, 0, 0.88)), "frond")]
+    elif kind == "shrub_mound":
+        parts = [(_primitive("sphere", scale=(1.0, 1.0, 1.0), at=(0, 0, 0.45)), "shrub")]
+    elif kind == "grass_clump":
+        parts = [(_primitive("cone", scale=(1.0, 1.0, 1.0), at=(0, 0, 0.5)), "grass")]
+    else:
+        parts = [(_primitive("sphere", scale=(1.0, 1.0, 0.8), at=(0, 0, 0.4)), "perennial")]
+    return _mesh_object(f"{assets.KINDS.index(kind):02d}_{kind}", parts)
+
+
+def asset_collection(scene: bpy.types.Scene) -> bpy.types.Collection:
+    """The asset collection (built once per file): kept out of the view layer, instanced only."""
+    collection = bpy.data.collections.get(ASSET_COLLECTION)
+    if collection is None:
+        collection = bpy.data.collections.new(ASSET_COLLECTION)
+        # Numbered names: Collection Info lists children by name, and the index picks them.
+        for kind in assets.KINDS:
+            collection.objects.link(_build(kind))
+    if collection.name not in scene.collection.children:
+        scene.collection.children.link(collection)
+    layer = bpy.context.view_layer.layer_collection.children.get(collection.name)
+    if layer is not None:
+        layer.exclude = True
+    return collection
+
+
+def _node_group(collection: bpy.types.Collection) -> bpy.types.NodeTree:
+    group = bpy.data.node_groups.get(PLANTS_NODE_GROUP)
+    if group is not None:
+        return group
+    group = bpy.data.node_groups.new(PLANTS_NODE_GROUP, "GeometryNodeTree")
+    scan_objects._new_group_socket(group, "INPUT", "NodeSocketGeometry", "Geometry")
+    scan_objects._new_group_socket(group, "OUTPUT", "NodeSocketGeometry", "Geometry")
+    nodes, links = group.nodes, group.links
+    group_in, group_out = nodes.new("NodeGroupInput"), nodes.new("NodeGroupOutput")
+    info = nodes.new("GeometryNodeCollectionInfo")
+    info.inputs["Collection"].default_value = collection
+    info.inputs["Separate Children"].default_value = True
+    info.inputs["Reset Children"].default_value = True
+    instance = nodes.new("GeometryNodeInstanceOnPoints")
+    instance.inputs["Pick Instance"].default_value = True
+
+    def attribute(name: str, data_type: str, identifier: str):
+        node = nodes.new("GeometryNodeInputNamedAttribute")
+        node.data_type = data_type
+        node.inputs["Name"].default_value = name
+        # Blender 3.x has one output per data type; 4.x one output named "Attribute".
+        return next((o for o in node.outputs if o.identifier == identifier), node.outputs[0])
+
+    turn = nodes.new("ShaderNodeCombineXYZ")
+    links.new(attribute(TURN_ATTRIBUTE, "FLOAT", "Attribute_Float"), turn.inputs["Z"])
+    links.new(group_in.outputs["Geometry"], instance.inputs["Points"])
+    links.new(info.outputs[0], instance.inputs["Instance"])  # "Geometry" in 3.x, "Instances" in 4.x
+    links.new(attribute(KIND_ATTRIBUTE, "INT", "Attribute_Int"), instance.inputs["Instance Index"])
+    links.new(turn.outputs["Vector"], instance.inputs["Rotation"])
+    links.new(attribute(SCALE_ATTRIBUTE, "FLOAT_VECTOR", "Attribute_Vector"), instance.inputs["Scale"])
+    links.new(instance.outputs["Instances"], group_out.inputs["Geometry"])
+    group_in.location, info.location = (-500, 0), (-500, -200)
+    instance.location, group_out.location = (0, 0), (300, 0)
+    return group
+
+
+def instance_layout(scene: bpy.types.Scene, layout_path: str | os.PathLike[str]) -> bpy.types.Object:
+    """Put the plants of a layout.json on the scene as instances; replaces earlier ones."""
+    doc = json.loads(Path(layout_path).read_text(encoding="utf-8"))
+    plants = doc.get("plants") or []
+    if not plants:
+        raise ValueError(f"{layout_path} holds no plants to instance")
+    origin = np.asarray(doc["origin"], dtype=np.float64)
+    site = scan_objects.ensure_site_origin(scene, origin)
+    xyz = np.array([[p["x"], p["y"], p["z"]] for p in plants], dtype=np.float64)
+    kinds = np.array([assets.KINDS.index(assets.asset_kind(p["species"], p["form"],
+                                                            p.get("genus", "")))
+                      for p in plants], dtype=np.int32)
+    size = np.array([[p["crown_diameter_m"], p["crown_diameter_m"], p["height_m"]]
+                     for p in plants], dtype=np.float32)
+    turn = np.array([math.radians(p.get("rotation_deg", 0.0)) for p in plants], dtype=np.float32)
+
+    old = bpy.data.objects.get(PLANTS_OBJECT)
+    if old is not None:
+        mesh = old.data
+        bpy.data.objects.remove(old)
+        bpy.data.meshes.remove(mesh)
+    mesh = bpy.data.meshes.new(PLANTS_OBJECT)
+    mesh.vertices.add(len(plants))
+    mesh.vertices.foreach_set("co", xyz.astype(np.float32).ravel())
+    for name, kind, values in ((KIND_ATTRIBUTE, "INT", kinds), (SCALE_ATTRIBUTE, "FLOAT_VECTOR", size),
+                               (TURN_ATTRIBUTE, "FLOAT", turn)):
+        attribute = mesh.attributes.new(name, kind, "POINT")
+        attribute.data.foreach_set("vector" if kind == "FLOAT_VECTOR" else "value", values.ravel())
+    mesh.update()
+    obj = bpy.data.objects.new(PLANTS_OBJECT, mesh)
+    # The layout's origin relative to the site origin: float64 differences, then float32.
+    obj.location = tuple(float(v) for v in (origin - site))
+    obj[LAYOUT_KEY] = str(Path(layout_path).resolve())
+    scene.collection.objects.link(obj)
+    modifier = obj.modifiers.new("Verdant Plants", "NODES")
+    modifier.node_group = _node_group(asset_collection(scene))
+    return obj
+
+
+def instance_count(obj: bpy.types.Object) -> int:
+    """Instances the evaluated plants object holds (for tests and reports)."""
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    return sum(1 for inst in depsgraph.object_instances
+               if inst.is_instance and inst.parent is not None and inst.parent.original == obj)

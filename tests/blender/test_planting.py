@@ -1,0 +1,87 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""A layout's plants as geometry-node instances on the terrain: one instance per plant, standing
+on the terrain, sized and turned as the layout says; a second layout replaces the first."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import bpy
+import numpy as np
+import pytest
+
+from verdant import planting
+from verdant.core import assets, layout, site
+
+
+def layout_file(tmp_path, seed=1):
+    side = 60.0
+    ring = [[0, 0], [side, 0], [side, side], [0, side], [0, 0]]
+    plan = {"type": "FeatureCollection", "features": [
+        {"type": "Feature", "properties": {"zone": "lawn"},
+         "geometry": {"type": "Polygon", "coordinates": [ring]}}]}
+    (tmp_path / "plan.geojson").write_text(json.dumps(plan))
+    site.site_file(tmp_path / "plan.geojson", tmp_path / "zones.json",
+                   {**site.default_options(), "units": "m"})
+    out = tmp_path / f"layout_{seed}.json"
+    layout.layout_file(tmp_path / "zones.json", out, {"zone": "9a", "light": "full-sun",
+                                                      "region": "yangtze-delta"},
+                       {"seed": seed}, database=tmp_path / "plants.sqlite")
+    return out
+
+
+def test_every_plant_is_one_instance_of_its_asset(tmp_path):
+    path = layout_file(tmp_path)
+    doc = json.loads(path.read_text())
+    obj = planting.instance_layout(bpy.context.scene, path)
+    assert len(obj.data.vertices) == len(doc["plants"])
+    assert planting.instance_count(obj) == len(doc["plants"])
+    kinds = np.empty(len(doc["plants"]), dtype=np.int32)
+    obj.data.attributes[planting.KIND_ATTRIBUTE].data.foreach_get("value", kinds)
+    expected = [assets.KINDS.index(assets.asset_kind(p["species"], p["form"], p["genus"]))
+                for p in doc["plants"]]
+    assert kinds.tolist() == expected
+    # Instances are scaled to the crown and height the layout gives.
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    scales = sorted(round(inst.matrix_world.to_scale()[2], 3) for inst in depsgraph.object_instances
+                    if inst.is_instance and inst.parent.original == obj)
+    assert scales == sorted(round(p["height_m"], 3) for p in doc["plants"])
+    # One object for all the plants, not one per plant.
+    assert sum(1 for o in bpy.data.objects if o.name.startswith("Verdant Plants")) == 1
+
+
+def test_a_new_layout_replaces_the_old_in_place(tmp_path):
+    first = planting.instance_layout(bpy.context.scene, layout_file(tmp_path, seed=1))
+    first_count = planting.instance_count(first)
+    second_path = layout_file(tmp_path, seed=2)
+    second = planting.instance_layout(bpy.context.scene, second_path)
+    assert planting.instance_count(second) == len(json.loads(second_path.read_text())["plants"])
+    assert sum(1 for o in bpy.data.objects if o.name.startswith("Verdant Plants")) == 1
+    assert first_count > 0
+
+
+def test_a_layout_without_plants_is_refused(tmp_path):
+    empty = tmp_path / "empty.json"
+    empty.write_text(json.dumps({"origin": [0, 0, 0], "plants": []}))
+    with pytest.raises(ValueError, match="no plants"):
+        planting.instance_layout(bpy.context.scene, empty)
+
+
+def test_headless_render_of_a_planted_scene(tmp_path):
+    from verdant import headless
+    from verdant.core import demo_site
+
+    demo_site.generate(tmp_path / "site", seed=7, density_per_m2=20.0)
+    scene_file = tmp_path / "planted.toml"
+    scene_file.write_text(
+        '[scene]\nname = "planted"\nseed = 3\n[ingest]\ninputs = ["site/drone_lidar.ply"]\n'
+        'units = "m"\n[mesh]\n[plants]\nzone = "9a"\nlight = "full-sun"\n'
+        'region = "yangtze-delta"\nhabitat = "park"\n'
+        f'database = "{tmp_path / "plants.sqlite"}"\n'
+        '[site]\nplan = ["site/site_plan.geojson"]\n[layout]\n'
+        "[render]\nsamples = 2\nresolution_x = 96\nresolution_y = 54\n")
+    report = headless.render_scene(scene_file, tmp_path / "out")
+    doc = json.loads((tmp_path / "out" / "layout" / "layout.json").read_text())
+    assert report["render"]["plant_instances"] == len(doc["plants"]) > 0
+    assert (tmp_path / "out" / "render" / "birdseye.png").exists()
