@@ -525,8 +525,12 @@ struct Problem {
   }
 };
 
+// Counts per cell are small (a cell lies in a few polygons' halos at most), so 16 bits keep the
+// grids of a 100 ha site in cache where 32 bits did not.
+using Count = std::uint16_t;
+
 struct Workspace {
-  std::vector<int> occupancy, halo;
+  std::vector<Count> occupancy, halo;
   std::vector<Pose> poses;  // after repair
   std::array<std::vector<int>, 2> avail, need;  // per layer, along by_crown
   std::vector<int> slack_prefix_min, slack_suffix_min;
@@ -580,14 +584,14 @@ PolygonCounts count_cells(const Grid& g, const std::vector<Offset>& mask, int c,
   return n;
 }
 
-void paint(const Grid& g, const std::vector<Offset>& cells, int c, int r, std::vector<int>& grid,
-           std::vector<std::size_t>& touched, int delta) {
+void paint(const Grid& g, const std::vector<Offset>& cells, int c, int r, std::vector<Count>& grid,
+           std::vector<std::size_t>& touched) {
   for (const Offset& o : cells) {
     const int cc = c + o.dc, rr = r + o.dr;
     if (!g.inside(cc, rr)) continue;
     const std::size_t i = g.index(cc, rr);
-    if (grid[i] == 0 && delta > 0) touched.push_back(i);
-    grid[i] += delta;
+    if (grid[i] == 0) touched.push_back(i);
+    if (grid[i] < std::numeric_limits<Count>::max()) ++grid[i];
   }
 }
 
@@ -632,11 +636,11 @@ ObjectiveParts evaluate(const Problem& p, const std::vector<Pose>& proposed, Wor
       }
     }
     const Pose& pose = ws.poses[i];
-    paint(g, p.shapes[i].mask[static_cast<std::size_t>(pose.k)], pose.c, pose.r, ws.occupancy, ws.touched, 1);
+    paint(g, p.shapes[i].mask[static_cast<std::size_t>(pose.k)], pose.c, pose.r, ws.occupancy, ws.touched);
   }
   for (std::size_t i = 0; i < m; ++i) {
     const Pose& pose = ws.poses[i];
-    paint(g, p.shapes[i].halo[static_cast<std::size_t>(pose.k)], pose.c, pose.r, ws.halo, ws.touched, 1);
+    paint(g, p.shapes[i].halo[static_cast<std::size_t>(pose.k)], pose.c, pose.r, ws.halo, ws.touched);
   }
   ws.f.assign(m, 0.0);
   double f_sum = 0;
@@ -645,7 +649,8 @@ ObjectiveParts evaluate(const Problem& p, const std::vector<Pose>& proposed, Wor
     // Own cells count once in the occupancy: another polygon is there when it exceeds 1.
     const PolygonCounts n = count_cells(
         g, p.shapes[i].mask[static_cast<std::size_t>(pose.k)], pose.c, pose.r,
-        [&](std::size_t j) { return ws.occupancy[j] - 1; }, [&](std::size_t j) { return ws.halo[j]; });
+        [&](std::size_t j) { return static_cast<int>(ws.occupancy[j]) - 1; },
+        [&](std::size_t j) { return static_cast<int>(ws.halo[j]); });
     ws.f[i] = polygon_score(n, opt.weights);
     f_sum += ws.f[i];
   }
@@ -813,6 +818,35 @@ struct Candidate {
   double d;  // from O
 };
 
+// Max over a fixed array with point updates, and "the first index from i whose value is at
+// least x" in O(log n): the traversal jumps over positions too tight for the current polygon
+// instead of stepping through them, so its work does not grow with the area already planted.
+class MaxTree {
+ public:
+  explicit MaxTree(std::size_t n) : size_(1) {
+    while (size_ < n) size_ <<= 1;
+    t_.assign(2 * size_, -std::numeric_limits<float>::infinity());
+  }
+  void set(std::size_t i, float v) {
+    i += size_;
+    t_[i] = v;
+    for (i >>= 1; i >= 1; i >>= 1) t_[i] = std::max(t_[2 * i], t_[2 * i + 1]);
+  }
+  // size() when there is none.
+  std::size_t first_at_least(std::size_t from, float x) const { return find(1, 0, size_, from, x); }
+
+ private:
+  std::size_t find(std::size_t node, std::size_t lo, std::size_t hi, std::size_t from, float x) const {
+    if (hi <= from || t_[node] < x) return size_;
+    if (hi - lo == 1) return lo;
+    const std::size_t mid = (lo + hi) / 2;
+    const std::size_t left = find(2 * node, lo, mid, from, x);
+    return left != size_ ? left : find(2 * node + 1, mid, hi, from, x);
+  }
+  std::size_t size_;
+  std::vector<float> t_;
+};
+
 std::vector<Pose> heuristic(Problem& p, std::vector<int>& dropped, ProgressReporter& progress) {
   const Grid& g = *p.grid;
   const LayoutOptions& opt = *p.options;
@@ -850,7 +884,7 @@ std::vector<Pose> heuristic(Problem& p, std::vector<int>& dropped, ProgressRepor
   });
   std::vector<Pose> poses(m);
   std::vector<bool> placed(m, false);
-  std::vector<int> occupancy(g.layout.size(), 0), halo(g.layout.size(), 0);
+  std::vector<Count> occupancy(g.layout.size(), 0), halo(g.layout.size(), 0);
   std::vector<std::size_t> touched;
   double r_max = 0;
   for (const Shape& s : p.shapes) r_max = std::max(r_max, s.r_out);
@@ -863,16 +897,20 @@ std::vector<Pose> heuristic(Problem& p, std::vector<int>& dropped, ProgressRepor
     return (static_cast<std::int64_t>(std::floor(x / hcell)) << 32) ^
            (static_cast<std::int64_t>(std::floor(y / hcell)) & 0xffffffff);
   };
-  std::size_t cursor = 0;
   double failed_r_in = kInf;
-  double smallest_r_in = kInf;
-  for (const Shape& s : p.shapes) smallest_r_in = std::min(smallest_r_in, s.r_in);
   // What each position has taught: an upper bound on the room free there (it only shrinks as
   // polygons are placed) and the smallest inscribed radius that found no rotation there. The
-  // traversal skips a position that cannot hold the current polygon by either, and the list
-  // drops positions that can hold none.
+  // traversal skips a position that cannot hold the current polygon by either.
   std::vector<float> room(positions.size(), std::numeric_limits<float>::infinity());
   std::vector<float> failed(positions.size(), std::numeric_limits<float>::infinity());
+  // A position can take a polygon of inscribed radius r when r <= room + cell and
+  // r < 0.95 x the radius that failed there (tried again only for one 5 % narrower).
+  MaxTree eligible(positions.size());
+  const auto key = [&](std::size_t k) {
+    if (occupancy[g.index(positions[k].c, positions[k].r)] > 0) return -std::numeric_limits<float>::infinity();
+    return std::min(room[k] + static_cast<float>(g.cell), 0.95f * failed[k] * 0.99999f);
+  };
+  for (std::size_t k = 0; k < positions.size(); ++k) eligible.set(k, key(k));
   const int ring_width = std::max(1, static_cast<int>(std::round(2.0 / g.cell)));
   for (std::size_t order = 0; order < m; ++order) {
     progress.update(0.3 * static_cast<double>(order) / static_cast<double>(m));
@@ -882,44 +920,27 @@ std::vector<Pose> heuristic(Problem& p, std::vector<int>& dropped, ProgressRepor
       dropped.push_back(static_cast<int>(i));
       continue;
     }
-    if (order % 8 == 7) {
-      std::size_t kept = 0;
-      for (std::size_t k = 0; k < positions.size(); ++k) {
-        const bool useless = occupancy[g.index(positions[k].c, positions[k].r)] > 0 ||
-                             room[k] < smallest_r_in - g.cell || 0.95 * failed[k] <= smallest_r_in;
-        if (useless) continue;
-        positions[kept] = positions[k];
-        room[kept] = room[k];
-        failed[kept] = failed[k];
-        ++kept;
-      }
-      positions.resize(kept);
-      room.resize(kept);
-      failed.resize(kept);
-      cursor = 0;
-    }
-    while (cursor < positions.size() &&
-           occupancy[g.index(positions[cursor].c, positions[cursor].r)] > 0) {
-      ++cursor;
-    }
     double best_score = -kInf;
     Pose best;
     int first_ring = -1;
     int feasible_positions = 0;
-    for (std::size_t k = cursor; k < positions.size(); ++k) {
+    const float need = static_cast<float>(shape.r_in);
+    for (std::size_t k = eligible.first_at_least(0, need); k < positions.size();
+         k = eligible.first_at_least(k + 1, need)) {
       const Candidate& cand = positions[k];
       const int ring = static_cast<int>(cand.d) / ring_width;
       // The hierarchy: the first ring with room and the next two, at most kLookAhead feasible
       // positions of them (rings grow with the site; the work per polygon must not).
       if (first_ring >= 0 && (ring > first_ring + 2 || feasible_positions >= kLookAhead)) break;
-      // A position that held no rotation of a polygon is tried again only for one at least 5 %
-      // narrower, so each position is examined a bounded number of times over the whole run.
-      if (shape.r_in >= 0.95 * failed[k] || room[k] < shape.r_in - g.cell) continue;
       const std::size_t cell = g.index(cand.c, cand.r);
-      if (occupancy[cell] > 0) continue;
+      if (occupancy[cell] > 0) {
+        eligible.set(k, key(k));
+        continue;
+      }
       const double free_b = g.free_m[cell];
       if (free_b < shape.r_in - g.cell) {  // non-layout area inside: infeasible
         room[k] = static_cast<float>(free_b);
+        eligible.set(k, key(k));
         continue;
       }
       const Vec2 here = g.centre(cand.c, cand.r);
@@ -942,7 +963,10 @@ std::vector<Pose> heuristic(Problem& p, std::vector<int>& dropped, ProgressRepor
         }
       }
       room[k] = static_cast<float>(free_room);
-      if (free_room < shape.r_in) continue;
+      if (free_room < shape.r_in) {
+        eligible.set(k, key(k));
+        continue;
+      }
       bool any_rotation = false;
       const bool free_of_b = free_b >= shape.r_out + 1.5 * g.cell;
       for (int rot = 0; rot < rotations; ++rot) {
@@ -976,7 +1000,10 @@ std::vector<Pose> heuristic(Problem& p, std::vector<int>& dropped, ProgressRepor
         }
         if (free_of_b && clear) break;  // every rotation scores the same here
       }
-      if (!any_rotation) failed[k] = std::min(failed[k], static_cast<float>(shape.r_in));
+      if (!any_rotation) {
+        failed[k] = std::min(failed[k], static_cast<float>(shape.r_in));
+        eligible.set(k, key(k));
+      }
       feasible_positions += any_rotation;
     }
     if (first_ring < 0) {
@@ -1009,8 +1036,8 @@ std::vector<Pose> heuristic(Problem& p, std::vector<int>& dropped, ProgressRepor
     }
     poses[i] = best;
     placed[i] = true;
-    paint(g, shape.mask[static_cast<std::size_t>(best.k)], best.c, best.r, occupancy, touched, 1);
-    paint(g, shape.halo[static_cast<std::size_t>(best.k)], best.c, best.r, halo, touched, 1);
+    paint(g, shape.mask[static_cast<std::size_t>(best.k)], best.c, best.r, occupancy, touched);
+    paint(g, shape.halo[static_cast<std::size_t>(best.k)], best.c, best.r, halo, touched);
     const Vec2 centre = g.centre(best.c, best.r);
     centres.push_back(centre);
     owners.push_back(static_cast<int>(i));
