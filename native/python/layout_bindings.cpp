@@ -66,9 +66,11 @@ py::dict violations_dict(const Violations& v) {
 void bind_layout(py::module_& m) {
   py::class_<ZoneRaster>(m, "ZoneRaster", "The scene matrix M: zone labels on a grid.")
       .def(py::init([](py::handle cells, double origin_x, double origin_y, double cell_size_m) {
-             auto a = py::array_t<std::uint8_t, py::array::c_style | py::array::forcecast>::ensure(cells);
+             auto a = py::array_t<std::uint8_t, py::array::c_style | py::array::forcecast>::ensure(
+                 cells);
              if (!a || a.ndim() != 2) {
-               throw std::invalid_argument("zone cells must be a 2-D array (rows, columns) of labels");
+               throw std::invalid_argument(
+                   "zone cells must be a 2-D array (rows, columns) of labels");
              }
              ZoneRaster z;
              z.origin_x = origin_x;
@@ -87,7 +89,8 @@ void bind_layout(py::module_& m) {
       .def_readonly("width", &ZoneRaster::width)
       .def_readonly("height", &ZoneRaster::height)
       .def_property_readonly("cells", [](const ZoneRaster& z) {
-        py::array_t<std::uint8_t> a({static_cast<py::ssize_t>(z.height), static_cast<py::ssize_t>(z.width)});
+        py::array_t<std::uint8_t> a(
+            {static_cast<py::ssize_t>(z.height), static_cast<py::ssize_t>(z.width)});
         std::memcpy(a.mutable_data(), z.cells.data(), z.cells.size());
         return a;
       });
@@ -98,8 +101,9 @@ void bind_layout(py::module_& m) {
   }();
   m.attr("POLYGON_TYPES") = py::make_tuple("tree", "shrub", "mixed", "blank");
 
-  m.def("is_simple_polygon", [](py::handle ring) { return is_simple(ring_in(ring, "ring")); },
-        py::arg("ring"), "True when the ring (N, 2) does not cross itself (CGAL).");
+  m.def(
+      "is_simple_polygon", [](py::handle ring) { return is_simple(ring_in(ring, "ring")); },
+      py::arg("ring"), "True when the ring (N, 2) does not cross itself (CGAL).");
   m.def(
       "rasterize_zones",
       [](py::list polygons, double cell_size_m, int background) {
@@ -111,11 +115,13 @@ void bind_layout(py::module_& m) {
           p.outer = ring_in(t[0], "outer ring");
           for (py::handle hole : t[1].cast<py::list>()) p.holes.push_back(ring_in(hole, "hole"));
           const int label = t[2].cast<int>();
-          if (label < 0 || label >= kZoneCount) throw std::invalid_argument("unknown zone label " + std::to_string(label));
+          if (label < 0 || label >= kZoneCount)
+            throw std::invalid_argument("unknown zone label " + std::to_string(label));
           p.label = static_cast<Zone>(label);
           in.push_back(std::move(p));
         }
-        if (background < 0 || background >= kZoneCount) throw std::invalid_argument("unknown background label");
+        if (background < 0 || background >= kZoneCount)
+          throw std::invalid_argument("unknown background label");
         py::gil_scoped_release release;
         return rasterize_zones(in, cell_size_m, static_cast<Zone>(background));
       },
@@ -124,9 +130,10 @@ void bind_layout(py::module_& m) {
 
   py::class_<SpeciesSpec>(m, "LayoutSpecies", "One species as the layout sees it.")
       .def(py::init<>())
-      .def(py::init([](std::string name, int layer, double crown_radius_m, double score, double share,
-                       std::vector<int> communities) {
-             if (layer != 0 && layer != 1) throw std::invalid_argument("layer is 0 (tree) or 1 (shrub)");
+      .def(py::init([](std::string name, int layer, double crown_radius_m, double score,
+                       double share, std::vector<int> communities) {
+             if (layer != 0 && layer != 1)
+               throw std::invalid_argument("layer is 0 (tree) or 1 (shrub)");
              SpeciesSpec s;
              s.name = std::move(name);
              s.layer = static_cast<Layer>(layer);
@@ -209,7 +216,8 @@ void bind_layout(py::module_& m) {
         out["elapsed_ms"] = r.elapsed_ms;
         return out;
       },
-      py::arg("cloud"), py::arg("options") = site::ClassifyOptions{}, py::arg("progress") = py::none(),
+      py::arg("cloud"), py::arg("options") = site::ClassifyOptions{},
+      py::arg("progress") = py::none(),
       "Site zones and existing trees from a cloud (absolute coordinates).");
 
   m.def(

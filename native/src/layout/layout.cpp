@@ -62,7 +62,9 @@ struct Grid {
 // lower envelope of the parabolas rooted at each sample.
 void edt_1d(const std::vector<double>& f, std::vector<double>& d, std::vector<int>& v,
             std::vector<double>& z, int n) {
-  const auto at = [](const std::vector<double>& a, int i) { return a[static_cast<std::size_t>(i)]; };
+  const auto at = [](const std::vector<double>& a, int i) {
+    return a[static_cast<std::size_t>(i)];
+  };
   int k = 0;
   v[0] = 0;
   z[0] = -kInf;
@@ -108,7 +110,8 @@ Grid make_grid(const ZoneRaster& zones, double cell) {
   }
   g.layout.assign(n, 0);
   for (std::size_t i = 0; i < n; ++i) g.layout[i] = (lawn[i] > 0 && other[i] == 0) ? 1 : 0;
-  g.lawn_m2 = static_cast<double>(std::count(g.layout.begin(), g.layout.end(), 1)) * g.cell * g.cell;
+  g.lawn_m2 =
+      static_cast<double>(std::count(g.layout.begin(), g.layout.end(), 1)) * g.cell * g.cell;
 
   // Distance to the nearest non-layout cell; beyond the raster counts as non-layout.
   const int W = g.w + 2, H = g.h + 2;
@@ -124,14 +127,18 @@ Grid make_grid(const ZoneRaster& zones, double cell) {
       z(static_cast<std::size_t>(m) + 1);
   std::vector<int> v(static_cast<std::size_t>(m));
   for (int c = 0; c < W; ++c) {
-    for (int r = 0; r < H; ++r) line[static_cast<std::size_t>(r)] = f[static_cast<std::size_t>(r) * W + c];
+    for (int r = 0; r < H; ++r)
+      line[static_cast<std::size_t>(r)] = f[static_cast<std::size_t>(r) * W + c];
     edt_1d(line, out, v, z, H);
-    for (int r = 0; r < H; ++r) f[static_cast<std::size_t>(r) * W + c] = out[static_cast<std::size_t>(r)];
+    for (int r = 0; r < H; ++r)
+      f[static_cast<std::size_t>(r) * W + c] = out[static_cast<std::size_t>(r)];
   }
   for (int r = 0; r < H; ++r) {
-    for (int c = 0; c < W; ++c) line[static_cast<std::size_t>(c)] = f[static_cast<std::size_t>(r) * W + c];
+    for (int c = 0; c < W; ++c)
+      line[static_cast<std::size_t>(c)] = f[static_cast<std::size_t>(r) * W + c];
     edt_1d(line, out, v, z, W);
-    for (int c = 0; c < W; ++c) f[static_cast<std::size_t>(r) * W + c] = out[static_cast<std::size_t>(c)];
+    for (int c = 0; c < W; ++c)
+      f[static_cast<std::size_t>(r) * W + c] = out[static_cast<std::size_t>(c)];
   }
   g.free_m.assign(n, 0.0f);
   for (int r = 0; r < g.h; ++r) {
@@ -189,14 +196,15 @@ struct Shape {
   Ring local;  // centred on the origin
   double area = 0, r_in = 0, r_out = 0;
   PolygonType type = PolygonType::Blank;
-  std::vector<std::vector<Offset>> mask;  // cells per rotation, relative to the centre cell
-  std::vector<std::vector<Offset>> halo;  // cells within the gap outside it, per rotation
-  std::vector<std::vector<Offset>> probe; // cells under its vertices and edge midpoints
+  std::vector<std::vector<Offset>> mask;   // cells per rotation, relative to the centre cell
+  std::vector<std::vector<Offset>> halo;   // cells within the gap outside it, per rotation
+  std::vector<std::vector<Offset>> probe;  // cells under its vertices and edge midpoints
 };
 
 double ring_area(const Ring& r) {
   double a = 0;
-  for (std::size_t i = 0, j = r.size() - 1; i < r.size(); j = i++) a += r[j].x * r[i].y - r[i].x * r[j].y;
+  for (std::size_t i = 0, j = r.size() - 1; i < r.size(); j = i++)
+    a += r[j].x * r[i].y - r[i].x * r[j].y;
   return 0.5 * a;
 }
 
@@ -213,7 +221,8 @@ Ring blob(std::mt19937_64& rng, double area) {
     const double t = 2 * kPi * i / n;
     double rad = 1.0;
     for (int k = 0; k < 3; ++k) rad += amp[k] * std::cos((k + 2) * t + phase[k]);
-    r[static_cast<std::size_t>(i)] = {rad * std::cos(t) * std::sqrt(stretch), rad * std::sin(t) / std::sqrt(stretch)};
+    r[static_cast<std::size_t>(i)] = {rad * std::cos(t) * std::sqrt(stretch),
+                                      rad * std::sin(t) / std::sqrt(stretch)};
   }
   const double scale = std::sqrt(area / std::abs(ring_area(r)));
   for (Vec2& v : r) v = {v.x * scale, v.y * scale};
@@ -223,7 +232,8 @@ Ring blob(std::mt19937_64& rng, double area) {
 double segment_distance(Vec2 p, Vec2 a, Vec2 b) {
   const double ex = b.x - a.x, ey = b.y - a.y;
   const double len2 = ex * ex + ey * ey;
-  const double t = len2 > 0 ? std::clamp(((p.x - a.x) * ex + (p.y - a.y) * ey) / len2, 0.0, 1.0) : 0.0;
+  const double t =
+      len2 > 0 ? std::clamp(((p.x - a.x) * ex + (p.y - a.y) * ey) / len2, 0.0, 1.0) : 0.0;
   return std::hypot(p.x - (a.x + t * ex), p.y - (a.y + t * ey));
 }
 
@@ -253,7 +263,8 @@ void build_masks(Shape& s, int rotations, double cell, double gap) {
       crossings.clear();
       for (std::size_t i = 0, j = n - 1; i < n; j = i++) {
         const Vec2 a = ring[i], b = ring[j];
-        if ((a.y > y) != (b.y > y)) crossings.push_back(a.x + (y - a.y) * (b.x - a.x) / (b.y - a.y));
+        if ((a.y > y) != (b.y > y))
+          crossings.push_back(a.x + (y - a.y) * (b.x - a.x) / (b.y - a.y));
       }
       std::sort(crossings.begin(), crossings.end());
       for (std::size_t c = 0; c + 1 < crossings.size(); c += 2) {
@@ -265,9 +276,11 @@ void build_masks(Shape& s, int rotations, double cell, double gap) {
     for (std::size_t i = 0, j = n - 1; i < n; j = i++) {  // the edges' neighbourhoods
       const Vec2 a = ring[j], b = ring[i];
       const double r = gap + half_diagonal;
-      const int c0 = std::max(-reach, static_cast<int>(std::floor((std::min(a.x, b.x) - r) / cell)));
+      const int c0 =
+          std::max(-reach, static_cast<int>(std::floor((std::min(a.x, b.x) - r) / cell)));
       const int c1 = std::min(reach, static_cast<int>(std::ceil((std::max(a.x, b.x) + r) / cell)));
-      const int r0 = std::max(-reach, static_cast<int>(std::floor((std::min(a.y, b.y) - r) / cell)));
+      const int r0 =
+          std::max(-reach, static_cast<int>(std::floor((std::min(a.y, b.y) - r) / cell)));
       const int r1 = std::min(reach, static_cast<int>(std::ceil((std::max(a.y, b.y) + r) / cell)));
       for (int dr = r0; dr <= r1; ++dr) {
         for (int dc = c0; dc <= c1; ++dc) {
@@ -283,7 +296,8 @@ void build_masks(Shape& s, int rotations, double cell, double gap) {
       }
       for (const Vec2 q : {b, Vec2{0.5 * (a.x + b.x), 0.5 * (a.y + b.y)}}) {
         s.probe[static_cast<std::size_t>(k)].push_back(
-            {static_cast<std::int32_t>(std::lround(q.x / cell)), static_cast<std::int32_t>(std::lround(q.y / cell))});
+            {static_cast<std::int32_t>(std::lround(q.x / cell)),
+             static_cast<std::int32_t>(std::lround(q.y / cell))});
       }
     }
     for (int dr = -reach; dr <= reach; ++dr) {
@@ -305,7 +319,7 @@ struct Slot {
   double radius = 0;  // the room for a crown: the largest crown of its size class
   int drawn = -1;     // the size class it was made for
   Layer layer = Layer::Tree;
-  double turn = 0;    // rotation of the instanced asset
+  double turn = 0;  // rotation of the instanced asset
 };
 
 struct Pool {
@@ -373,7 +387,8 @@ class Buckets {
     std::partial_sum(start_.begin(), start_.end(), start_.begin());
     items_.resize(points.size());
     std::vector<std::size_t> fill(start_.begin(), start_.end() - 1);
-    for (std::size_t i = 0; i < points.size(); ++i) items_[fill[cell_of_[i]]++] = static_cast<int>(i);
+    for (std::size_t i = 0; i < points.size(); ++i)
+      items_[fill[cell_of_[i]]++] = static_cast<int>(i);
   }
   template <typename F>
   void near(Vec2 p, double reach, F&& f) const {
@@ -506,7 +521,7 @@ struct Problem {
   const std::vector<SpeciesSpec>* species = nullptr;
   const LayoutOptions* options = nullptr;
   std::vector<Shape> shapes;
-  std::vector<std::vector<Slot>> slots;  // per polygon
+  std::vector<std::vector<Slot>> slots;    // per polygon
   std::vector<std::pair<int, int>> order;  // (polygon, slot) in assignment order
   std::vector<int> target;                 // plants of each species the mix asks for
   // Candidates for a slot, by (size class, community + 1): species that fit the slot,
@@ -531,7 +546,7 @@ using Count = std::uint16_t;
 
 struct Workspace {
   std::vector<Count> occupancy, halo;
-  std::vector<Pose> poses;  // after repair
+  std::vector<Pose> poses;                      // after repair
   std::array<std::vector<int>, 2> avail, need;  // per layer, along by_crown
   std::vector<int> slack_prefix_min, slack_suffix_min;
   std::vector<std::size_t> touched;
@@ -543,11 +558,11 @@ struct Workspace {
   std::vector<double> f;
 };
 
-Vec2 place(const Pose& pose, const Shape& shape, Vec2 local, const Grid& g, int rotations) {
+// Eqs. 8-9: a point of a polygon's own frame, turned with it and moved to its centre.
+Vec2 place(const Pose& pose, Vec2 local, const Grid& g, int rotations) {
   const double a = 2 * kPi * pose.k / rotations;
   const double c = std::cos(a), s = std::sin(a);
   const Vec2 centre = g.centre(pose.c, pose.r);
-  (void)shape;
   return {centre.x + local.x * c - local.y * s, centre.y + local.x * s + local.y * c};
 }
 
@@ -636,11 +651,13 @@ ObjectiveParts evaluate(const Problem& p, const std::vector<Pose>& proposed, Wor
       }
     }
     const Pose& pose = ws.poses[i];
-    paint(g, p.shapes[i].mask[static_cast<std::size_t>(pose.k)], pose.c, pose.r, ws.occupancy, ws.touched);
+    paint(g, p.shapes[i].mask[static_cast<std::size_t>(pose.k)], pose.c, pose.r, ws.occupancy,
+          ws.touched);
   }
   for (std::size_t i = 0; i < m; ++i) {
     const Pose& pose = ws.poses[i];
-    paint(g, p.shapes[i].halo[static_cast<std::size_t>(pose.k)], pose.c, pose.r, ws.halo, ws.touched);
+    paint(g, p.shapes[i].halo[static_cast<std::size_t>(pose.k)], pose.c, pose.r, ws.halo,
+          ws.touched);
   }
   ws.f.assign(m, 0.0);
   double f_sum = 0;
@@ -666,8 +683,10 @@ ObjectiveParts evaluate(const Problem& p, const std::vector<Pose>& proposed, Wor
   ws.world.resize(n);
   for (std::size_t j = 0; j < n; ++j) {
     const auto [poly, slot] = p.order[j];
-    ws.world[j] = place(poses[static_cast<std::size_t>(poly)], p.shapes[static_cast<std::size_t>(poly)],
-                        p.slots[static_cast<std::size_t>(poly)][static_cast<std::size_t>(slot)].local, g, rotations);
+    ws.world[j] =
+        place(poses[static_cast<std::size_t>(poly)],
+              p.slots[static_cast<std::size_t>(poly)][static_cast<std::size_t>(slot)].local, g,
+              rotations);
   }
   ws.buckets.build(ws.world, 3.0 * std::max(p.max_crown, 0.25));
   ws.assigned.assign(n, -1);
@@ -689,30 +708,39 @@ ObjectiveParts evaluate(const Problem& p, const std::vector<Pose>& proposed, Wor
       const Slot& slot = p.slots[static_cast<std::size_t>(poly)][static_cast<std::size_t>(k)];
       if (static_cast<int>(slot.layer) != layer) continue;
       for (std::size_t u = 0; u < order.size(); ++u) {
-        if ((*p.species)[static_cast<std::size_t>(order[u])].crown_radius_m <= slot.radius + 1e-12) ++avail[u];
+        if ((*p.species)[static_cast<std::size_t>(order[u])].crown_radius_m <= slot.radius + 1e-12)
+          ++avail[u];
       }
     }
   }
   std::vector<std::pair<int, int>> seen;  // (species, count) among assigned neighbours
   for (std::size_t j = 0; j < n; ++j) {
     const auto [poly, slot_index] = p.order[j];
-    const Slot& slot = p.slots[static_cast<std::size_t>(poly)][static_cast<std::size_t>(slot_index)];
+    const Slot& slot =
+        p.slots[static_cast<std::size_t>(poly)][static_cast<std::size_t>(slot_index)];
     const int community = poses[static_cast<std::size_t>(poly)].community;
     seen.clear();
     int neighbours = 0;
     ws.buckets.near(ws.world[j], 3.0 * slot.radius, [&](int o) {
       if (ws.assigned[static_cast<std::size_t>(o)] < 0 || static_cast<std::size_t>(o) == j) return;
-      const Slot& other = p.slots[static_cast<std::size_t>(p.order[static_cast<std::size_t>(o)].first)]
-                                 [static_cast<std::size_t>(p.order[static_cast<std::size_t>(o)].second)];
-      if (other.layer != slot.layer || dist(ws.world[j], ws.world[static_cast<std::size_t>(o)]) > 3.0 * slot.radius) return;
+      const Slot& other =
+          p.slots[static_cast<std::size_t>(p.order[static_cast<std::size_t>(o)].first)]
+                 [static_cast<std::size_t>(p.order[static_cast<std::size_t>(o)].second)];
+      if (other.layer != slot.layer ||
+          dist(ws.world[j], ws.world[static_cast<std::size_t>(o)]) > 3.0 * slot.radius)
+        return;
       ++neighbours;
       const int s = ws.assigned[static_cast<std::size_t>(o)];
       auto it = std::find_if(seen.begin(), seen.end(), [&](const auto& e) { return e.first == s; });
-      if (it == seen.end()) seen.emplace_back(s, 1); else ++it->second;
+      if (it == seen.end())
+        seen.emplace_back(s, 1);
+      else
+        ++it->second;
     });
     const auto monotony = [&](int s) {
       if (neighbours == 0) return 0.0;
-      for (const auto& e : seen) if (e.first == s) return static_cast<double>(e.second) / neighbours;
+      for (const auto& e : seen)
+        if (e.first == s) return static_cast<double>(e.second) / neighbours;
       return 0.0;
     };
     // Hall's condition for nested rooms: after this slot, the plants left with crowns of at
@@ -724,7 +752,8 @@ ObjectiveParts evaluate(const Problem& p, const std::vector<Pose>& proposed, Wor
     auto& need = ws.need[layer];
     const std::size_t S = by_crown.size();
     for (std::size_t u = 0; u < S; ++u) {
-      if ((*p.species)[static_cast<std::size_t>(by_crown[u])].crown_radius_m <= slot.radius + 1e-12) --avail[u];
+      if ((*p.species)[static_cast<std::size_t>(by_crown[u])].crown_radius_m <= slot.radius + 1e-12)
+        --avail[u];
     }
     ws.slack_prefix_min.assign(S + 1, std::numeric_limits<int>::max());
     ws.slack_suffix_min.assign(S + 1, std::numeric_limits<int>::max());
@@ -763,28 +792,34 @@ ObjectiveParts evaluate(const Problem& p, const std::vector<Pose>& proposed, Wor
     }
     ws.assigned[j] = best;
     --ws.remaining[static_cast<std::size_t>(best)];
-    for (std::size_t u = static_cast<std::size_t>(p.crown_rank[static_cast<std::size_t>(best)]); u < S; ++u) --need[u];
+    for (std::size_t u = static_cast<std::size_t>(p.crown_rank[static_cast<std::size_t>(best)]);
+         u < S; ++u)
+      --need[u];
   }
   // Eq. 11 with every neighbour known, and Eq. 12's sum.
   double q_sum = 0;
   const auto& sp = *p.species;
   for (std::size_t j = 0; j < n; ++j) {
     const auto [poly, slot_index] = p.order[j];
-    const Slot& slot = p.slots[static_cast<std::size_t>(poly)][static_cast<std::size_t>(slot_index)];
+    const Slot& slot =
+        p.slots[static_cast<std::size_t>(poly)][static_cast<std::size_t>(slot_index)];
     const int s = ws.assigned[j];
     int same = 0, all = 0;
     ws.buckets.near(ws.world[j], 3.0 * slot.radius, [&](int o) {
       if (static_cast<std::size_t>(o) == j) return;
-      const Slot& other = p.slots[static_cast<std::size_t>(p.order[static_cast<std::size_t>(o)].first)]
-                                 [static_cast<std::size_t>(p.order[static_cast<std::size_t>(o)].second)];
-      if (other.layer != slot.layer || dist(ws.world[j], ws.world[static_cast<std::size_t>(o)]) > 3.0 * slot.radius) return;
+      const Slot& other =
+          p.slots[static_cast<std::size_t>(p.order[static_cast<std::size_t>(o)].first)]
+                 [static_cast<std::size_t>(p.order[static_cast<std::size_t>(o)].second)];
+      if (other.layer != slot.layer ||
+          dist(ws.world[j], ws.world[static_cast<std::size_t>(o)]) > 3.0 * slot.radius)
+        return;
       ++all;
       same += ws.assigned[static_cast<std::size_t>(o)] == s;
     });
     const SpeciesSpec& spec = sp[static_cast<std::size_t>(s)];
     const int community = poses[static_cast<std::size_t>(poly)].community;
-    const bool member = community < 0 ||
-                        std::find(spec.communities.begin(), spec.communities.end(), community) != spec.communities.end();
+    const bool member = community < 0 || std::find(spec.communities.begin(), spec.communities.end(),
+                                                   community) != spec.communities.end();
     const double q1 = all ? static_cast<double>(same) / all : 0.0;
     const double q2 = 1.0 - spec.score;
     const double q3 = member ? 0.0 : 0.5;
@@ -794,7 +829,8 @@ ObjectiveParts evaluate(const Problem& p, const std::vector<Pose>& proposed, Wor
   }
   parts.seq = q_sum;
   parts.mean_plant_q = n ? q_sum / static_cast<double>(n) : 0.0;
-  parts.s = opt.lambda1 * stddev(ws.q, parts.mean_plant_q) + opt.lambda2 * stddev(ws.f, parts.mean_polygon_score);
+  parts.s = opt.lambda1 * stddev(ws.q, parts.mean_plant_q) +
+            opt.lambda2 * stddev(ws.f, parts.mean_polygon_score);
   // Every term is >= 0 and 0 is ideal: S (uneven quality), the mean plant score (Eq. 11, lower
   // is better) and how far the polygons fall short of the best score a polygon can have
   // (omega_1 + omega_2: all on lawn, clear of the others).
@@ -836,7 +872,8 @@ class MaxTree {
   std::size_t first_at_least(std::size_t from, float x) const { return find(1, 0, size_, from, x); }
 
  private:
-  std::size_t find(std::size_t node, std::size_t lo, std::size_t hi, std::size_t from, float x) const {
+  std::size_t find(std::size_t node, std::size_t lo, std::size_t hi, std::size_t from,
+                   float x) const {
     if (hi <= from || t_[node] < x) return size_;
     if (hi - lo == 1) return lo;
     const std::size_t mid = (lo + hi) / 2;
@@ -907,7 +944,8 @@ std::vector<Pose> heuristic(Problem& p, std::vector<int>& dropped, ProgressRepor
   // r < 0.95 x the radius that failed there (tried again only for one 5 % narrower).
   MaxTree eligible(positions.size());
   const auto key = [&](std::size_t k) {
-    if (occupancy[g.index(positions[k].c, positions[k].r)] > 0) return -std::numeric_limits<float>::infinity();
+    if (occupancy[g.index(positions[k].c, positions[k].r)] > 0)
+      return -std::numeric_limits<float>::infinity();
     return std::min(room[k] + static_cast<float>(g.cell), 0.95f * failed[k] * 0.99999f);
   };
   for (std::size_t k = 0; k < positions.size(); ++k) eligible.set(k, key(k));
@@ -956,7 +994,8 @@ std::vector<Pose> heuristic(Problem& p, std::vector<int>& dropped, ProgressRepor
           if (it == hash.end()) continue;
           for (int j : it->second) {
             const double d = dist(here, centres[static_cast<std::size_t>(j)]);
-            const Shape& other = p.shapes[static_cast<std::size_t>(owners[static_cast<std::size_t>(j)])];
+            const Shape& other =
+                p.shapes[static_cast<std::size_t>(owners[static_cast<std::size_t>(j)])];
             free_room = std::min(free_room, d - other.r_in);
             if (d < shape.r_out + other.r_out + opt.gap_m + 2 * g.cell) clear = false;
           }
@@ -1023,7 +1062,8 @@ std::vector<Pose> heuristic(Problem& p, std::vector<int>& dropped, ProgressRepor
             if (!g.inside(c, r) || (dc == 0 && dr == 0 && turn == 0)) continue;
             const PolygonCounts n = count_cells(
                 g, shape.mask[static_cast<std::size_t>(rot)], c, r,
-                [&](std::size_t j) { return occupancy[j]; }, [&](std::size_t j) { return halo[j]; });
+                [&](std::size_t j) { return occupancy[j]; },
+                [&](std::size_t j) { return halo[j]; });
             if (n.on_b > 0 || n.overlap > 0) continue;
             const double score = polygon_score(n, opt.weights);
             if (score > best_score + 1e-12) {
@@ -1070,8 +1110,9 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
   }
   if (!(opt.score_cell_m > 0.0) || !(opt.gap_m >= 0.0) || !(opt.tree_spacing >= 1.0) ||
       !(opt.shrub_spacing >= 1.0)) {
-    throw std::invalid_argument("score cell must be positive, the gap non-negative and spacings "
-                                "at least 1 (crowns may touch, never overlap)");
+    throw std::invalid_argument(
+        "score cell must be positive, the gap non-negative and spacings "
+        "at least 1 (crowns may touch, never overlap)");
   }
   double type_sum = 0;
   for (double t : opt.type_probability) {
@@ -1080,8 +1121,9 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
   }
   if (!(type_sum > 0)) throw std::invalid_argument("polygon type probabilities are all zero");
   if (opt.particles < 2 || opt.max_iterations < 0 || opt.patience < 1 || !(opt.tolerance >= 0)) {
-    throw std::invalid_argument("PSO needs at least 2 particles, a patience of at least 1 and a "
-                                "non-negative tolerance");
+    throw std::invalid_argument(
+        "PSO needs at least 2 particles, a patience of at least 1 and a "
+        "non-negative tolerance");
   }
   if (opt.communities < 0) throw std::invalid_argument("communities must be >= 0");
   if (!(opt.max_species_share > 0.0 && opt.max_species_share <= 1.0)) {
@@ -1097,8 +1139,8 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
     }
     for (int c : sp.communities) {
       if (c < 0 || c >= opt.communities) {
-        throw std::invalid_argument("species " + sp.name + " names community " +
-                                    std::to_string(c) + " of " + std::to_string(opt.communities));
+        throw std::invalid_argument("species " + sp.name + " names community " + std::to_string(c) +
+                                    " of " + std::to_string(opt.communities));
       }
     }
   }
@@ -1107,8 +1149,9 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
   LayoutResult result;
   const Grid grid = make_grid(zones, opt.score_cell_m);
   if (grid.lawn_m2 <= 0.0) {
-    throw Error("the site has no lawn to plant (no cell labelled lawn, or none that a "
-                "planting cell can cover whole); check the zones");
+    throw Error(
+        "the site has no lawn to plant (no cell labelled lawn, or none that a "
+        "planting cell can cover whole); check the zones");
   }
   std::mt19937_64 rng(opt.seed);
   std::uniform_real_distribution<double> u(0.0, 1.0);
@@ -1123,7 +1166,8 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
   const double mean_area = opt.mean_polygon_area_m2 > 0
                                ? opt.mean_polygon_area_m2
                                : std::clamp(grid.lawn_m2 / 150.0, 60.0, 600.0);
-  const int m = std::max(1, static_cast<int>(std::round(opt.fill_fraction * grid.lawn_m2 / mean_area)));
+  const int m =
+      std::max(1, static_cast<int>(std::round(opt.fill_fraction * grid.lawn_m2 / mean_area)));
   result.polygons_requested = m;
   std::lognormal_distribution<double> size(std::log(mean_area) - 0.08, 0.4);
   for (int i = 0; i < m; ++i) {
@@ -1151,7 +1195,8 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
   result.polygons_dropped = static_cast<int>(dropped.size());
   if (poses.empty()) {
     throw Error("no planting polygon fits on the lawn (the smallest, " +
-                std::to_string(static_cast<int>(mean_area * 0.25)) + " m2, found no room); "
+                std::to_string(static_cast<int>(mean_area * 0.25)) +
+                " m2, found no room); "
                 "give a smaller mean polygon area or check the zones");
   }
   result.heuristic_ms = ms_since(t0);
@@ -1175,7 +1220,8 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
       if (species[s].layer == layer) members.push_back(static_cast<int>(s));
     }
     std::stable_sort(members.begin(), members.end(), [&](int a, int b) {
-      return species[static_cast<std::size_t>(a)].crown_radius_m > species[static_cast<std::size_t>(b)].crown_radius_m;
+      return species[static_cast<std::size_t>(a)].crown_radius_m >
+             species[static_cast<std::size_t>(b)].crown_radius_m;
     });
     for (int sidx : members) {
       const SpeciesSpec& sp = species[static_cast<std::size_t>(sidx)];
@@ -1214,13 +1260,16 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
         fill_layer(shape.local, shape.r_out, trees, Layer::Tree, opt.tree_spacing, {}, out, local);
         break;
       case PolygonType::Shrub:
-        fill_layer(shape.local, shape.r_out, shrubs, Layer::Shrub, opt.shrub_spacing, {}, out, local);
+        fill_layer(shape.local, shape.r_out, shrubs, Layer::Shrub, opt.shrub_spacing, {}, out,
+                   local);
         break;
       case PolygonType::Mixed: {
         // Trees set apart so that shrubs can grow in the light between them.
-        fill_layer(shape.local, shape.r_out, trees, Layer::Tree, opt.tree_spacing * 1.8, {}, out, local);
+        fill_layer(shape.local, shape.r_out, trees, Layer::Tree, opt.tree_spacing * 1.8, {}, out,
+                   local);
         const std::vector<Slot> canopy = out;
-        fill_layer(shape.local, shape.r_out, shrubs, Layer::Shrub, opt.shrub_spacing, canopy, out, local);
+        fill_layer(shape.local, shape.r_out, shrubs, Layer::Shrub, opt.shrub_spacing, canopy, out,
+                   local);
         break;
       }
       case PolygonType::Blank:
@@ -1234,8 +1283,10 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
     }
   }
   std::stable_sort(problem.order.begin(), problem.order.end(), [&](const auto& a, const auto& b) {
-    return problem.slots[static_cast<std::size_t>(a.first)][static_cast<std::size_t>(a.second)].radius >
-           problem.slots[static_cast<std::size_t>(b.first)][static_cast<std::size_t>(b.second)].radius;
+    return problem.slots[static_cast<std::size_t>(a.first)][static_cast<std::size_t>(a.second)]
+               .radius >
+           problem.slots[static_cast<std::size_t>(b.first)][static_cast<std::size_t>(b.second)]
+               .radius;
   });
   // Targets: the plants drawn for each class shared among its species by their shares (largest
   // remainder), so the mix follows Q to within a plant per class.
@@ -1253,13 +1304,16 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
       // species as it has plants rather than a rounding's pairs.
       std::vector<int> members = classes[k].members;
       std::stable_sort(members.begin(), members.end(), [&](int a, int b) {
-        return species[static_cast<std::size_t>(a)].share > species[static_cast<std::size_t>(b)].share;
+        return species[static_cast<std::size_t>(a)].share >
+               species[static_cast<std::size_t>(b)].share;
       });
-      for (int r = 0; r < per_class[k]; ++r) problem.target[static_cast<std::size_t>(members[static_cast<std::size_t>(r)])] = 1;
+      for (int r = 0; r < per_class[k]; ++r)
+        problem.target[static_cast<std::size_t>(members[static_cast<std::size_t>(r)])] = 1;
       continue;
     }
     for (int sidx : classes[k].members) {
-      const double exact = per_class[k] * species[static_cast<std::size_t>(sidx)].share / classes[k].share;
+      const double exact =
+          per_class[k] * species[static_cast<std::size_t>(sidx)].share / classes[k].share;
       problem.target[static_cast<std::size_t>(sidx)] = static_cast<int>(std::floor(exact));
       given += problem.target[static_cast<std::size_t>(sidx)];
       rest.emplace_back(-(exact - std::floor(exact)), sidx);
@@ -1291,7 +1345,9 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
         double best_gap = -kInf;
         for (int o : members) {
           if (o == s || problem.target[static_cast<std::size_t>(o)] >= cap ||
-              species[static_cast<std::size_t>(o)].crown_radius_m > species[static_cast<std::size_t>(s)].crown_radius_m) continue;
+              species[static_cast<std::size_t>(o)].crown_radius_m >
+                  species[static_cast<std::size_t>(s)].crown_radius_m)
+            continue;
           const double gap = species[static_cast<std::size_t>(o)].share / share_sum * total -
                              problem.target[static_cast<std::size_t>(o)];
           if (gap > best_gap) {
@@ -1309,11 +1365,14 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
   for (std::size_t d = 0; d < classes.size(); ++d) {
     const double room = classes[d].room;
     for (int c = -1; c < opt.communities; ++c) {
-      auto& list = problem.candidates[d * static_cast<std::size_t>(opt.communities + 1) + static_cast<std::size_t>(c + 1)];
+      auto& list = problem.candidates[d * static_cast<std::size_t>(opt.communities + 1) +
+                                      static_cast<std::size_t>(c + 1)];
       for (std::size_t s = 0; s < species.size(); ++s) {
-        if (species[s].layer != classes[d].layer || species[s].crown_radius_m > room + 1e-9) continue;
-        const bool member = c < 0 || std::find(species[s].communities.begin(),
-                                               species[s].communities.end(), c) != species[s].communities.end();
+        if (species[s].layer != classes[d].layer || species[s].crown_radius_m > room + 1e-9)
+          continue;
+        const bool member =
+            c < 0 || std::find(species[s].communities.begin(), species[s].communities.end(), c) !=
+                         species[s].communities.end();
         const double fixed = (1.0 - species[s].score) + (member ? 0.0 : 0.5) +
                              kFitWeight * (room - species[s].crown_radius_m) / room;
         list.emplace_back(fixed, static_cast<int>(s));
@@ -1327,22 +1386,28 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
   }
   for (auto& list : problem.by_crown) {
     std::stable_sort(list.begin(), list.end(), [&](int a, int b) {
-      return species[static_cast<std::size_t>(a)].crown_radius_m > species[static_cast<std::size_t>(b)].crown_radius_m;
+      return species[static_cast<std::size_t>(a)].crown_radius_m >
+             species[static_cast<std::size_t>(b)].crown_radius_m;
     });
-    for (std::size_t u = 0; u < list.size(); ++u) problem.crown_rank[static_cast<std::size_t>(list[u])] = static_cast<int>(u);
+    for (std::size_t u = 0; u < list.size(); ++u)
+      problem.crown_rank[static_cast<std::size_t>(list[u])] = static_cast<int>(u);
   }
   // Each polygon starts with the community that lists most of the mix for its layers.
   if (opt.communities > 0) {
-    std::vector<std::array<double, 2>> weight(static_cast<std::size_t>(opt.communities), {0.0, 0.0});
+    std::vector<std::array<double, 2>> weight(static_cast<std::size_t>(opt.communities),
+                                              {0.0, 0.0});
     for (const SpeciesSpec& s : species) {
-      for (int c : s.communities) weight[static_cast<std::size_t>(c)][static_cast<std::size_t>(s.layer)] += s.share;
+      for (int c : s.communities)
+        weight[static_cast<std::size_t>(c)][static_cast<std::size_t>(s.layer)] += s.share;
     }
     for (std::size_t i = 0; i < kept; ++i) {
       const PolygonType t = problem.shapes[i].type;
       double best = -1;
       for (int c = 0; c < opt.communities; ++c) {
         const auto& w = weight[static_cast<std::size_t>(c)];
-        const double value = t == PolygonType::Tree ? w[0] : t == PolygonType::Shrub ? w[1] : w[0] + w[1];
+        const double value = t == PolygonType::Tree    ? w[0]
+                             : t == PolygonType::Shrub ? w[1]
+                                                       : w[0] + w[1];
         if (value > best) {
           best = value;
           poses[i].community = c;
@@ -1379,11 +1444,14 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
     std::vector<Pose> out = poses;
     for (std::size_t i = 0; i < kept; ++i) {
       const std::size_t b = i * static_cast<std::size_t>(dims_per);
-      out[i].c = std::clamp(poses[i].c + static_cast<int>(std::lround(x[b] / grid.cell)), 0, grid.w - 1);
-      out[i].r = std::clamp(poses[i].r + static_cast<int>(std::lround(x[b + 1] / grid.cell)), 0, grid.h - 1);
+      out[i].c =
+          std::clamp(poses[i].c + static_cast<int>(std::lround(x[b] / grid.cell)), 0, grid.w - 1);
+      out[i].r = std::clamp(poses[i].r + static_cast<int>(std::lround(x[b + 1] / grid.cell)), 0,
+                            grid.h - 1);
       const int turn = static_cast<int>(std::lround(x[b + 2] / (2 * kPi / opt.rotations)));
       out[i].k = ((poses[i].k + turn) % opt.rotations + opt.rotations) % opt.rotations;
-      if (dims_per == 4) out[i].community = std::clamp(static_cast<int>(x[b + 3]), 0, opt.communities - 1);
+      if (dims_per == 4)
+        out[i].community = std::clamp(static_cast<int>(x[b + 3]), 0, opt.communities - 1);
     }
     return out;
   };
@@ -1403,8 +1471,9 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
       for (std::size_t d = 0; d < dims; ++d) {
         const bool community = dims_per == 4 && d % 4 == 3;
         x[static_cast<std::size_t>(k)][d] =
-            community ? lo[d] + u(rng) * (hi[d] - lo[d])
-                      : std::clamp(x[0][d] + 0.3 * (2 * u(rng) - 1) * (hi[d] - lo[d]), lo[d], hi[d]);
+            community
+                ? lo[d] + u(rng) * (hi[d] - lo[d])
+                : std::clamp(x[0][d] + 0.3 * (2 * u(rng) - 1) * (hi[d] - lo[d]), lo[d], hi[d]);
       }
     }
     for (int k = 0; k < P; ++k) {
@@ -1420,7 +1489,8 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
 #pragma omp parallel for schedule(dynamic, 1)
       for (int k = 0; k < P; ++k) {
         Workspace& ws = spaces[static_cast<std::size_t>(omp_get_thread_num())];
-        j[static_cast<std::size_t>(k)] = evaluate(problem, decode(x[static_cast<std::size_t>(k)]), ws).objective;
+        j[static_cast<std::size_t>(k)] =
+            evaluate(problem, decode(x[static_cast<std::size_t>(k)]), ws).objective;
       }
       result.evaluations += P;
       for (int k = 0; k < P; ++k) {
@@ -1451,7 +1521,8 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
         auto& vk = v[static_cast<std::size_t>(k)];
         for (std::size_t d = 0; d < dims; ++d) {
           const double span = hi[d] - lo[d];
-          vk[d] = opt.inertia * vk[d] + opt.cognitive * u(rng) * (pbest[static_cast<std::size_t>(k)][d] - xk[d]) +
+          vk[d] = opt.inertia * vk[d] +
+                  opt.cognitive * u(rng) * (pbest[static_cast<std::size_t>(k)][d] - xk[d]) +
                   opt.social * u(rng) * (gbest[d] - xk[d]);
           vk[d] = std::clamp(vk[d], -0.5 * span, 0.5 * span);
           xk[d] = std::clamp(xk[d] + vk[d], lo[d], hi[d]);
@@ -1478,7 +1549,7 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
     out.angle_rad = 2 * kPi * pose.k / opt.rotations;
     out.area_m2 = problem.shapes[i].area;
     for (const Vec2& v : problem.shapes[i].local) {
-      out.vertices.push_back(place(pose, problem.shapes[i], v, grid, opt.rotations));
+      out.vertices.push_back(place(pose, v, grid, opt.rotations));
     }
     out.score = ws.f[i];
     result.polygons.push_back(std::move(out));
@@ -1492,17 +1563,19 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
     plant.position = ws.world[j];
     plant.crown_radius_m = species[static_cast<std::size_t>(plant.species)].crown_radius_m;
     plant.slot_radius_m = slot.radius;
-    plant.rotation_rad = std::fmod(slot.turn + result.polygons[static_cast<std::size_t>(poly)].angle_rad, 2 * kPi);
+    plant.rotation_rad =
+        std::fmod(slot.turn + result.polygons[static_cast<std::size_t>(poly)].angle_rad, 2 * kPi);
     plant.q = ws.q[j];
     result.plants.push_back(plant);
   }
   // Stable output order: by polygon, then position.
-  std::stable_sort(result.plants.begin(), result.plants.end(), [](const PlacedPlant& a, const PlacedPlant& b) {
-    if (a.polygon != b.polygon) return a.polygon < b.polygon;
-    if (a.position.x != b.position.x) return a.position.x < b.position.x;
-    return a.position.y < b.position.y;
-  });
-  result.violations = check_layout(zones, result.polygons, result.plants, species, grid.cell);
+  std::stable_sort(result.plants.begin(), result.plants.end(),
+                   [](const PlacedPlant& a, const PlacedPlant& b) {
+                     if (a.polygon != b.polygon) return a.polygon < b.polygon;
+                     if (a.position.x != b.position.x) return a.position.x < b.position.x;
+                     return a.position.y < b.position.y;
+                   });
+  result.violations = check_layout(zones, result.polygons, result.plants, species);
   progress.finish();
   result.total_ms = ms_since(t0);
   return result;
@@ -1510,8 +1583,7 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
 
 Violations check_layout(const ZoneRaster& zones, const std::vector<PlacedPolygon>& polygons,
                         const std::vector<PlacedPlant>& plants,
-                        const std::vector<SpeciesSpec>& species, double score_cell_m) {
-  (void)score_cell_m;
+                        const std::vector<SpeciesSpec>& species) {
   Violations v;
   std::vector<Vec2> points;
   for (const PlacedPlant& p : plants) points.push_back(p.position);
@@ -1527,9 +1599,12 @@ Violations check_layout(const ZoneRaster& zones, const std::vector<PlacedPolygon
       const PlacedPlant& b = plants[static_cast<std::size_t>(j)];
       if (dist(a.position, b.position) >= a.crown_radius_m + b.crown_radius_m - 1e-6) return;
       const Layer lb = species[static_cast<std::size_t>(b.species)].layer;
-      if (la == Layer::Tree && lb == Layer::Tree) ++v.tree_overlap;
-      else if (la == Layer::Shrub && lb == Layer::Shrub) ++v.shrub_overlap;
-      else ++v.shrub_under_tree;
+      if (la == Layer::Tree && lb == Layer::Tree)
+        ++v.tree_overlap;
+      else if (la == Layer::Shrub && lb == Layer::Shrub)
+        ++v.shrub_overlap;
+      else
+        ++v.shrub_under_tree;
     });
   }
   // Polygons against the zone cells whose centres they hold.
@@ -1538,12 +1613,17 @@ Violations check_layout(const ZoneRaster& zones, const std::vector<PlacedPolygon
     const Ring& ring = polygons[p].vertices;
     double x0 = kInf, y0 = kInf, x1 = -kInf, y1 = -kInf;
     for (const Vec2& q : ring) {
-      x0 = std::min(x0, q.x); y0 = std::min(y0, q.y); x1 = std::max(x1, q.x); y1 = std::max(y1, q.y);
+      x0 = std::min(x0, q.x);
+      y0 = std::min(y0, q.y);
+      x1 = std::max(x1, q.x);
+      y1 = std::max(y1, q.y);
     }
     const double cs = zones.cell_size_m;
     bool on_b = false, overlap = false;
-    const int c0 = static_cast<int>(std::floor((x0 - zones.origin_x) / cs)), c1 = static_cast<int>(std::floor((x1 - zones.origin_x) / cs));
-    const int r0 = static_cast<int>(std::floor((y0 - zones.origin_y) / cs)), r1 = static_cast<int>(std::floor((y1 - zones.origin_y) / cs));
+    const int c0 = static_cast<int>(std::floor((x0 - zones.origin_x) / cs)),
+              c1 = static_cast<int>(std::floor((x1 - zones.origin_x) / cs));
+    const int r0 = static_cast<int>(std::floor((y0 - zones.origin_y) / cs)),
+              r1 = static_cast<int>(std::floor((y1 - zones.origin_y) / cs));
     for (int r = r0; r <= r1; ++r) {
       for (int c = c0; c <= c1; ++c) {
         const Vec2 centre{zones.origin_x + (c + 0.5) * cs, zones.origin_y + (r + 0.5) * cs};

@@ -15,25 +15,38 @@ namespace verdant::layout {
 
 const char* zone_name(Zone zone) {
   switch (zone) {
-    case Zone::Lawn: return "lawn";
-    case Zone::Building: return "building";
-    case Zone::Water: return "water";
-    case Zone::Road: return "road";
-    case Zone::Path: return "path";
-    case Zone::Paving: return "paving";
-    case Zone::Tree: return "tree";
-    case Zone::Steep: return "steep";
-    case Zone::Outside: return "outside";
+    case Zone::Lawn:
+      return "lawn";
+    case Zone::Building:
+      return "building";
+    case Zone::Water:
+      return "water";
+    case Zone::Road:
+      return "road";
+    case Zone::Path:
+      return "path";
+    case Zone::Paving:
+      return "paving";
+    case Zone::Tree:
+      return "tree";
+    case Zone::Steep:
+      return "steep";
+    case Zone::Outside:
+      return "outside";
   }
   return "?";
 }
 
 const char* polygon_type_name(PolygonType type) {
   switch (type) {
-    case PolygonType::Tree: return "tree";
-    case PolygonType::Shrub: return "shrub";
-    case PolygonType::Mixed: return "mixed";
-    case PolygonType::Blank: return "blank";
+    case PolygonType::Tree:
+      return "tree";
+    case PolygonType::Shrub:
+      return "shrub";
+    case PolygonType::Mixed:
+      return "mixed";
+    case PolygonType::Blank:
+      return "blank";
   }
   return "?";
 }
@@ -49,9 +62,9 @@ void ZoneRaster::validate() const {
     throw std::invalid_argument("zone raster is empty (width and height must be positive)");
   }
   if (cells.size() != static_cast<std::size_t>(width) * static_cast<std::size_t>(height)) {
-    throw std::invalid_argument("zone raster has " + std::to_string(cells.size()) +
-                                " cells, not width x height = " +
-                                std::to_string(static_cast<long long>(width) * height));
+    throw std::invalid_argument(
+        "zone raster has " + std::to_string(cells.size()) +
+        " cells, not width x height = " + std::to_string(static_cast<long long>(width) * height));
   }
   for (std::size_t i = 0; i < cells.size(); ++i) {
     if (cells[i] >= kZoneCount) {
@@ -150,9 +163,11 @@ ZoneRaster rasterize_zones(const std::vector<LabelledPolygon>& polygons, double 
       py1 = std::max(py1, v.y);
     }
     const int c0 = std::max(0, static_cast<int>((px0 - out.origin_x) / cell_size_m) - 1);
-    const int c1 = std::min(out.width - 1, static_cast<int>((px1 - out.origin_x) / cell_size_m) + 1);
+    const int c1 =
+        std::min(out.width - 1, static_cast<int>((px1 - out.origin_x) / cell_size_m) + 1);
     const int r0 = std::max(0, static_cast<int>((py0 - out.origin_y) / cell_size_m) - 1);
-    const int r1 = std::min(out.height - 1, static_cast<int>((py1 - out.origin_y) / cell_size_m) + 1);
+    const int r1 =
+        std::min(out.height - 1, static_cast<int>((py1 - out.origin_y) / cell_size_m) + 1);
     for (int r = r0; r <= r1; ++r) {
       const double y = out.origin_y + (r + 0.5) * cell_size_m;
       for (int c = c0; c <= c1; ++c) {

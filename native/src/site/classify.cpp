@@ -28,7 +28,8 @@ struct Cell {
 };
 
 // Connected components (8-neighbours) of the cells where `in` holds.
-std::vector<std::vector<std::size_t>> components(int w, int h, const std::vector<std::uint8_t>& in) {
+std::vector<std::vector<std::size_t>> components(int w, int h,
+                                                 const std::vector<std::uint8_t>& in) {
   std::vector<std::vector<std::size_t>> out;
   std::vector<std::uint8_t> seen(in.size(), 0);
   std::deque<std::size_t> queue;
@@ -64,19 +65,23 @@ std::vector<float> inside_distance(int w, int h, const std::vector<std::uint8_t>
   const float big = 1e9f, a = 1.0f, d = 1.41421f;
   std::vector<float> dist(in.size());
   for (std::size_t i = 0; i < in.size(); ++i) dist[i] = in[i] ? big : 0.0f;
-  const auto at = [&](int c, int r) -> float { return (c < 0 || r < 0 || c >= w || r >= h) ? 0.0f : dist[static_cast<std::size_t>(r) * w + c]; };
+  const auto at = [&](int c, int r) -> float {
+    return (c < 0 || r < 0 || c >= w || r >= h) ? 0.0f : dist[static_cast<std::size_t>(r) * w + c];
+  };
   for (int r = 0; r < h; ++r) {
     for (int c = 0; c < w; ++c) {
       float& v = dist[static_cast<std::size_t>(r) * w + c];
       if (v == 0.0f) continue;
-      v = std::min({v, at(c - 1, r) + a, at(c, r - 1) + a, at(c - 1, r - 1) + d, at(c + 1, r - 1) + d});
+      v = std::min(
+          {v, at(c - 1, r) + a, at(c, r - 1) + a, at(c - 1, r - 1) + d, at(c + 1, r - 1) + d});
     }
   }
   for (int r = h - 1; r >= 0; --r) {
     for (int c = w - 1; c >= 0; --c) {
       float& v = dist[static_cast<std::size_t>(r) * w + c];
       if (v == 0.0f) continue;
-      v = std::min({v, at(c + 1, r) + a, at(c, r + 1) + a, at(c + 1, r + 1) + d, at(c - 1, r + 1) + d});
+      v = std::min(
+          {v, at(c + 1, r) + a, at(c, r + 1) + a, at(c + 1, r + 1) + d, at(c - 1, r + 1) + d});
     }
   }
   return dist;
@@ -98,8 +103,9 @@ ClassifyResult classify_site(const PointCloud& cloud, const ClassifyOptions& opt
     y1 = std::max(y1, static_cast<double>(p.y()));
   }
   const double area = std::max((x1 - x0) * (y1 - y0), 1e-6);
-  const double cell = opt.cell_m > 0 ? opt.cell_m
-                                     : std::max(0.25, 2.0 * std::sqrt(area / static_cast<double>(cloud.size())));
+  const double cell =
+      opt.cell_m > 0 ? opt.cell_m
+                     : std::max(0.25, 2.0 * std::sqrt(area / static_cast<double>(cloud.size())));
   const int w = static_cast<int>((x1 - x0) / cell) + 1, h = static_cast<int>((y1 - y0) / cell) + 1;
   if (static_cast<double>(w) * h > 2e8) {
     throw std::invalid_argument("the cloud spans too many zone cells at " + std::to_string(cell) +
@@ -112,7 +118,8 @@ ClassifyResult classify_site(const PointCloud& cloud, const ClassifyOptions& opt
   if (cloud.has_classification() &&
       std::any_of(cloud.classification.begin(), cloud.classification.end(),
                   [](std::uint8_t c) { return c == asprs::kGround; })) {
-    for (std::size_t i = 0; i < cloud.size(); ++i) ground[i] = cloud.classification[i] == asprs::kGround;
+    for (std::size_t i = 0; i < cloud.size(); ++i)
+      ground[i] = cloud.classification[i] == asprs::kGround;
     out.ground_from_file = true;
   } else {
     ground = preprocess::ground_filter(cloud, opt.ground).ground;
@@ -155,12 +162,15 @@ ClassifyResult classify_site(const PointCloud& cloud, const ClassifyOptions& opt
       queue.push_back(i);
     }
   }
-  if (queue.empty()) throw std::invalid_argument("no ground points in the cloud; the site cannot be zoned");
+  if (queue.empty())
+    throw std::invalid_argument("no ground points in the cloud; the site cannot be zoned");
   while (!queue.empty()) {
     const std::size_t i = queue.front();
     queue.pop_front();
-    const int c = static_cast<int>(i % static_cast<std::size_t>(w)), r = static_cast<int>(i / static_cast<std::size_t>(w));
-    for (const auto [dc, dr] : {std::pair{1, 0}, std::pair{-1, 0}, std::pair{0, 1}, std::pair{0, -1}}) {
+    const int c = static_cast<int>(i % static_cast<std::size_t>(w)),
+              r = static_cast<int>(i / static_cast<std::size_t>(w));
+    for (const auto [dc, dr] :
+         {std::pair{1, 0}, std::pair{-1, 0}, std::pair{0, 1}, std::pair{0, -1}}) {
       const int cc = c + dc, rr = r + dr;
       if (cc < 0 || rr < 0 || cc >= w || rr >= h) continue;
       const std::size_t j = static_cast<std::size_t>(rr) * w + cc;
@@ -175,15 +185,16 @@ ClassifyResult classify_site(const PointCloud& cloud, const ClassifyOptions& opt
   std::vector<std::uint8_t> label(n, static_cast<std::uint8_t>(Zone::Lawn));
   // Objects: cells with returns well above the terrain, joined into objects.
   std::vector<std::uint8_t> object(n, 0);
-  for (std::size_t i = 0; i < n; ++i) object[i] = cells[i].objects > 0 && cells[i].top - dtm[i] > opt.object_height_m;
-  std::vector<std::uint8_t> canopy(n, 0);
+  for (std::size_t i = 0; i < n; ++i)
+    object[i] = cells[i].objects > 0 && cells[i].top - dtm[i] > opt.object_height_m;
   for (const auto& comp : components(w, h, object)) {
     // A roof: its top is a plane and no beam reaches the ground beneath it.
     Eigen::Matrix3d A = Eigen::Matrix3d::Zero();
     Eigen::Vector3d bvec = Eigen::Vector3d::Zero();
     int with_ground = 0, building_class = 0, points = 0;
     for (std::size_t i : comp) {
-      const double x = (static_cast<double>(i % w) + 0.5) * cell, y = (static_cast<double>(i / w) + 0.5) * cell;
+      const double x = (static_cast<double>(i % w) + 0.5) * cell,
+                   y = (static_cast<double>(i / w) + 0.5) * cell;
       const Eigen::Vector3d row(x, y, 1.0);
       A += row * row.transpose();
       bvec += row * cells[i].top;
@@ -196,7 +207,8 @@ ClassifyResult classify_site(const PointCloud& cloud, const ClassifyOptions& opt
       const Eigen::Vector3d plane = A.ldlt().solve(bvec);
       double sum = 0;
       for (std::size_t i : comp) {
-        const double x = (static_cast<double>(i % w) + 0.5) * cell, y = (static_cast<double>(i / w) + 0.5) * cell;
+        const double x = (static_cast<double>(i % w) + 0.5) * cell,
+                     y = (static_cast<double>(i / w) + 0.5) * cell;
         const double e = cells[i].top - (plane[0] * x + plane[1] * y + plane[2]);
         sum += e * e;
       }
@@ -204,9 +216,13 @@ ClassifyResult classify_site(const PointCloud& cloud, const ClassifyOptions& opt
     }
     const double m2 = static_cast<double>(comp.size()) * cell * cell;
     const bool by_class = building_class * 2 > points;
-    const bool building = by_class || (m2 >= opt.min_building_m2 && rms <= opt.building_roughness_m &&
-                                       with_ground <= opt.building_max_ground_share * static_cast<double>(comp.size()));
-    for (std::size_t i : comp) (building ? label[i] : canopy[i]) = building ? static_cast<std::uint8_t>(Zone::Building) : 1;
+    const bool building =
+        by_class ||
+        (m2 >= opt.min_building_m2 && rms <= opt.building_roughness_m &&
+         with_ground <= opt.building_max_ground_share * static_cast<double>(comp.size()));
+    if (building) {
+      for (std::size_t i : comp) label[i] = static_cast<std::uint8_t>(Zone::Building);
+    }
     out.buildings += building;
     if (building) continue;
     // Trees: crown-height maxima within a window that widens with height; each cell of the
@@ -220,7 +236,9 @@ ClassifyResult classify_site(const PointCloud& cloud, const ClassifyOptions& opt
       for (int dr = -reach; dr <= reach && highest; ++dr) {
         for (int dc = -reach; dc <= reach && highest; ++dc) {
           const int cc = c + dc, rr = r + dr;
-          if ((dc == 0 && dr == 0) || cc < 0 || rr < 0 || cc >= w || rr >= h || dc * dc + dr * dr > reach * reach) continue;
+          if ((dc == 0 && dr == 0) || cc < 0 || rr < 0 || cc >= w || rr >= h ||
+              dc * dc + dr * dr > reach * reach)
+            continue;
           const std::size_t j = static_cast<std::size_t>(rr) * w + cc;
           if (!object[j]) continue;
           const double other = cells[j].top - dtm[j];
@@ -235,7 +253,8 @@ ClassifyResult classify_site(const PointCloud& cloud, const ClassifyOptions& opt
       std::size_t best = 0;
       double best_d = std::numeric_limits<double>::infinity();
       for (std::size_t t = 0; t < tops.size(); ++t) {
-        const double d = std::hypot(x - static_cast<double>(tops[t] % w), y - static_cast<double>(tops[t] / w));
+        const double d =
+            std::hypot(x - static_cast<double>(tops[t] % w), y - static_cast<double>(tops[t] / w));
         if (d < best_d) {
           best_d = d;
           best = t;
@@ -300,8 +319,9 @@ ClassifyResult classify_site(const PointCloud& cloud, const ClassifyOptions& opt
     for (std::size_t i : comp) widest = std::max(widest, half_width[i]);
     const double hw = widest * cell;
     const double m2 = static_cast<double>(comp.size()) * cell * cell;
-    const Zone zone = hw <= opt.path_half_width_m ? Zone::Path
-                      : (m2 / (4.0 * hw * hw) > 6.0 ? Zone::Road : Zone::Paving);
+    const Zone zone = hw <= opt.path_half_width_m
+                          ? Zone::Path
+                          : (m2 / (4.0 * hw * hw) > 6.0 ? Zone::Road : Zone::Paving);
     for (std::size_t i : comp) label[i] = static_cast<std::uint8_t>(zone);
   }
   // Slopes too steep to plant, on what is still lawn.
@@ -309,8 +329,12 @@ ClassifyResult classify_site(const PointCloud& cloud, const ClassifyOptions& opt
     for (int c = 0; c < w; ++c) {
       const std::size_t i = static_cast<std::size_t>(r) * w + c;
       if (label[i] != static_cast<std::uint8_t>(Zone::Lawn)) continue;
-      const auto z = [&](int cc, int rr) { return dtm[static_cast<std::size_t>(std::clamp(rr, 0, h - 1)) * w + std::clamp(cc, 0, w - 1)]; };
-      const double gx = (z(c + 1, r) - z(c - 1, r)) / (2 * cell), gy = (z(c, r + 1) - z(c, r - 1)) / (2 * cell);
+      const auto z = [&](int cc, int rr) {
+        return dtm[static_cast<std::size_t>(std::clamp(rr, 0, h - 1)) * w +
+                   std::clamp(cc, 0, w - 1)];
+      };
+      const double gx = (z(c + 1, r) - z(c - 1, r)) / (2 * cell),
+                   gy = (z(c, r + 1) - z(c, r - 1)) / (2 * cell);
       if (std::hypot(gx, gy) > opt.steep_slope) label[i] = static_cast<std::uint8_t>(Zone::Steep);
     }
   }
@@ -319,19 +343,21 @@ ClassifyResult classify_site(const PointCloud& cloud, const ClassifyOptions& opt
   for (const DetectedTree& t : out.trees) {
     const double cx = t.x - cloud.origin.x() - x0, cy = t.y - cloud.origin.y() - y0;
     const double radius = t.crown_diameter_m / 2.0;
-    const int c0 = std::max(0, static_cast<int>((cx - radius) / cell)), c1 = std::min(w - 1, static_cast<int>((cx + radius) / cell));
-    const int r0 = std::max(0, static_cast<int>((cy - radius) / cell)), r1 = std::min(h - 1, static_cast<int>((cy + radius) / cell));
+    const int c0 = std::max(0, static_cast<int>((cx - radius) / cell)),
+              c1 = std::min(w - 1, static_cast<int>((cx + radius) / cell));
+    const int r0 = std::max(0, static_cast<int>((cy - radius) / cell)),
+              r1 = std::min(h - 1, static_cast<int>((cy + radius) / cell));
     for (int r = r0; r <= r1; ++r) {
       for (int c = c0; c <= c1; ++c) {
         const std::size_t i = static_cast<std::size_t>(r) * w + c;
         if (std::hypot((c + 0.5) * cell - cx, (r + 0.5) * cell - cy) <= radius &&
-            label[i] != static_cast<std::uint8_t>(Zone::Building) && label[i] != static_cast<std::uint8_t>(Zone::Water)) {
+            label[i] != static_cast<std::uint8_t>(Zone::Building) &&
+            label[i] != static_cast<std::uint8_t>(Zone::Water)) {
           label[i] = static_cast<std::uint8_t>(Zone::Tree);
         }
       }
     }
   }
-  (void)canopy;
   out.zones.origin_x = cloud.origin.x() + x0;
   out.zones.origin_y = cloud.origin.y() + y0;
   out.zones.cell_size_m = cell;
@@ -339,7 +365,8 @@ ClassifyResult classify_site(const PointCloud& cloud, const ClassifyOptions& opt
   out.zones.height = h;
   out.zones.cells = std::move(label);
   report.finish();
-  out.elapsed_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  out.elapsed_ms =
+      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   return out;
 }
 

@@ -19,7 +19,8 @@ ZoneRaster park() {
   z.cell_size_m = 0.5;
   z.width = 240;
   z.height = 160;
-  z.cells.assign(static_cast<std::size_t>(z.width * z.height), static_cast<std::uint8_t>(Zone::Lawn));
+  z.cells.assign(static_cast<std::size_t>(z.width * z.height),
+                 static_cast<std::uint8_t>(Zone::Lawn));
   for (int r = 0; r < z.height; ++r) {
     for (int c = 0; c < z.width; ++c) {
       const double x = (c + 0.5) * 0.5, y = (r + 0.5) * 0.5;
@@ -35,7 +36,8 @@ std::vector<SpeciesSpec> palette() {
   std::vector<SpeciesSpec> s;
   const double tree_crowns[] = {4.0, 3.5, 3.0, 2.5, 2.0, 1.8};
   for (int i = 0; i < 6; ++i) {
-    s.push_back({"tree" + std::to_string(i), Layer::Tree, tree_crowns[i], 0.6 + 0.05 * i, 1.0, {i % 2}});
+    s.push_back(
+        {"tree" + std::to_string(i), Layer::Tree, tree_crowns[i], 0.6 + 0.05 * i, 1.0, {i % 2}});
   }
   const double shrub_crowns[] = {1.2, 1.0, 0.8, 0.6};
   for (int i = 0; i < 4; ++i) {
@@ -73,7 +75,7 @@ TEST(Layout, CanopyRulesHoldWhenRecountedIndependently) {
   }
   EXPECT_EQ(overlaps, 0);
   // Every crown lies inside its own polygon, and every polygon on lawn cells only.
-  EXPECT_EQ(check_layout(z, r.polygons, r.plants, species, 1.0).total(), 0);
+  EXPECT_EQ(check_layout(z, r.polygons, r.plants, species).total(), 0);
 }
 
 TEST(Layout, TheIndependentCheckFindsAPlantedOverlap) {
@@ -81,12 +83,14 @@ TEST(Layout, TheIndependentCheckFindsAPlantedOverlap) {
   const auto species = palette();
   LayoutResult r = plan_layout(z, species, options(3, false));
   std::size_t tree = 0;
-  while (tree < r.plants.size() && species[static_cast<std::size_t>(r.plants[tree].species)].layer != Layer::Tree) ++tree;
+  while (tree < r.plants.size() &&
+         species[static_cast<std::size_t>(r.plants[tree].species)].layer != Layer::Tree)
+    ++tree;
   ASSERT_LT(tree, r.plants.size());
   PlacedPlant copy = r.plants[tree];
   copy.position.x += 0.5;  // a second tree half a metre from the first
   r.plants.push_back(copy);
-  EXPECT_GE(check_layout(z, r.polygons, r.plants, species, 1.0).tree_overlap, 1);
+  EXPECT_GE(check_layout(z, r.polygons, r.plants, species).tree_overlap, 1);
 }
 
 TEST(Layout, SameSeedSameLayoutOtherSeedAnother) {

@@ -15,9 +15,9 @@ Ring square(double x0, double y0, double side) {
 
 TEST(Zones, RasterisedSquareHasTheKnownCellCounts) {
   // A 10 m lawn with a 4 m building at one corner, on 0.5 m cells: 400 cells, 64 building.
-  const ZoneRaster z = rasterize_zones({{square(0, 0, 10), {}, Zone::Lawn},
-                                        {square(0, 0, 4), {}, Zone::Building}},
-                                       0.5, Zone::Outside);
+  const ZoneRaster z =
+      rasterize_zones({{square(0, 0, 10), {}, Zone::Lawn}, {square(0, 0, 4), {}, Zone::Building}},
+                      0.5, Zone::Outside);
   EXPECT_EQ(z.width, 20);
   EXPECT_EQ(z.height, 20);
   EXPECT_EQ(z.count(Zone::Building), 64u);
@@ -26,8 +26,8 @@ TEST(Zones, RasterisedSquareHasTheKnownCellCounts) {
 }
 
 TEST(Zones, HolesAreCutOut) {
-  const ZoneRaster z = rasterize_zones({{square(0, 0, 10), {square(2, 2, 2)}, Zone::Lawn}}, 1.0,
-                                       Zone::Water);
+  const ZoneRaster z =
+      rasterize_zones({{square(0, 0, 10), {square(2, 2, 2)}, Zone::Lawn}}, 1.0, Zone::Water);
   EXPECT_EQ(z.count(Zone::Water), 4u);
   EXPECT_EQ(z.count(Zone::Lawn), 96u);
 }

@@ -83,9 +83,9 @@ struct SpeciesSpec {
   std::string name;
   Layer layer = Layer::Tree;
   double crown_radius_m = 1.0;
-  double score = 1.0;                 // knowledge-network score, 0..1 (higher is better)
-  double share = 1.0;                 // share of its layer's plants (the mix Q), > 0
-  std::vector<int> communities;       // communities whose templates list it
+  double score = 1.0;            // knowledge-network score, 0..1 (higher is better)
+  double share = 1.0;            // share of its layer's plants (the mix Q), > 0
+  std::vector<int> communities;  // communities whose templates list it
 };
 
 struct LayoutOptions {
@@ -101,7 +101,7 @@ struct LayoutOptions {
   // omega_1..omega_5 of Eq. 10, per cell: size, cells on lawn (A), cells on non-layout areas
   // (B), cells overlapping placed polygons, cells within gap_m of placed polygons.
   std::array<double, 5> weights{0.0, 1.0, -4.0, -4.0, -0.5};
-  double gap_m = 2.0;  // d of Eq. 10: the clearance polygons keep (a path between beds)
+  double gap_m = 2.0;         // d of Eq. 10: the clearance polygons keep (a path between beds)
   double score_cell_m = 1.0;  // raster the polygon scores are counted on (>= the zone cells)
   // Exclusion radius = crown radius x this: 1 lets crowns touch, more leaves light between them.
   double tree_spacing = 1.05;
@@ -114,13 +114,13 @@ struct LayoutOptions {
   bool optimise = true;
   int particles = 16;
   int max_iterations = 300;
-  int patience = 20;          // stop when the best objective improved by less than
-  double tolerance = 1e-4;    //   this relative amount over `patience` iterations
+  int patience = 20;        // stop when the best objective improved by less than
+  double tolerance = 1e-4;  //   this relative amount over `patience` iterations
   double inertia = 0.7298;
   double cognitive = 1.49618;
   double social = 1.49618;
-  double lambda1 = 1.0;  // Eq. 13 weight of the spread of the plant scores
-  double lambda2 = 1.0;  // Eq. 13 weight of the spread of the polygon scores
+  double lambda1 = 1.0;      // Eq. 13 weight of the spread of the plant scores
+  double lambda2 = 1.0;      // Eq. 13 weight of the spread of the polygon scores
   double max_shift_m = 0.0;  // PSO moves a polygon at most this far; 0: a third of its radius
   ProgressCallback progress;
 };
@@ -132,7 +132,7 @@ struct PlacedPolygon {
   Vec2 centre;
   double angle_rad = 0.0;
   double area_m2 = 0.0;
-  Ring vertices;   // site coordinates
+  Ring vertices;       // site coordinates
   double score = 0.0;  // F of Eq. 10 per cell
 };
 
@@ -147,11 +147,11 @@ struct PlacedPlant {
 };
 
 struct Violations {
-  int tree_overlap = 0;          // tree crowns overlapping each other
-  int shrub_overlap = 0;         // shrub crowns overlapping each other
-  int shrub_under_tree = 0;      // shrub crowns overlapping tree crowns
-  int polygon_overlap = 0;       // planting polygons overlapping each other
-  int polygon_on_non_layout = 0; // polygons covering non-layout cells
+  int tree_overlap = 0;           // tree crowns overlapping each other
+  int shrub_overlap = 0;          // shrub crowns overlapping each other
+  int shrub_under_tree = 0;       // shrub crowns overlapping tree crowns
+  int polygon_overlap = 0;        // planting polygons overlapping each other
+  int polygon_on_non_layout = 0;  // polygons covering non-layout cells
   int total() const {
     return tree_overlap + shrub_overlap + shrub_under_tree + polygon_overlap +
            polygon_on_non_layout;
@@ -159,11 +159,11 @@ struct Violations {
 };
 
 struct ObjectiveParts {
-  double objective = 0.0;     // J, minimised
-  double s = 0.0;             // S of Eq. 13
+  double objective = 0.0;  // J, minimised
+  double s = 0.0;          // S of Eq. 13
   double mean_polygon_score = 0.0;
   double mean_plant_q = 0.0;
-  double seq = 0.0;           // SEQ of Eq. 12: the sum of every plant's T_score
+  double seq = 0.0;  // SEQ of Eq. 12: the sum of every plant's T_score
   int violations = 0;
 };
 
@@ -171,9 +171,9 @@ struct LayoutResult {
   std::vector<PlacedPolygon> polygons;
   std::vector<PlacedPlant> plants;
   int polygons_requested = 0;
-  int polygons_dropped = 0;  // found no room anywhere
-  ObjectiveParts heuristic;  // the inner heuristic alone
-  ObjectiveParts final;      // after PSO (equal to heuristic when optimise is false)
+  int polygons_dropped = 0;     // found no room anywhere
+  ObjectiveParts heuristic;     // the inner heuristic alone
+  ObjectiveParts final;         // after PSO (equal to heuristic when optimise is false)
   std::vector<double> history;  // best J after each PSO iteration
   int iterations = 0;
   int evaluations = 0;
@@ -196,6 +196,6 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
 // polygons alone (what an independent check would do).
 Violations check_layout(const ZoneRaster& zones, const std::vector<PlacedPolygon>& polygons,
                         const std::vector<PlacedPlant>& plants,
-                        const std::vector<SpeciesSpec>& species, double score_cell_m);
+                        const std::vector<SpeciesSpec>& species);
 
 }  // namespace verdant::layout

@@ -14,15 +14,15 @@
 namespace verdant::site {
 
 struct ClassifyOptions {
-  double cell_m = 0.0;                 // 0: twice the mean point spacing, at least 0.25 m
-  double object_height_m = 2.0;        // above the terrain: a building or a tree
-  double building_roughness_m = 0.25;  // RMS of a roof's top about its plane
+  double cell_m = 0.0;                      // 0: twice the mean point spacing, at least 0.25 m
+  double object_height_m = 2.0;             // above the terrain: a building or a tree
+  double building_roughness_m = 0.25;       // RMS of a roof's top about its plane
   double building_max_ground_share = 0.35;  // share of its cells that also hold ground returns
   double min_building_m2 = 15.0;
-  double steep_slope = 0.5;            // rise over run (1:2) beyond which nothing is planted
-  double path_half_width_m = 1.6;      // paved strips narrower than twice this are paths
-  double min_water_m2 = 4.0;           // smaller gaps in the returns are not ponds
-  double green_index = 0.04;           // excess green (2G - R - B) / (R + G + B) of lawn
+  double steep_slope = 0.5;        // rise over run (1:2) beyond which nothing is planted
+  double path_half_width_m = 1.6;  // paved strips narrower than twice this are paths
+  double min_water_m2 = 4.0;       // smaller gaps in the returns are not ponds
+  double green_index = 0.04;       // excess green (2G - R - B) / (R + G + B) of lawn
   // Not green and of low saturation ((max - min) / max of RGB): asphalt, concrete, gravel.
   // Browner ground (bare soil) stays plantable.
   double grey_saturation = 0.3;
