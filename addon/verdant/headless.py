@@ -25,6 +25,7 @@ import verdant  # noqa: E402
 from verdant import planting, render, scan_objects  # noqa: E402
 from verdant.core import pipeline  # noqa: E402
 from verdant.core.errors import EXPECTED_ERRORS  # noqa: E402
+from verdant.core import report as report_md  # noqa: E402
 from verdant.core.files import write_json  # noqa: E402
 from verdant.core.scene import load_scene  # noqa: E402
 
@@ -63,11 +64,15 @@ def render_scene(scene_path: str | Path, out_dir: str | Path | None = None) -> d
     print(f"[render] Cycles CPU, {options['samples']} samples, "
           f"{options['resolution_x']}x{options['resolution_y']}")
     png = render.render_still(scene, out / "render" / "birdseye.png")
+    images = {"birdseye": str(png)}
+    if plants is not None:  # a planted site: the view a visitor has, too
+        scene.camera = render.add_eye_level_camera(scene, low, high)
+        images["eye_level"] = str(render.render_still(scene, out / "render" / "eye_level.png"))
     rendered = time.perf_counter()
     blend = render.save_blend(out / f"{scene_file.name}.blend")
     report["render"] = {
         **settings,
-        "images": {"birdseye": str(png)},
+        "images": images,
         "blend": str(blend),
         "objects": [obj.name for obj in objects],
         "plant_instances": planting.instance_count(plants) if plants else 0,
@@ -78,7 +83,10 @@ def render_scene(scene_path: str | Path, out_dir: str | Path | None = None) -> d
         },
     }
     write_json(out / "report.json", report)
-    print(f"[render] {png}\n[render] {blend}")
+    report_md.write(report, out / "report.md")
+    for image in images.values():
+        print(f"[render] {image}")
+    print(f"[render] {blend}")
     return report
 
 

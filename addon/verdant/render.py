@@ -63,6 +63,28 @@ def add_birdseye_camera(scene: bpy.types.Scene, low: np.ndarray, high: np.ndarra
     return camera
 
 
+def add_eye_level_camera(scene: bpy.types.Scene, low: np.ndarray, high: np.ndarray,
+                         name: str = "Verdant Eye level") -> bpy.types.Object:
+    """A visitor's view: eye height (1.7 m) a few metres south of the site's south edge, looking
+    north over it, so no plant stands in front of the lens."""
+    centre = (low + high) / 2
+    x, edge = float(centre[0]), float(low[1])
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    hit, location, *_ = scene.ray_cast(depsgraph, Vector((x, edge + 0.5, float(high[2]) + 100.0)),
+                                       Vector((0.0, 0.0, -1.0)))
+    ground = location.z if hit else float(low[2])
+    y = edge - 4.0
+    camera_data = bpy.data.cameras.new(name)
+    camera_data.lens = 24.0
+    camera_data.clip_end = max(1000.0, float(np.linalg.norm(high - low)) * 4)
+    camera = bpy.data.objects.new(name, camera_data)
+    scene.collection.objects.link(camera)
+    camera.location = (x, y, ground + 1.7)
+    target = Vector((float(centre[0]), float(centre[1]), ground + 1.2))
+    camera.rotation_euler = (target - camera.location).to_track_quat("-Z", "Y").to_euler()
+    return camera
+
+
 def add_sun(scene: bpy.types.Scene, name: str = "Verdant Sun") -> bpy.types.Object:
     light = bpy.data.lights.new(name, "SUN")
     light.energy = 3.5

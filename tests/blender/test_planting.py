@@ -85,3 +85,6 @@ def test_headless_render_of_a_planted_scene(tmp_path):
     doc = json.loads((tmp_path / "out" / "layout" / "layout.json").read_text())
     assert report["render"]["plant_instances"] == len(doc["plants"]) > 0
     assert (tmp_path / "out" / "render" / "birdseye.png").exists()
+    assert (tmp_path / "out" / "render" / "eye_level.png").exists()
+    text = (tmp_path / "out" / "report.md").read_text()
+    assert "## Layout" in text and "plant instances" in text

@@ -21,6 +21,7 @@ from . import layout as layout_stage
 from . import plants as plants_stage
 from . import site as site_stage
 from . import preprocess
+from . import report as report_md
 from . import surface as surface_stage
 from .errors import VerdantError
 from .scene import (BOOL, CHOICE, FLOAT, FLOATS, INPUT_FILES, INT, PATH, STR, Key, Scene,
@@ -383,4 +384,5 @@ def run(scene: Scene, out_dir: str | Path | None = None, log: Log | None = None)
         report["timings_ms"][stage.name] = round((time.perf_counter() - stage_started) * 1e3, 3)
     report["timings_ms"]["total"] = round((time.perf_counter() - started) * 1e3, 3)
     write_json(out / "report.json", report)
+    report_md.write(report, out / "report.md")
     return report

@@ -483,7 +483,8 @@ void fill_layer(const Ring& ring, double r_out, Pool& pool, Layer layer, double 
       }
     }
     while (!active.empty()) {
-      const std::size_t pick = static_cast<std::size_t>(u(rng) * active.size()) % active.size();
+      const std::size_t pick =
+          static_cast<std::size_t>(u(rng) * static_cast<double>(active.size())) % active.size();
       const Slot a = mine[static_cast<std::size_t>(active[pick])];
       bool grew = false;
       for (int t = 0; t < tries && !grew; ++t) {
@@ -1389,8 +1390,8 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
       return species[static_cast<std::size_t>(a)].crown_radius_m >
              species[static_cast<std::size_t>(b)].crown_radius_m;
     });
-    for (std::size_t u = 0; u < list.size(); ++u)
-      problem.crown_rank[static_cast<std::size_t>(list[u])] = static_cast<int>(u);
+    for (std::size_t rank = 0; rank < list.size(); ++rank)
+      problem.crown_rank[static_cast<std::size_t>(list[rank])] = static_cast<int>(rank);
   }
   // Each polygon starts with the community that lists most of the mix for its layers.
   if (opt.communities > 0) {

@@ -105,6 +105,7 @@ database = "{tmp_path / 'p.sqlite'}"
     assert report["stages"]["plants"]["mix_met"] is True
     assert answer["mix"]["allocated"] == 30
     assert (tmp_path / "out" / "plants" / "options.json").exists()
+    assert "## Plants" in (tmp_path / "out" / "report.md").read_text()
 
 
 @pytest.mark.parametrize("line, message", [

@@ -1,0 +1,69 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""``report.md``: a scene's figures, stage by stage, for a person to read (report.json has them
+all for programs)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from .files import write_text
+
+
+def _ms(value: float | None) -> str:
+    return "-" if value is None else f"{value:.0f} ms"
+
+
+def markdown(report: dict[str, Any]) -> str:
+    stages = report.get("stages", {})
+    timings = report.get("timings_ms", {})
+    lines = [f"# Verdant report: {report.get('scene')}", "",
+             f"Verdant {report.get('verdant_version')}; outputs in `{report.get('output_dir')}`.", ""]
+    if "ingest" in stages:
+        lines += ["## Ingest", "", "| cloud | points | ms |", "| --- | ---: | ---: |"]
+        for cloud in stages["ingest"]["clouds"]:
+            lines.append(f"| `{Path(cloud['output']).name}` | {cloud['points']:,} | "
+                         f"{_ms(cloud['timings_ms']['total'])} |")
+        lines += [""]
+    if "mesh" in stages:
+        m = stages["mesh"]
+        q = m["quality"]
+        lines += ["## Terrain", "",
+                  f"{m['triangles']:,} triangles ({m['method']}), mean distance to the data "
+                  f"{q['mean_distance_m'] * 1e3:.1f} mm, {q['fraction_outside_support'] * 100:.1f} % "
+                  f"of the area outside the data's support; {_ms(timings.get('mesh'))}.", ""]
+    if "plants" in stages:
+        c = stages["plants"]["counts"]
+        lines += ["## Plants", "",
+                  f"{c['B_sg']} of {c['species']} species suit the site (B_s {c['B_s']}, "
+                  f"B_g {c['B_g']}); communities: {', '.join(stages['plants']['communities']) or 'none'}"
+                  + ("" if stages["plants"]["mix_met"] is None else
+                     f"; the mix meets every rule: {'yes' if stages['plants']['mix_met'] else 'no'}")
+                  + f"; {_ms(timings.get('plants'))}.", ""]
+    if "site" in stages:
+        s = stages["site"]
+        areas = ", ".join(f"{name} {a:,.0f} m2" for name, a in s["area_m2"].items() if a > 0)
+        lines += ["## Site zones", "", f"{s['width']} x {s['height']} cells of {s['cell_size']:g} m: "
+                  f"{areas}; {s['trees']} existing trees; {_ms(timings.get('site'))}.", ""]
+    if "layout" in stages:
+        layout = stages["layout"]
+        o = layout["objective"]
+        lines += ["## Layout", "",
+                  f"{layout['trees']} trees and {layout['shrubs']} shrubs; objective "
+                  f"{o['heuristic']['objective']:.4f} after the heuristic, {o['final']['objective']:.4f} "
+                  f"after PSO ({o['improvement'] * 100:.1f} %); canopy and polygon rule violations "
+                  f"{layout['violations']}; {_ms(timings.get('layout'))}.", ""]
+    render = report.get("render")
+    if render:
+        images = ", ".join(f"{name} `{Path(path).name}`" for name, path in render["images"].items())
+        lines += ["## Render", "",
+                  f"Cycles CPU, {render['samples']} samples, {render['resolution'][0]} x "
+                  f"{render['resolution'][1]}: {images}; {render.get('plant_instances', 0)} plant "
+                  f"instances; build {_ms(render['timings_ms']['build'])}, render "
+                  f"{_ms(render['timings_ms']['render'])}.", ""]
+    lines += [f"Total (stages without rendering): {_ms(timings.get('total'))}.", ""]
+    return "\n".join(lines)
+
+
+def write(report: dict[str, Any], path: str | Path) -> None:
+    write_text(path, markdown(report))
