@@ -49,6 +49,7 @@ bench: build
 	bin/verdant bench registration --json out/bench/registration.json
 	bin/verdant bench surface --json out/bench/surface.json
 	bin/verdant bench layout --json out/bench/layout.json
+	bin/verdant bench dxf --json out/bench/dxf.json
 
 format:
 	clang-format -i $$(git ls-files 'native/*.cpp' 'native/*.hpp' 'tests/*.cpp' 'tests/*.hpp' 'benchmarks/*.cpp')

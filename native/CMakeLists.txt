@@ -31,6 +31,7 @@ add_library(verdant STATIC
   src/layout/layout.cpp
   src/layout/zones.cpp
   src/site/classify.cpp
+  src/cad/plan.cpp
 )
 add_library(verdant::verdant ALIAS verdant)
 target_include_directories(verdant
@@ -42,6 +43,6 @@ target_link_libraries(verdant
   PRIVATE ${PCL_IO_LIBRARIES} ${PCL_FEATURES_LIBRARIES} ${PCL_FILTERS_LIBRARIES} ${PCL_REGISTRATION_LIBRARIES}
     ${PCL_COMMON_LIBRARIES} ${PCL_SEARCH_LIBRARIES} ${PCL_SURFACE_LIBRARIES} CGAL::CGAL CGAL::Eigen3_support
     PROJ::proj PNG::PNG JPEG::JPEG TIFF::TIFF
-    tinyxml2::tinyxml2 nlohmann_json::nlohmann_json
+    tinyxml2::tinyxml2 nlohmann_json::nlohmann_json PkgConfig::DXFLIB
 )
 target_include_directories(verdant SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})

@@ -1,6 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 pybind11_add_module(_native MODULE module.cpp registration_bindings.cpp surface_bindings.cpp
-  layout_bindings.cpp)
+  layout_bindings.cpp cad_bindings.cpp)
 target_link_libraries(_native PRIVATE verdant::verdant verdant_options)
 # The add-on imports the module from its own package folder, in a source checkout as in the
 # extension zip.

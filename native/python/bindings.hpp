@@ -15,5 +15,6 @@ ProgressCallback wrap_progress(const pybind11::object& callback);
 void bind_registration(pybind11::module_& m);
 void bind_surface(pybind11::module_& m);
 void bind_layout(pybind11::module_& m);
+void bind_cad(pybind11::module_& m);
 
 }  // namespace verdant::bindings

@@ -776,4 +776,5 @@ PYBIND11_MODULE(_native, m) {
   verdant::bindings::bind_registration(m);
   verdant::bindings::bind_surface(m);
   verdant::bindings::bind_layout(m);
+  verdant::bindings::bind_cad(m);
 }

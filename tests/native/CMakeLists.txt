@@ -27,6 +27,7 @@ add_executable(verdant_tests
   layout/test_layout.cpp
   layout/test_zones.cpp
   site/test_classify.cpp
+  cad/test_plan.cpp
 )
 target_include_directories(verdant_tests PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}

@@ -16,6 +16,7 @@ import traceback
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+from . import cad as cad_stage
 from . import cli_plants, demo_site
 from . import layout as layout_stage
 from . import site as site_stage
@@ -231,6 +232,17 @@ def _cmd_layout(args: argparse.Namespace) -> int:
                   file=sys.stderr)
     for why in m["mix"]["why_short"]:
         print(f"warning: {why}", file=sys.stderr)
+    return 0
+
+
+def _cmd_export_dxf(args: argparse.Namespace) -> int:
+    report = cad_stage.export(args.layout, args.out, schedule_path=args.schedule,
+                              per_area=args.per_area, project=args.project, scale=args.scale,
+                              zones_path=args.zones)
+    _write_report(args, report)
+    print(f"{args.out}: {report['inserts']} plants as block inserts of {report['blocks']} species "
+          f"on {report['layers']} layers, {report['bytes'] / 1e3:.0f} kB in "
+          f"{report['elapsed_ms']:.0f} ms" + (f"; schedule {args.schedule}" if args.schedule else ""))
     return 0
 
 
@@ -528,6 +540,24 @@ def build_parser() -> argparse.ArgumentParser:
     layout.add_argument("--db", metavar="FILE", help="plant database (default: as `plants`)")
     layout.set_defaults(command_parser=layout, handler=_cmd_layout)
 
+    dxf = commands.add_parser(
+        "export-dxf", parents=[common], help="the layout as a DXF planting plan and CSV schedule",
+        description="Write the layout as a DXF R2000 planting plan (layers after the US National "
+        "CAD Standard, a block per species with attributes, an insert per plant, planting beds "
+        "with hatch, the plant schedule, north arrow, scale bar and title block) and, with "
+        "--schedule, the schedule as CSV.")
+    dxf.add_argument("layout", metavar="LAYOUT.json")
+    dxf.add_argument("--out", required=True, metavar="PLAN.dxf")
+    dxf.add_argument("--schedule", metavar="SCHEDULE.csv", help="also write the schedule as CSV")
+    dxf.add_argument("--per-area", action="store_true",
+                     help="the CSV schedule per planting area (polygon)")
+    dxf.add_argument("--zones", metavar="ZONES.json",
+                     help="draw the site's existing trees and their root protection zones")
+    dxf.add_argument("--project", help="project name for the title block")
+    dxf.add_argument("--scale", type=float, default=500.0,
+                     help="sheet scale 1:N, for lettering sizes (default: %(default)s)")
+    dxf.set_defaults(command_parser=dxf, handler=_cmd_export_dxf)
+
     run = commands.add_parser(
         "run", parents=[common], help="run a scene file's stages (everything but rendering)",
         description="Validate a scene file, then run the stages it has sections for.",
@@ -560,7 +590,7 @@ def build_parser() -> argparse.ArgumentParser:
         "bench", parents=[common], help="benchmark Verdant side by side with its peers",
         description="Run a benchmark suite: Verdant and its peers on the same data in one run.",
     )
-    bench.add_argument("suite", choices=("ingest", "registration", "surface", "layout"),
+    bench.add_argument("suite", choices=("ingest", "registration", "surface", "layout", "dxf"),
                        help="which benchmark to run")
     bench.add_argument("--repeat", type=int, default=7, metavar="N",
                        help="timed repetitions per case (default: %(default)s)")

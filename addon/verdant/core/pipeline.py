@@ -17,6 +17,7 @@ from . import ingest as ingest_stage
 from .files import write_json
 from .native import _native
 from .errors import SceneError
+from . import cad as cad_stage
 from . import layout as layout_stage
 from . import plants as plants_stage
 from . import site as site_stage
@@ -331,9 +332,37 @@ def _run_layout(scene: Scene, out_dir: Path, log: Log) -> dict[str, Any]:
             "violations": m["violations"]["total"], "objective": o}
 
 
+define_section(
+    "cad",
+    "The planting plan for CAD from the [layout]: `cad/plan.dxf` (DXF R2000) and the plant "
+    "schedule `cad/schedule.csv`.",
+    [
+        Key("project", STR, "", "project name in the title block; empty: the scene's name"),
+        Key("scale", FLOAT, 500.0, "sheet scale 1:N (sets the lettering size)", minimum=1,
+            maximum=1e6),
+        Key("per_area", BOOL, False, "the CSV schedule per planting area"),
+    ],
+)
+
+
+def _run_cad(scene: Scene, out_dir: Path, log: Log) -> dict[str, Any]:
+    if not scene.has("layout"):
+        raise SceneError(f"{scene.path or 'scene'}: [cad] needs a [layout] section")
+    section = scene.section("cad")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_json(out_dir / "options.json", scene.effective()["cad"])
+    report = cad_stage.export(out_dir.parent / "layout" / "layout.json", out_dir / "plan.dxf",
+                              schedule_path=out_dir / "schedule.csv", per_area=section["per_area"],
+                              project=section["project"] or scene.name, scale=section["scale"],
+                              zones_path=out_dir.parent / "site" / "zones.json")
+    log(f"  cad: {report['inserts']} plants of {report['species']} species in plan.dxf "
+        f"({report['bytes'] / 1e3:.0f} kB), schedule.csv")
+    return report
+
+
 STAGES: list[Stage] = [Stage("ingest", _run_ingest), Stage("mesh", _run_mesh),
                        Stage("plants", _run_plants), Stage("site", _run_site),
-                       Stage("layout", _run_layout)]
+                       Stage("layout", _run_layout), Stage("cad", _run_cad)]
 
 # Rendering runs inside Blender (``bin/verdant render``), not in :func:`run`; its section is
 # defined here so that every scene file validates the same way under ``run`` and ``render``.
