@@ -690,6 +690,17 @@ ObjectiveParts evaluate(const Problem& p, const std::vector<Pose>& proposed, Wor
               rotations);
   }
   ws.buckets.build(ws.world, 3.0 * std::max(p.max_crown, 0.25));
+  // The plants of the same layer within three crown radii of plant j (q1's neighbourhood).
+  const auto neighbours_of = [&](std::size_t j, const Slot& slot, auto&& f) {
+    ws.buckets.near(ws.world[j], 3.0 * slot.radius, [&](int o) {
+      const std::size_t k = static_cast<std::size_t>(o);
+      if (k == j) return;
+      const auto [other_poly, other_slot] = p.order[k];
+      const Slot& other =
+          p.slots[static_cast<std::size_t>(other_poly)][static_cast<std::size_t>(other_slot)];
+      if (other.layer == slot.layer && dist(ws.world[j], ws.world[k]) <= 3.0 * slot.radius) f(k);
+    });
+  };
   ws.assigned.assign(n, -1);
   ws.q.assign(n, 0.0);
   ws.remaining = p.target;
@@ -722,16 +733,10 @@ ObjectiveParts evaluate(const Problem& p, const std::vector<Pose>& proposed, Wor
     const int community = poses[static_cast<std::size_t>(poly)].community;
     seen.clear();
     int neighbours = 0;
-    ws.buckets.near(ws.world[j], 3.0 * slot.radius, [&](int o) {
-      if (ws.assigned[static_cast<std::size_t>(o)] < 0 || static_cast<std::size_t>(o) == j) return;
-      const Slot& other =
-          p.slots[static_cast<std::size_t>(p.order[static_cast<std::size_t>(o)].first)]
-                 [static_cast<std::size_t>(p.order[static_cast<std::size_t>(o)].second)];
-      if (other.layer != slot.layer ||
-          dist(ws.world[j], ws.world[static_cast<std::size_t>(o)]) > 3.0 * slot.radius)
-        return;
+    neighbours_of(j, slot, [&](std::size_t o) {
+      if (ws.assigned[o] < 0) return;
       ++neighbours;
-      const int s = ws.assigned[static_cast<std::size_t>(o)];
+      const int s = ws.assigned[o];
       auto it = std::find_if(seen.begin(), seen.end(), [&](const auto& e) { return e.first == s; });
       if (it == seen.end())
         seen.emplace_back(s, 1);
@@ -806,16 +811,9 @@ ObjectiveParts evaluate(const Problem& p, const std::vector<Pose>& proposed, Wor
         p.slots[static_cast<std::size_t>(poly)][static_cast<std::size_t>(slot_index)];
     const int s = ws.assigned[j];
     int same = 0, all = 0;
-    ws.buckets.near(ws.world[j], 3.0 * slot.radius, [&](int o) {
-      if (static_cast<std::size_t>(o) == j) return;
-      const Slot& other =
-          p.slots[static_cast<std::size_t>(p.order[static_cast<std::size_t>(o)].first)]
-                 [static_cast<std::size_t>(p.order[static_cast<std::size_t>(o)].second)];
-      if (other.layer != slot.layer ||
-          dist(ws.world[j], ws.world[static_cast<std::size_t>(o)]) > 3.0 * slot.radius)
-        return;
+    neighbours_of(j, slot, [&](std::size_t o) {
       ++all;
-      same += ws.assigned[static_cast<std::size_t>(o)] == s;
+      same += ws.assigned[o] == s;
     });
     const SpeciesSpec& spec = sp[static_cast<std::size_t>(s)];
     const int community = poses[static_cast<std::size_t>(poly)].community;
