@@ -11,7 +11,7 @@ PACKAGES="
   libdxflib-dev
   python3 python3-dev python3-numpy python3-pytest
   blender
-  python3-open3d python3-ezdxf
+  python3-open3d python3-ezdxf librecad poppler-utils
 "
 
 missing=""

@@ -109,3 +109,80 @@ def test_command_line(planted, tmp_path):
     bad = subprocess.run([str(VERDANT), "export-dxf", str(tmp_path / "nope.json"), "--out",
                           str(tmp_path / "q.dxf")], capture_output=True, text=True)
     assert bad.returncode == 1 and "does not exist" in bad.stderr
+
+
+def _read_png(path: Path):
+    """An 8-bit RGB/RGBA PNG as an (h, w, channels) array (zlib and the five row filters)."""
+    import struct
+    import zlib
+
+    import numpy as np
+
+    data = path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    pos, idat, width = 8, b"", 0
+    while pos < len(data):
+        length, kind = struct.unpack(">I4s", data[pos:pos + 8])
+        body = data[pos + 8:pos + 8 + length]
+        if kind == b"IHDR":
+            width, height, depth, colour = struct.unpack(">IIBB", body[:10])
+            assert depth == 8 and colour in (2, 6)
+            channels = 3 if colour == 2 else 4
+        elif kind == b"IDAT":
+            idat += body
+        pos += 12 + length
+    raw = zlib.decompress(idat)
+    stride = width * channels
+    out = np.zeros((height, stride), dtype=np.int32)
+    previous = np.zeros(stride, dtype=np.int32)
+    for r in range(height):
+        kind, line = raw[r * (stride + 1)], np.frombuffer(raw, np.uint8, stride, r * (stride + 1) + 1).astype(np.int32)
+        row = np.zeros(stride, dtype=np.int32)
+        for i in range(stride):
+            left = row[i - channels] if i >= channels else 0
+            up, corner = previous[i], previous[i - channels] if i >= channels else 0
+            if kind == 0:
+                value = line[i]
+            elif kind == 1:
+                value = line[i] + left
+            elif kind == 2:
+                value = line[i] + up
+            elif kind == 3:
+                value = line[i] + (left + up) // 2
+            else:
+                p = left + up - corner
+                pa, pb, pc = abs(p - left), abs(p - up), abs(p - corner)
+                value = line[i] + (left if pa <= pb and pa <= pc else up if pb <= pc else corner)
+            row[i] = value & 0xFF
+        out[r], previous = row, row
+    return out.reshape(height, width, channels)
+
+
+def test_librecad_renders_the_plan(planted, tmp_path):
+    import os
+    import shutil
+
+    if not (shutil.which("librecad") and shutil.which("pdftoppm")):
+        if os.environ.get("CI") == "true":
+            pytest.fail("librecad and pdftoppm are needed (scripts/install-deps.sh installs them)")
+        pytest.skip("librecad or pdftoppm is not installed (scripts/install-deps.sh)")
+    plan = tmp_path / "plan.dxf"
+    cad.export(planted / "layout.json", plan, zones_path=planted / "zones.json")
+    # LibreCAD 2.2 sizes the paper in drawing units when $INSUNITS says metres (an A4 page
+    # 210 m wide), so it prints a copy whose units are unset; the geometry is the same file's.
+    text = plan.read_text()
+    at = text.index("$INSUNITS")
+    head, _, rest = text[at:].partition("\n 70\n")
+    copy = tmp_path / "librecad.dxf"
+    copy.write_text(text[:at] + head + "\n 70\n0" + rest[rest.index("\n"):])
+    env = {**os.environ, "QT_QPA_PLATFORM": "offscreen"}
+    run = subprocess.run(["librecad", "dxf2pdf", "-a", str(copy.name)], cwd=tmp_path, env=env,
+                         capture_output=True, text=True, timeout=300)
+    assert (tmp_path / "librecad.pdf").exists(), run.stdout + run.stderr
+    subprocess.run(["pdftoppm", "-png", "-scale-to", "600", "librecad.pdf", "page"], cwd=tmp_path,
+                   check=True, timeout=300)
+    image = _read_png(next(tmp_path.glob("page*.png")))[:, :, :3]
+    ink = (image < 200).any(axis=2).mean()
+    green = ((image[:, :, 1] > 120) & (image[:, :, 0] < 100) & (image[:, :, 2] < 100)).sum()
+    assert ink > 0.01, "LibreCAD drew a blank page"
+    assert green > 20, "no tree canopies (layer L-PLNT-TREE, green) on the page"
