@@ -97,7 +97,7 @@ constexpr LayerSpec kLayers[] = {
     {"L-ANNO-NARW", 7},
     {"L-ANNO-SCAL", 7},
     {"L-ANNO-TTLB", 7},
-    {"L-ANNO-TEXT", 7},
+    {"L-ANNO-LGND", 7},
 };
 
 const char* layer_for(const std::string& form) {
@@ -423,6 +423,20 @@ PlanReport write_plan_dxf(const Plan& plan, const std::string& path) {
         text(dxf, *dw, "L-ANNO-SCHD", x + 0.4 * h, y, h, cells[c]);
         x += widths[c] * h;
       }
+    }
+    // Legend below the title block: each species' symbol as drawn (its block, at a size that
+    // fits the row) with its symbol code and name.
+    const double legend_top = top - (rows_d + 8) * row;
+    text(dxf, *dw, "L-ANNO-LGND", left, legend_top + 0.8 * row, 1.4 * h, "LEGEND");
+    for (std::size_t i = 0; i < plan.species.size(); ++i) {
+      const PlanSpecies& s = plan.species[i];
+      const double y = legend_top - (static_cast<double>(i) + 0.5) * 2 * row;
+      const double fit = 0.8 * row / s.crown_diameter_m;  // the canopy drawn 0.8 rows across
+      dxf.writeInsert(*dw,
+                      DL_InsertData(block_name(s), left + row, y, 0, fit, fit, fit, 0, 1, 1, 0, 0),
+                      on("L-ANNO-LGND"));
+      text(dxf, *dw, "L-ANNO-LGND", left + 2.5 * row, y - 0.5 * h, h,
+           s.symbol + "  " + s.botanical_name + " (" + s.common_name + ")");
     }
     // North arrow above the schedule (north is +y: survey grids are).
     const double nx = left + total_w - 3 * h, ny = top + 4 * row;

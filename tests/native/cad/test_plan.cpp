@@ -54,7 +54,7 @@ TEST(PlanDxf, OneInsertWithAttributesPerPlantAndABlockPerSpecies) {
   EXPECT_EQ(r.inserts, 5u);
   EXPECT_EQ(r.blocks, 2u);
   const std::string text = read(path);
-  EXPECT_EQ(count(text, "INSERT"), 5u);
+  EXPECT_EQ(count(text, "INSERT"), 5u + 2u);  // the plants, and each species in the legend
   EXPECT_EQ(count(text, "ATTRIB"), 5u * 4u);
   EXPECT_EQ(count(text, "SEQEND"), 5u);
   EXPECT_EQ(count(text, "ATTDEF"), 2u * 4u);

@@ -49,8 +49,10 @@ def test_dxf_reads_back_clean_with_every_plant(planted):
     assert doc.dxfversion == "AC1015" and doc.header["$INSUNITS"] == 6
     layout_doc = json.loads((planted / "layout.json").read_text())
     expected = collections.Counter(f"PLNT-{p['symbol']}" for p in layout_doc["plants"])
-    inserts = doc.modelspace().query("INSERT")
+    inserts = doc.modelspace().query('INSERT[layer!="L-ANNO-LGND"]')
     assert collections.Counter(i.dxf.name for i in inserts) == expected
+    legend = doc.modelspace().query('INSERT[layer=="L-ANNO-LGND"]')
+    assert {i.dxf.name for i in legend} == {f"PLNT-{r['symbol']}" for r in cad.schedule(layout_doc)}
     assert report["inserts"] == len(layout_doc["plants"])
     for name in expected:
         block = doc.blocks.get(name)
@@ -62,7 +64,7 @@ def test_dxf_reads_back_clean_with_every_plant(planted):
     assert tags["SPECIES"] == plant["species"] and tags["SIZE"] == plant["planting_size"]
     layers = {layer.dxf.name for layer in doc.layers}
     assert {"L-PLNT-TREE", "L-PLNT-SHRB", "L-PLNT-BEDS", "L-SITE-TREE", "L-SITE-RPZN",
-            "L-ANNO-SCHD", "L-ANNO-NARW", "L-ANNO-SCAL", "L-ANNO-TTLB"} <= layers
+            "L-ANNO-SCHD", "L-ANNO-NARW", "L-ANNO-SCAL", "L-ANNO-TTLB", "L-ANNO-LGND"} <= layers
     # Survey coordinates: the inserts sit where the layout's origin puts them.
     x0, y0 = layout_doc["origin"][:2]
     drawn = sorted((round(i.dxf.insert.x, 3), round(i.dxf.insert.y, 3)) for i in inserts)
