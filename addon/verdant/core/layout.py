@@ -99,14 +99,14 @@ def plan(db: plant_network.PlantDatabase, zones: dict[str, Any], site: selection
     """The layout document (layout.json) for a site."""
     started = time.perf_counter()
     options = {**default_options(), **options}
-    answer = selection.query(db, site, rules)
+    graph = plant_graph.from_database(db)  # built once, for the query and the mixes
+    answer = selection.query(db, site, rules, graph)
     if not answer["species"]:
         elim = answer["eliminated_by"]
         raise VerdantError(f"no species suits the site: the {elim['screen']} screen eliminated "
                            "the last candidates; widen the conditions")
     ranked = answer["species"]
     by_name = {s.botanical_name: s for s in db.all_species()}
-    graph = plant_graph.from_database(db)
     tree_shares, tree_mix = _layer_shares(ranked, TREE_FORMS, by_name, graph, rules)
     shrub_shares, shrub_mix = _layer_shares(ranked, SHRUB_FORMS, by_name, graph, rules)
     if not tree_shares and not shrub_shares:

@@ -288,8 +288,9 @@ def site_file(source: str | os.PathLike[str], out: str | os.PathLike[str],
     path = Path(source)
     if not path.is_file():
         raise FileNotFoundError(f"{path} does not exist")
-    if path.suffix.lower() in (".geojson", ".json") and '"FeatureCollection"' in path.read_text(
-            encoding="utf-8", errors="replace")[:4096]:
+    with open(path, "rb") as stream:
+        head = stream.read(4096)  # the start tells a GeoJSON plan from a zones.json
+    if path.suffix.lower() in (".geojson", ".json") and b'"FeatureCollection"' in head:
         doc = zones_from_geojson(path, options)
     elif path.suffix.lower() == ".json":
         doc = read_zones(path)
