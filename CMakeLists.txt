@@ -32,6 +32,7 @@ find_package(TIFF REQUIRED)
 find_package(tinyxml2 REQUIRED CONFIG)
 find_package(nlohmann_json 3 REQUIRED CONFIG)
 # dxflib (Debian's libdxflib-dev) ships a pkg-config file and no CMake package.
+find_package(GDAL 3.6 REQUIRED CONFIG)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(DXFLIB REQUIRED IMPORTED_TARGET dxflib)
 

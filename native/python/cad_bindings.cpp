@@ -50,6 +50,13 @@ void bind_cad(py::module_& m) {
           b.ring = h.cast<std::vector<std::array<double, 2>>>();
           plan.beds.push_back(std::move(b));
         }
+        for (py::handle h : get<py::list>(plan_in, "zones", py::list())) {
+          const auto t = h.cast<py::tuple>();
+          cad::PlanZone z;
+          z.zone = t[0].cast<std::string>();
+          z.rings = t[1].cast<std::vector<std::vector<std::array<double, 2>>>>();
+          plan.zones.push_back(std::move(z));
+        }
         for (py::handle h : get<py::list>(plan_in, "existing", py::list())) {
           const auto t = h.cast<py::tuple>();
           plan.existing.push_back(
@@ -72,7 +79,8 @@ void bind_cad(py::module_& m) {
         return out;
       },
       py::arg("plan"), py::arg("path"),
-      "Write a planting plan (species, plants (species, x, y, rotation), beds, existing trees) as "
+      "Write a planting plan (species, plants (species, x, y, rotation), beds, zones (kind, "
+      "[outline, *holes]), existing trees) as "
       "DXF R2000 through a temporary file.");
 }
 

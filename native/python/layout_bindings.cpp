@@ -128,6 +128,32 @@ void bind_layout(py::module_& m) {
       py::arg("polygons"), py::arg("cell_size_m"), py::arg("background"),
       "Rasterise [(outer (N, 2), [holes], label)] onto a grid over their bounds.");
 
+  m.def(
+      "vectorize_zones",
+      [](const ZoneRaster& zones, double tolerance_m, std::vector<int> skip) {
+        std::vector<Zone> left_out;
+        for (int label : skip) {
+          if (label < 0 || label >= kZoneCount)
+            throw std::invalid_argument("unknown zone label " + std::to_string(label));
+          left_out.push_back(static_cast<Zone>(label));
+        }
+        std::vector<LabelledPolygon> outlines;
+        {
+          py::gil_scoped_release release;
+          outlines = vectorize_zones(zones, tolerance_m, left_out);
+        }
+        py::list out;
+        for (const LabelledPolygon& p : outlines) {
+          py::list holes;
+          for (const Ring& h : p.holes) holes.append(ring_out(h));
+          out.append(py::make_tuple(ring_out(p.outer), holes, static_cast<int>(p.label)));
+        }
+        return out;
+      },
+      py::arg("zones"), py::arg("tolerance_m") = 0.0, py::arg("skip") = std::vector<int>{},
+      "Outlines [(outer (N, 2), [holes], label)] of every region of the zone raster, simplified "
+      "within tolerance_m; labels in skip are left out.");
+
   py::class_<SpeciesSpec>(m, "LayoutSpecies", "One species as the layout sees it.")
       .def(py::init<>())
       .def(py::init([](std::string name, int layer, double crown_radius_m, double score,

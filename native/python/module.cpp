@@ -12,6 +12,7 @@
 #include <optional>
 #include <string>
 
+#include "bindings.hpp"
 #include "verdant/common/errors.hpp"
 #include "verdant/common/point_cloud.hpp"
 #include "verdant/io/cloud_io.hpp"
@@ -22,7 +23,6 @@
 #include "verdant/preprocess/ground_filter.hpp"
 #include "verdant/preprocess/normals.hpp"
 #include "verdant/preprocess/voxel_grid.hpp"
-#include "bindings.hpp"
 
 namespace py = pybind11;
 using namespace verdant;
@@ -702,16 +702,18 @@ PYBIND11_MODULE(_native, m) {
       .def_readwrite("source", &io::RgbdCalibration::source)
       .def_property_readonly("needs_frame_sizes",
                              [](const io::RgbdCalibration& c) { return !c.raw_azure_json.empty(); })
-      .def("resolved",
-           [](const io::RgbdCalibration& c, int dw, int dh, int cw, int ch) {
-             return io::resolve_for_frames(c, dw, dh, cw, ch);
-           },
-           py::arg("depth_width"), py::arg("depth_height"), py::arg("color_width") = 0,
-           py::arg("color_height") = 0,
-           "The intrinsics for frames of these sizes (Azure Kinect raw calibrations).");
+      .def(
+          "resolved",
+          [](const io::RgbdCalibration& c, int dw, int dh, int cw, int ch) {
+            return io::resolve_for_frames(c, dw, dh, cw, ch);
+          },
+          py::arg("depth_width"), py::arg("depth_height"), py::arg("color_width") = 0,
+          py::arg("color_height") = 0,
+          "The intrinsics for frames of these sizes (Azure Kinect raw calibrations).");
   m.def("read_calibration", &io::read_calibration, py::arg("path"),
         "Intrinsics from PCL grabber XML, Open3D JSON, Azure Kinect JSON or TUM-style text.");
-  m.def("parse_calibration", &io::parse_calibration, py::arg("text"), py::arg("name") = "calibration");
+  m.def("parse_calibration", &io::parse_calibration, py::arg("text"),
+        py::arg("name") = "calibration");
   m.def("preset_calibration", &io::preset_calibration, py::arg("name"),
         "Published calibrations: tum-fr1, tum-fr2, tum-fr3, kinect.");
   py::class_<io::RgbdOptions>(m, "RgbdOptions")
@@ -759,7 +761,8 @@ PYBIND11_MODULE(_native, m) {
         }
         std::vector<py::ssize_t> shape{image.height, image.width};
         if (image.channels > 1) shape.push_back(image.channels);
-        if (image.bits == 16) return py::array(py::array_t<std::uint16_t>(shape, image.data16.data()));
+        if (image.bits == 16)
+          return py::array(py::array_t<std::uint16_t>(shape, image.data16.data()));
         return py::array(py::array_t<std::uint8_t>(shape, image.data8.data()));
       },
       py::arg("path"), "Decode a PNG, JPEG or TIFF into a numpy array (uint8 or uint16).");

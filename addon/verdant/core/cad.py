@@ -18,6 +18,7 @@ from typing import Any
 
 from .errors import FormatError, UsageError
 from .files import write_text
+from . import site
 from .native import _native
 
 SCHEDULE_COLUMNS = ("symbol", "botanical_name", "common_name", "quantity", "planting_size",
@@ -71,6 +72,19 @@ def write_schedule_csv(rows: list[dict[str, Any]], path: str | os.PathLike[str])
     write_text(path, buffer.getvalue())
 
 
+def zone_outlines(zones_doc: dict[str, Any]) -> list[tuple[str, list[Any]]]:
+    """The zones of a read zones.json as (kind, [outline, *holes]) for the plan.
+
+    Outlines follow the cell edges simplified within half a cell, which is below a pen's width
+    at plan scales for survey cells of 0.5 m; root protection zones are drawn as circles with
+    their trees, and cells outside the site not at all.
+    """
+    skip = [site.LABELS.index("tree"), site.LABELS.index("outside")]
+    outlines = _native.vectorize_zones(site.raster(zones_doc), 0.5 * float(zones_doc["cell_size"]),
+                                       skip)
+    return [(site.LABELS[label], [outer, *holes]) for outer, holes, label in outlines]
+
+
 def export(layout_path: str | os.PathLike[str], out: str | os.PathLike[str],
            schedule_path: str | os.PathLike[str] | None = None, per_area: bool = False,
            project: str | None = None, scale: float = 500.0,
@@ -85,12 +99,16 @@ def export(layout_path: str | os.PathLike[str], out: str | os.PathLike[str],
     plants = [(index[p["symbol"]], ox + p["x"], oy + p["y"], float(p.get("rotation_deg", 0.0)))
               for p in doc["plants"]]
     beds = [[[ox + x, oy + y] for x, y in poly["vertices"]] for poly in doc.get("polygons", [])]
-    existing = []
+    existing: list[tuple[float, float, float, float]] = []
+    zones: list[tuple[str, list[Any]]] = []
     if zones_path is not None:
-        zones = json.loads(Path(zones_path).read_text(encoding="utf-8"))
+        zones_doc = site.read_zones(zones_path)
         existing = [(t["x"], t["y"], float(t.get("crown_diameter_m") or 0.0),
-                     float(t.get("protection_radius_m") or 0.0)) for t in zones.get("trees", [])]
-    plan = {"species": species, "plants": plants, "beds": beds, "existing": existing,
+                     float(t.get("protection_radius_m") or 0.0))
+                    for t in zones_doc.get("trees", [])]
+        zones = zone_outlines(zones_doc)
+    plan = {"species": species, "plants": plants, "beds": beds, "zones": zones,
+            "existing": existing,
             "project": project or f"Planting plan: {Path(layout_path).stem}",
             "date": datetime.date.today().isoformat(), "scale": scale}
     report = _native.write_plan_dxf(plan, os.fspath(out))

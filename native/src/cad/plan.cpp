@@ -91,6 +91,13 @@ constexpr LayerSpec kLayers[] = {
     {"L-PLNT-SHRB", 82},
     {"L-PLNT-GRND", 52},
     {"L-PLNT-BEDS", 34},
+    {"L-SITE-LAWN", 94},
+    {"L-SITE-BLDG", 8},
+    {"L-SITE-WATR", 151},
+    {"L-SITE-ROAD", 9},
+    {"L-SITE-WALK", 42},
+    {"L-SITE-PAVE", 253},
+    {"L-SITE-SLOP", 22},
     {"L-SITE-TREE", 96},
     {"L-SITE-RPZN", 30},
     {"L-ANNO-SCHD", 7},
@@ -99,6 +106,27 @@ constexpr LayerSpec kLayers[] = {
     {"L-ANNO-TTLB", 7},
     {"L-ANNO-LGND", 7},
 };
+
+struct ZoneStyle {
+  const char* zone;
+  const char* layer;
+  const char* hatch;  // "" for none, "SOLID" for a fill
+};
+// The zones of the scene matrix on their layers. Existing trees are drawn as circles with their
+// root protection zones instead of as the cells those cover; cells outside the site are not
+// drawn.
+constexpr ZoneStyle kZoneStyles[] = {
+    {"lawn", "L-SITE-LAWN", ""},       {"building", "L-SITE-BLDG", "ANSI31"},
+    {"water", "L-SITE-WATR", "SOLID"}, {"road", "L-SITE-ROAD", ""},
+    {"path", "L-SITE-WALK", ""},       {"paving", "L-SITE-PAVE", "ANSI37"},
+    {"steep", "L-SITE-SLOP", ""},
+};
+
+const ZoneStyle* zone_style(const std::string& zone) {
+  for (const ZoneStyle& z : kZoneStyles)
+    if (zone == z.zone) return &z;
+  return nullptr;
+}
 
 const char* layer_for(const std::string& form) {
   if (form == "tree" || form == "palm") return "L-PLNT-TREE";
@@ -154,6 +182,27 @@ void polyline(DL_Dxf& dxf, DL_WriterA& dw, const std::string& layer,
                     on(layer));
   for (const auto& v : ring) dxf.writeVertex(dw, DL_VertexData(v[0], v[1], 0, 0));
   dxf.writePolylineEnd(dw);
+}
+
+// A hatch over the rings (the first the outline, the others its holes), one loop of line edges
+// per ring; hatch styles fill between odd and even loops, so holes stay open.
+void hatch(DL_Dxf& dxf, DL_WriterA& dw, const std::string& layer,
+           const std::vector<std::vector<std::array<double, 2>>>& rings, const std::string& pattern,
+           double pattern_scale) {
+  const bool solid = pattern == "SOLID";
+  DL_HatchData data(static_cast<int>(rings.size()), solid, pattern_scale, 45.0, pattern);
+  dxf.writeHatch1(dw, data, on(layer));
+  for (const auto& ring : rings) {
+    DL_HatchLoopData loop(static_cast<int>(ring.size()));
+    dxf.writeHatchLoop1(dw, loop);
+    for (std::size_t i = 0; i < ring.size(); ++i) {
+      const auto& a = ring[i];
+      const auto& c = ring[(i + 1) % ring.size()];
+      dxf.writeHatchEdge(dw, DL_HatchEdgeData(a[0], a[1], c[0], c[1]));
+    }
+    dxf.writeHatchLoop2(dw, loop);
+  }
+  dxf.writeHatch2(dw, data, on(layer));
 }
 
 // dxflib writes the OBJECTS section's dictionaries and layouts without their owners (group code
@@ -232,6 +281,17 @@ PlanReport write_plan_dxf(const Plan& plan, const std::string& path) {
                                   s.symbol + "')");
     }
   }
+  for (const PlanZone& z : plan.zones) {
+    if (zone_style(z.zone) == nullptr) {
+      throw std::invalid_argument("the plan has a zone of unknown kind '" + z.zone +
+                                  "'; zones are lawn, building, water, road, path, paving or "
+                                  "steep");
+    }
+    for (const auto& ring : z.rings)
+      for (const auto& v : ring)
+        if (!std::isfinite(v[0]) || !std::isfinite(v[1]))
+          throw std::invalid_argument("a " + z.zone + " zone has a non-finite vertex");
+  }
   for (const PlanPlant& p : plan.plants) {
     if (p.species < 0 || static_cast<std::size_t>(p.species) >= plan.species.size()) {
       throw std::invalid_argument("a plant names species " + std::to_string(p.species) + " of " +
@@ -260,6 +320,9 @@ PlanReport write_plan_dxf(const Plan& plan, const std::string& path) {
     grow(p.x, p.y, plan.species[static_cast<std::size_t>(p.species)].crown_diameter_m / 2);
   for (const PlanBed& b : plan.beds)
     for (const auto& v : b.ring) grow(v[0], v[1], 0);
+  for (const PlanZone& z : plan.zones)
+    if (!z.rings.empty())
+      for (const auto& v : z.rings.front()) grow(v[0], v[1], 0);
   for (const ExistingTree& t : plan.existing)
     grow(t.x, t.y, std::max(t.protection_radius_m, t.crown_diameter_m / 2));
   const double h = 2.5e-3 * plan.sheet.scale;  // 2.5 mm lettering at the sheet's scale
@@ -342,20 +405,21 @@ PlanReport write_plan_dxf(const Plan& plan, const std::string& path) {
         dxf.writeCircle(*dw, DL_CircleData(t.x, t.y, 0, t.protection_radius_m), on("L-SITE-RPZN"));
       }
     }
+    // Zones first, so that beds and plants draw over them.
+    for (const PlanZone& z : plan.zones) {
+      std::vector<std::vector<std::array<double, 2>>> rings;
+      for (const auto& ring : z.rings)
+        if (ring.size() >= 3) rings.push_back(ring);
+      if (rings.empty() || rings.front().size() != z.rings.front().size()) continue;
+      const ZoneStyle& style = *zone_style(z.zone);
+      for (const auto& ring : rings) polyline(dxf, *dw, style.layer, ring, true);
+      if (*style.hatch != '\0')
+        hatch(dxf, *dw, style.layer, rings, style.hatch, 0.05 * plan.sheet.scale / 100.0);
+    }
     for (const PlanBed& b : plan.beds) {
       if (b.ring.size() < 3) continue;
       polyline(dxf, *dw, "L-PLNT-BEDS", b.ring, true);
-      DL_HatchData hatch(1, false, 0.05 * plan.sheet.scale / 100.0, 45.0, "ANSI31");
-      dxf.writeHatch1(*dw, hatch, on("L-PLNT-BEDS"));
-      DL_HatchLoopData loop(static_cast<int>(b.ring.size()));
-      dxf.writeHatchLoop1(*dw, loop);
-      for (std::size_t i = 0; i < b.ring.size(); ++i) {
-        const auto& a = b.ring[i];
-        const auto& c = b.ring[(i + 1) % b.ring.size()];
-        dxf.writeHatchEdge(*dw, DL_HatchEdgeData(a[0], a[1], c[0], c[1]));
-      }
-      dxf.writeHatchLoop2(*dw, loop);
-      dxf.writeHatch2(*dw, hatch, on("L-PLNT-BEDS"));
+      hatch(dxf, *dw, "L-PLNT-BEDS", {b.ring}, "ANSI31", 0.05 * plan.sheet.scale / 100.0);
     }
     for (const PlanPlant& p : plan.plants) {
       const PlanSpecies& s = plan.species[static_cast<std::size_t>(p.species)];

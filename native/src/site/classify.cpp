@@ -169,7 +169,7 @@ ClassifyResult classify_site(const PointCloud& cloud, const ClassifyOptions& opt
     queue.pop_front();
     const int c = static_cast<int>(i % static_cast<std::size_t>(w)),
               r = static_cast<int>(i / static_cast<std::size_t>(w));
-    for (const auto [dc, dr] :
+    for (const auto& [dc, dr] :
          {std::pair{1, 0}, std::pair{-1, 0}, std::pair{0, 1}, std::pair{0, -1}}) {
       const int cc = c + dc, rr = r + dr;
       if (cc < 0 || rr < 0 || cc >= w || rr >= h) continue;

@@ -119,7 +119,9 @@ TEST(Layout, PsoIsNeverWorseThanTheHeuristicAndReportsWhyItStopped) {
   ASSERT_FALSE(r.history.empty());
   for (std::size_t i = 1; i < r.history.size(); ++i) EXPECT_LE(r.history[i], r.history[i - 1]);
   EXPECT_FALSE(r.stop_reason.empty());
-  if (!r.converged) EXPECT_EQ(r.iterations, 60);
+  if (!r.converged) {
+    EXPECT_EQ(r.iterations, 60);
+  }
 }
 
 TEST(Layout, SpeciesSharesAreKeptAndNoSpeciesExceedsTheCap) {

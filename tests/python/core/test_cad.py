@@ -28,6 +28,14 @@ def planted(tmp_path_factory):
     plan = {"type": "FeatureCollection", "features": [
         {"type": "Feature", "properties": {"zone": "lawn"},
          "geometry": {"type": "Polygon", "coordinates": [ring]}},
+        {"type": "Feature", "properties": {"zone": "water"},
+         "geometry": {"type": "Polygon", "coordinates": [[
+             [500005, 3500005], [500025, 3500005], [500025, 3500017], [500005, 3500017],
+             [500005, 3500005]]]}},
+        {"type": "Feature", "properties": {"zone": "building"},
+         "geometry": {"type": "Polygon", "coordinates": [[
+             [500060, 3500044], [500076, 3500044], [500076, 3500056], [500060, 3500056],
+             [500060, 3500044]]]}},
         {"type": "Feature", "properties": {"zone": "tree", "trunk_diameter_m": 0.3,
                                            "crown_diameter_m": 7},
          "geometry": {"type": "Point", "coordinates": [500040, 3500030]}}]}
@@ -69,7 +77,20 @@ def test_dxf_reads_back_clean_with_every_plant(planted):
     x0, y0 = layout_doc["origin"][:2]
     drawn = sorted((round(i.dxf.insert.x, 3), round(i.dxf.insert.y, 3)) for i in inserts)
     assert drawn == sorted((round(x0 + p["x"], 3), round(y0 + p["y"], 3)) for p in layout_doc["plants"])
-    assert len(doc.modelspace().query("HATCH")) == len(layout_doc["polygons"])
+    assert len(doc.modelspace().query('HATCH[layer=="L-PLNT-BEDS"]')) == len(layout_doc["polygons"])
+    # The site's zones traced from the raster: the pond and the building as drawn in the site
+    # plan (their edges lie on the 0.5 m cells), the lawn around them with both as holes.
+    def area(e):
+        points = [(p[0], p[1]) for p in e.get_points("xy")]
+        return abs(sum(a[0] * b[1] - b[0] * a[1]
+                       for a, b in zip(points, points[1:] + points[:1]))) / 2
+    water = doc.modelspace().query('LWPOLYLINE[layer=="L-SITE-WATR"]')
+    assert len(water) == 1 and area(water[0]) == pytest.approx(240.0) and water[0].closed
+    assert len(doc.modelspace().query('HATCH[layer=="L-SITE-WATR"]')) == 1
+    building = doc.modelspace().query('LWPOLYLINE[layer=="L-SITE-BLDG"]')
+    assert len(building) == 1 and area(building[0]) == pytest.approx(192.0)
+    lawn = sorted(area(e) for e in doc.modelspace().query('LWPOLYLINE[layer=="L-SITE-LAWN"]'))
+    assert lawn[-1] == pytest.approx(4800.0) and len(lawn) == 4  # outline, pond, building, RPZ
     # The existing tree and its root protection zone (12 x 0.3 m).
     rpz = doc.modelspace().query('CIRCLE[layer=="L-SITE-RPZN"]')
     assert len(rpz) == 1 and rpz[0].dxf.radius == pytest.approx(3.6)

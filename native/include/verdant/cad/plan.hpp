@@ -36,6 +36,13 @@ struct PlanBed {
   std::string label;
 };
 
+// A zone of the site (lawn, building, water, road, path, paving, steep) as drawn on its
+// L-SITE-* layer; the first ring is the outline, the others its holes.
+struct PlanZone {
+  std::string zone;
+  std::vector<std::vector<std::array<double, 2>>> rings;  // absolute, not closed
+};
+
 struct ExistingTree {
   double x = 0.0, y = 0.0;
   double crown_diameter_m = 0.0;
@@ -52,6 +59,7 @@ struct Plan {
   std::vector<PlanSpecies> species;
   std::vector<PlanPlant> plants;
   std::vector<PlanBed> beds;
+  std::vector<PlanZone> zones;
   std::vector<ExistingTree> existing;
   PlanSheet sheet;
 };
@@ -66,7 +74,7 @@ struct PlanReport {
 
 // Writes the plan to `path` through a temporary file renamed into place, so a failure leaves
 // no half-written drawing. Throws std::invalid_argument for an empty plan, a plant naming a
-// missing species or a species without a crown size, and verdant::IoError when the file cannot
+// missing species, a species without a crown size or a zone of an unknown kind, and verdant::IoError when the file cannot
 // be written.
 PlanReport write_plan_dxf(const Plan& plan, const std::string& path);
 

@@ -72,6 +72,15 @@ bool is_simple(const Ring& ring);
 ZoneRaster rasterize_zones(const std::vector<LabelledPolygon>& polygons, double cell_size_m,
                            Zone background);
 
+// The inverse of rasterize_zones: the outline of every 4-connected region of one label, as a
+// polygon with its holes in site coordinates (GDAL's GDALPolygonize traces the cell edges).
+// With tolerance_m > 0 each outline is simplified by Douglas-Peucker within that distance,
+// keeping it valid (GEOS, through OGR); neighbouring outlines may then part by up to the
+// tolerance. Regions of the labels in `skip` are left out. Throws std::invalid_argument for an
+// invalid raster or a negative tolerance, std::runtime_error when GDAL fails.
+std::vector<LabelledPolygon> vectorize_zones(const ZoneRaster& zones, double tolerance_m,
+                                             const std::vector<Zone>& skip = {});
+
 // The four polygon types of Fig. 4.
 enum class PolygonType : std::uint8_t { Tree = 0, Shrub = 1, Mixed = 2, Blank = 3 };
 const char* polygon_type_name(PolygonType type);
