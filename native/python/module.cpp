@@ -768,6 +768,31 @@ PYBIND11_MODULE(_native, m) {
       py::arg("path"), "Decode a PNG, JPEG or TIFF into a numpy array (uint8 or uint16).");
 
   m.def(
+      "write_png",
+      [](py::array image_in, const std::string& path) {
+        io::Image image;
+        if (image_in.ndim() < 2 || image_in.ndim() > 3)
+          throw std::invalid_argument("a PNG is an array of shape (H, W) or (H, W, channels)");
+        image.height = static_cast<int>(image_in.shape(0));
+        image.width = static_cast<int>(image_in.shape(1));
+        image.channels = image_in.ndim() == 3 ? static_cast<int>(image_in.shape(2)) : 1;
+        if (py::isinstance<py::array_t<std::uint16_t>>(image_in)) {
+          image.bits = 16;
+          auto a = py::array_t<std::uint16_t, py::array::c_style>::ensure(image_in);
+          image.data16.assign(a.data(), a.data() + a.size());
+        } else if (py::isinstance<py::array_t<std::uint8_t>>(image_in)) {
+          auto a = py::array_t<std::uint8_t, py::array::c_style>::ensure(image_in);
+          image.data8.assign(a.data(), a.data() + a.size());
+        } else {
+          throw std::invalid_argument("a PNG is written from uint8 or uint16 pixels");
+        }
+        py::gil_scoped_release release;
+        io::write_png(image, path);
+      },
+      py::arg("image"), py::arg("path"),
+      "Write uint8 grey/RGB/RGBA or uint16 grey pixels as a PNG atomically.");
+
+  m.def(
       "write_ply",
       [](const PointCloud& cloud, const std::string& path, const io::PlyWriteOptions& options) {
         py::gil_scoped_release release;

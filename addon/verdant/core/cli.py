@@ -289,7 +289,8 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo_site(args: argparse.Namespace) -> int:
-    summary = demo_site.generate(args.out, seed=args.seed, density_per_m2=args.density)
+    summary = demo_site.generate(args.out, seed=args.seed, density_per_m2=args.density,
+                                 kinect_frames=args.kinect_frames)
     _write_report(args, summary)
     print(demo_site.describe(summary))
     return 0
@@ -577,13 +578,17 @@ def build_parser() -> argparse.ArgumentParser:
 
     demo = commands.add_parser(
         "demo-site", parents=[common], help="generate the built-in demo park and its survey",
-        description="Write the demo park's simulated drone LiDAR survey (PLY) and the site's "
-        "true layout (JSON).",
+        description="Write the demo park's simulated drone LiDAR survey (PLY), the site plan "
+        "(GeoJSON), the site's true layout (JSON) and a simulated Azure Kinect DK walk through "
+        "its entrance garden (a TUM RGB-D folder with the device's calibration.json and the "
+        "true poses).",
     )
     demo.add_argument("--out", required=True, metavar="DIR", help="output folder")
     demo.add_argument("--seed", type=int, default=7, help="random seed (default: %(default)s)")
     demo.add_argument("--density", type=float, default=40.0, metavar="PTS_PER_M2",
                       help="LiDAR points per square metre (default: %(default)s)")
+    demo.add_argument("--kinect-frames", type=int, default=40, metavar="N",
+                      help="frames of the Kinect walk; 0 writes none (default: %(default)s)")
     demo.set_defaults(command_parser=demo, handler=_cmd_demo_site)
 
     bench = commands.add_parser(

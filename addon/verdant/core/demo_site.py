@@ -1,8 +1,10 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The built-in demo site: a small urban park, surveyed by a simulated drone LiDAR pass.
+"""The built-in demo site: a small urban park, surveyed by a simulated drone LiDAR pass (and,
+when asked, an Azure Kinect walk through its entrance garden: :mod:`.demo_kinect`).
 
 About 0.2 ha (50 m x 40 m) in the paper's setting (Wuxi, Yangtze delta; UTM zone 51N), with
-gentle relief, lawn, a pond, two paths, a small building and four existing trees. Everything is
+gentle relief, lawn, a pond, two paths, a small building with raised planters in front of it
+and four existing trees. Everything is
 drawn from one seeded generator, so a seed gives the same bytes. The survey is written as a
 coloured PLY in survey coordinates (float64 origin), with the true layout of the site beside it
 for the later stages to be scored against.
@@ -47,6 +49,18 @@ class DemoSite:
     building: tuple[float, float, float, float] = (5.0, 26.0, 14.0, 34.0)  # x0 y0 x1 y1
     building_height_m: float = 4.2
     path_width_m: float = 2.2
+    # The entrance garden along the walk from the curved path's south side up to the door:
+    # raised planters and a bench either side, kerbs edging the walk (x0 y0 x1 y1, height, kind).
+    garden: tuple[tuple[float, float, float, float, float, str], ...] = (
+        (6.6, 16.0, 8.1, 18.6, 0.45, "planter"), (10.9, 16.0, 12.4, 18.6, 0.45, "planter"),
+        (6.8, 19.3, 8.0, 20.6, 0.3, "planter"), (10.9, 19.6, 12.5, 20.1, 0.45, "bench"),
+        (8.25, 14.0, 8.4, 21.8, 0.12, "kerb"), (10.6, 14.0, 10.75, 21.8, 0.12, "kerb"))
+    # Bollards along the walk (x, y; 0.1 m radius, 0.9 m tall) and a lamp post by the bench.
+    bollards: tuple[tuple[float, float], ...] = (
+        (8.0, 14.6), (11.0, 14.6), (8.0, 19.0), (11.0, 18.9), (8.1, 21.4), (11.0, 21.4),
+        (8.2, 25.1), (10.8, 25.1))
+    lamp: tuple[float, float] = (12.8, 19.2)
+    walk_south_m: float = 14.0
     trees: tuple[Tree, ...] = field(default_factory=lambda: (
         Tree(19.0, 7.0, 3.2, 7.5, 0.35),
         Tree(41.0, 31.0, 2.6, 6.0, 0.28),
@@ -79,12 +93,35 @@ class DemoSite:
     def path_distance(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Distance to the nearest path centre line (a curved walk and a spur to the door)."""
         curve = np.abs(y - (20.0 + 6.0 * np.sin(x / self.width_m * math.pi)))
-        spur = np.where((y >= 20.0) & (y <= 26.0), np.abs(x - 9.5), np.inf)
+        spur = np.where((y >= self.walk_south_m) & (y <= 26.0), np.abs(x - 9.5), np.inf)
         return np.minimum(curve, spur)
 
     def in_building(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         x0, y0, x1, y1 = self.building
         return (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
+
+    def _top(self, x0: float, y0: float, x1: float, y1: float, height: float) -> float:
+        """A flat top `height` above the highest ground of a footprint."""
+        gx, gy = np.meshgrid(np.linspace(x0, x1, 17), np.linspace(y0, y1, 17))
+        return float(self.ground_z(gx, gy).max()) + height
+
+    def building_box(self) -> tuple[float, float, float, float, float, float]:
+        x0, y0, x1, y1 = self.building
+        return (x0, y0, self._top(x0, y0, x1, y1, -1.0), x1, y1,
+                self._top(x0, y0, x1, y1, self.building_height_m))
+
+    def garden_boxes(self) -> list[tuple[float, float, float, float, float, float, str]]:
+        """The garden's solids as boxes: x0 y0 z0 x1 y1 z1 (flat tops) and their kind."""
+        return [(x0, y0, self._top(x0, y0, x1, y1, -1.0), x1, y1, self._top(x0, y0, x1, y1, h),
+                 kind) for x0, y0, x1, y1, h, kind in self.garden]
+
+    def in_hardscape(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Inside a planter or the bench: the plan's paving."""
+        inside = np.zeros(np.shape(x), dtype=bool)
+        for x0, y0, x1, y1, _, kind in self.garden:
+            if kind != "kerb":
+                inside |= (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
+        return inside
 
     def site_plan(self) -> dict[str, Any]:
         """The site plan a surveyor hands over with the scan: zones as GeoJSON polygons and the
@@ -104,7 +141,8 @@ class DemoSite:
         centre = 20.0 + 6.0 * np.sin(xs / self.width_m * math.pi)
         walk = [(x, y - half) for x, y in zip(xs, centre)] + [
             (x, y + half) for x, y in zip(xs[::-1], centre[::-1])]
-        spur = [(9.5 - half, 20.0), (9.5 + half, 20.0), (9.5 + half, 26.0), (9.5 - half, 26.0)]
+        s0 = self.walk_south_m
+        spur = [(9.5 - half, s0), (9.5 + half, s0), (9.5 + half, 26.0), (9.5 - half, 26.0)]
         features = [
             _feature("lawn", absolute([(0, 0), (self.width_m, 0), (self.width_m, self.depth_m),
                                        (0, self.depth_m)])),
@@ -113,6 +151,9 @@ class DemoSite:
             _feature("path", absolute(spur)),
             _feature("building", absolute([(x0, y0), (x1, y0), (x1, y1), (x0, y1)])),
         ]
+        # Raised planters are hard landscape to the layout: nothing is planted into them.
+        features += [_feature("paving", absolute([(a, b), (c, b), (c, d), (a, d)]))
+                     for a, b, c, d, _, kind in self.garden if kind != "kerb"]
         for tree in self.trees:
             features.append({"type": "Feature", "properties": {
                 "zone": "tree", "crown_diameter_m": 2 * tree.crown_radius_m,
@@ -134,6 +175,8 @@ class DemoSite:
             "pond": {"centre": list(self.pond_centre), "radii": list(self.pond_radii),
                      "water_level_m": self.water_level()},
             "path_width_m": self.path_width_m,
+            "garden": [list(p) for p in self.garden],
+            "bollards": [list(b) for b in self.bollards], "lamp": list(self.lamp),
             "trees": [asdict(tree) for tree in self.trees],
         }
 
@@ -143,16 +186,26 @@ def _feature(zone: str, ring: list[list[float]]) -> dict[str, Any]:
             "geometry": {"type": "Polygon", "coordinates": [ring + ring[:1]]}}
 
 
+def lawn_albedo(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """The lawn's colour at (x, y): mown stripes and patches (both surveys see the same)."""
+    patch = 0.5 + 0.5 * np.sin(x * 0.7) * np.cos(y * 0.5)
+    return np.stack([70 + 30 * patch, 125 + 35 * patch, 50 + 20 * patch], axis=1)
+
+
 def _lawn_colour(rng: np.random.Generator, n: int, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    patch = 0.5 + 0.5 * np.sin(x * 0.7) * np.cos(y * 0.5)  # mown stripes and patches
-    base = np.stack([70 + 30 * patch, 125 + 35 * patch, 50 + 20 * patch], axis=1)
-    return base + rng.normal(0.0, 9.0, (n, 3))
+    return lawn_albedo(x, y) + rng.normal(0.0, 9.0, (n, 3))
 
 
-def generate(out_dir: str | Path, seed: int = 7, density_per_m2: float = 40.0) -> dict[str, Any]:
-    """Write the drone LiDAR cloud and the site truth into ``out_dir``; returns a summary."""
+def generate(out_dir: str | Path, seed: int = 7, density_per_m2: float = 40.0,
+             kinect_frames: int = 0, kinect_span: float = 1.0) -> dict[str, Any]:
+    """Write the drone LiDAR cloud and the site truth into ``out_dir``, and with
+    ``kinect_frames`` a simulated Azure Kinect walk of that many frames into
+    ``out_dir/kinect_walk`` (:mod:`verdant.core.demo_kinect`; ``kinect_span`` < 1 walks only
+    that share of the way); returns a summary."""
     if not math.isfinite(density_per_m2) or density_per_m2 <= 0 or density_per_m2 > 2000:
         raise ValueError(f"density {density_per_m2} points/m² is outside (0, 2000]")
+    if kinect_frames and not 2 <= kinect_frames <= 1000:
+        raise ValueError(f"a Kinect walk of {kinect_frames} frames: give 0 (none) or 2 to 1000")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     site = DemoSite()
@@ -162,7 +215,7 @@ def generate(out_dir: str | Path, seed: int = 7, density_per_m2: float = 40.0) -
     y = rng.uniform(0.0, site.depth_m, n)
     z = site.ground_z(x, y)
     colour = _lawn_colour(rng, n, x, y)
-    label = np.zeros(n, dtype=np.int8)  # 0 lawn, 1 path, 2 water, 3 roof, 4 canopy
+    label = np.zeros(n, dtype=np.int8)  # 0 lawn, 1 path, 2 water, 3 roof, 4 canopy, 5 garden
 
     path = site.path_distance(x, y) < site.path_width_m / 2
     colour[path] = np.array([188, 172, 146]) + rng.normal(0.0, 8.0, (path.sum(), 3))
@@ -174,9 +227,16 @@ def generate(out_dir: str | Path, seed: int = 7, density_per_m2: float = 40.0) -
     label[water] = 2
 
     roof = site.in_building(x, y)
-    z[roof] = site.ground_z(x[roof], y[roof]).max() + site.building_height_m
+    z[roof] = site.building_box()[5]
     colour[roof] = np.array([142, 72, 58]) + rng.normal(0.0, 6.0, (roof.sum(), 3))
     label[roof] = 3
+
+    for x0, y0, _, x1, y1, top, kind in site.garden_boxes():
+        box = (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
+        z[box] = top
+        tone = {"planter": (84, 64, 46), "bench": (120, 92, 64), "kerb": (172, 168, 158)}[kind]
+        colour[box] = np.array(tone) + rng.normal(0.0, 6.0, (box.sum(), 3))
+        label[box] = 5
 
     for tree in site.trees:
         d2 = (x - tree.x) ** 2 + (y - tree.y) ** 2
@@ -208,7 +268,7 @@ def generate(out_dir: str | Path, seed: int = 7, density_per_m2: float = 40.0) -
     options.comment = f"Verdant demo park, simulated drone LiDAR, seed {seed}, {CRS}"
     _native.write_ply(cloud, str(lidar_path), options)
 
-    classes = ["lawn", "path", "water", "roof", "canopy"]
+    classes = ["lawn", "path", "water", "roof", "canopy", "garden"]
     truth = site.truth() | {
         "seed": seed,
         "density_per_m2": density_per_m2,
@@ -216,7 +276,14 @@ def generate(out_dir: str | Path, seed: int = 7, density_per_m2: float = 40.0) -
     }
     write_json(out / "site_truth.json", truth)
     write_json(out / "site_plan.geojson", site.site_plan())
+    walk = None
+    if kinect_frames:
+        from .demo_kinect import generate_walk
+
+        walk = generate_walk(out / "kinect_walk", site, SITE_ORIGIN, kinect_frames, seed,
+                             kinect_span)
     return {
+        "kinect_walk": walk,
         "lidar": str(lidar_path),
         "truth": str(out / "site_truth.json"),
         "site_plan": str(out / "site_plan.geojson"),
@@ -247,12 +314,19 @@ def truth_labels(zones: dict[str, Any], truth: dict[str, Any]) -> np.ndarray:
     out[inside & (park.path_distance(x, y) < park.path_width_m / 2)] = label["path"]
     out[inside & (park._pond_r(x, y) < 1.0)] = label["water"]
     out[park.in_building(x, y)] = label["building"]
+    out[park.in_hardscape(x, y)] = label["paving"]
     return out
 
 
 def describe(summary: dict[str, Any]) -> str:
     classes = ", ".join(f"{k} {v}" for k, v in summary["points_per_class"].items())
-    return f"{summary['lidar']}: {summary['points']} points ({classes}); {summary['crs']}"
+    text = f"{summary['lidar']}: {summary['points']} points ({classes}); {summary['crs']}"
+    walk = summary.get("kinect_walk")
+    if walk:
+        text += (f"\n{walk['folder']}: {walk['frames']} Azure Kinect frames (depth "
+                 f"{walk['depth_size'][0]}x{walk['depth_size'][1]}, colour "
+                 f"{walk['color_size'][0]}x{walk['color_size'][1]}) with their true poses")
+    return text
 
 
 __all__ = ["DemoSite", "generate", "describe", "truth_labels"]

@@ -118,6 +118,148 @@ def _run_ingest(scene: Scene, out_dir: Path, log: Log) -> dict[str, Any]:
     return {"clouds": clouds, "points": sum(c["points"] for c in clouds)}
 
 
+define_section(
+    "register",
+    "An RGB-D walk (or a series of scans) registered into one cloud with no initial guesses "
+    "(`register --sequence`), then fused with the first [ingest] cloud from a rough placement "
+    "of its first frame: `register/<name>.ply` in survey coordinates, used by [mesh]. A fusion "
+    "that does not converge is not used: the walk is written where the placement puts it "
+    "(`register/<name>.placed.ply`), left out of the terrain, and the report says so. When the "
+    "frames come with true poses (TUM `groundtruth.txt`), the report gives the error of every "
+    "pose against them.",
+    [
+        Key("sequence", PATH, doc="a folder of RGB-D frames (TUM, numbered or grabber layout) "
+            "or of clouds written by `ingest SEQUENCE --out-dir`, relative to the scene file"),
+        Key("placement", PATH, doc="JSON with `T_world_frame`: the rough pose (4x4, survey "
+            "coordinates) of the first frame, e.g. a GNSS fix and a compass heading"),
+        Key("method", CHOICE, "ndt-trimmed-icp", "registration method of every pair and of the "
+            "fusion", choices=("ndt-trimmed-icp", "ndt-icp", "icp")),
+        Key("voxel_size_m", FLOAT, 0.0, "voxel grid of the walk's pairs; 0: three times the first "
+            "frame's point spacing", minimum=0, maximum=100),
+        Key("fusion_voxel_size_m", FLOAT, 0.0, "voxel grid of the fusion onto the survey; 0: three "
+            "times the survey's point spacing", minimum=0, maximum=100),
+        Key("merged_voxel_size_m", FLOAT, 0.02, "voxel grid of the written walk cloud; 0 keeps "
+            "every point", minimum=0, maximum=100),
+    ],
+)
+
+
+def _run_register(scene: Scene, out_dir: Path, log: Log) -> dict[str, Any]:
+    import json
+
+    import numpy as np
+
+    from . import registration as reg
+
+    section = scene.section("register")
+    where = scene.path or "scene"
+    if not scene.has("ingest"):
+        raise SceneError(f"{where}: [register] fuses the walk with a survey: add an [ingest] section")
+    folder, placement_file = section["sequence"], section["placement"]
+    if not folder.is_dir():
+        raise SceneError(f"{where}: [register] sequence {folder} is not a folder of frames")
+    try:
+        placement = np.array(json.loads(placement_file.read_text())["T_world_frame"], dtype=float)
+        if placement.shape != (4, 4):
+            raise ValueError("T_world_frame is not 4x4")
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        raise SceneError(f"{where}: [register] placement {placement_file}: {error}; give a JSON "
+                         "file with T_world_frame, a 4x4 matrix") from error
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_json(out_dir / "options.json", scene.effective()["register"])
+    started = time.perf_counter()
+    clouds, names, truth = reg.load_sequence([folder], log=lambda m: log(f"  {m}"))
+    read_ms = (time.perf_counter() - started) * 1e3
+    if len(clouds) < 2:
+        raise SceneError(f"{where}: [register] {folder} holds {len(clouds)} frame; a walk needs two")
+    options = {"method": section["method"], "voxel_size_m": section["voxel_size_m"]}
+    walk = reg.register_sequence(clouds, names, options, None, lambda m: None)
+    pose_graph = walk["pose_graph"]
+    log(f"  {len(clouds)} frames registered ({read_ms:.0f} ms to read, "
+        f"{walk['timings_ms']['total']:.0f} ms); pose graph of {pose_graph['edges']} pairs: "
+        f"{pose_graph['stop_reason']}")
+    # The walk in its first frame's coordinates, then onto the survey from the placement.
+    moved = []
+    for cloud, pose in zip(clouds, walk["poses"]):
+        _native.transform_cloud(cloud, np.array(pose))
+        moved.append(cloud)
+    merged, _dropped = _native.merge_clouds(moved)
+    if section["merged_voxel_size_m"] > 0:
+        grid = _native.VoxelGridOptions()
+        grid.voxel_size_m = section["merged_voxel_size_m"]
+        merged, _ = _native.voxel_grid(merged, grid)
+    survey_name = _unique_names(scene.section("ingest")["inputs"])[0]
+    survey, _ = _native.read_cloud(str(out_dir.parent / "ingest" / f"{survey_name}.ply"))
+    # The survey is the sparser cloud: its spacing sets the grid both are compared on.
+    fusion_voxel = section["fusion_voxel_size_m"] or 3.0 * _native.point_spacing(survey)
+    fusion_options = {"method": section["method"], "initial": placement.tolist(),
+                      "voxel_size_m": fusion_voxel}
+    fusion = {k: v for k, v in reg.register(merged, survey, fusion_options).items()
+              if not k.startswith("_")}
+    log(f"  fusion onto {survey_name}: fitness {fusion['fitness']:.3f}, RMSE "
+        f"{fusion['inlier_rmse_m'] * 1e3:.1f} mm, {fusion['stop_reason']}")
+    name = folder.name
+    fused_path, placed_path = out_dir / f"{name}.ply", out_dir / f"{name}.placed.ply"
+    for stale in (fused_path, placed_path):
+        stale.unlink(missing_ok=True)
+    # A fusion that did not meet its tolerances is not used: the walk is written where its
+    # placement puts it, for inspection, and the terrain is made without it.
+    fused = bool(fusion["converged"])
+    T_fusion = np.array(fusion["T_target_source"]) if fused else placement
+    _native.transform_cloud(merged, T_fusion)
+    write = _native.PlyWriteOptions()
+    write.comment = (f"{len(clouds)} frames of {name} registered and fused with {survey_name}"
+                     if fused else f"{len(clouds)} frames of {name}, placed (not fused)")
+    _native.write_ply(merged, str(fused_path if fused else placed_path), write)
+    poses = [T_fusion @ np.array(p) for p in walk["poses"]]
+    report: dict[str, Any] = {
+        "sequence": str(folder), "frames": len(clouds), "points": len(merged), "fused": fused,
+        "output": str(fused_path if fused else placed_path), "survey": survey_name,
+        "poses": [p.tolist() for p in poses], "fusion": fusion,
+        "walk": {k: walk[k] for k in ("voxel_size_m", "pose_graph", "warnings")},
+        "pairs": {"kept": sum(1 for p in walk["pairs"] if p.get("kept")),
+                  "tried": len(walk["pairs"]),
+                  "degenerate": sum(1 for p in walk["pairs"] if p.get("kept") and p["degenerate"])},
+        "warnings": list(walk["warnings"]),
+        "timings_ms": {"read": round(read_ms, 3), "walk": walk["timings_ms"]["total"],
+                       "fusion": fusion["timings_ms"].get("total", 0.0)},
+    }
+    if not fused:
+        report["warnings"].append(
+            f"the walk could not be fused with {survey_name} ({fusion['stop_reason']}): it is "
+            f"written where its placement puts it ({placed_path.name}) and left out of the "
+            "terrain; a closer placement or a survey denser than its "
+            f"{_native.point_spacing(survey) * 100:.0f} cm spacing may let it fuse")
+    if fusion["degenerate"]:
+        report["warnings"].append("the fusion is ill-conditioned: the overlap leaves "
+                                  + ", ".join(fusion["weak_directions"]) + " free")
+    if all(t is not None for t in truth):
+        # Against the true poses as they are, not after aligning the trajectories: the error a
+        # designer sees where the walk's detail lands on the survey.
+        position = [float(np.linalg.norm(p[:3, 3] - t[:3, 3])) for p, t in zip(poses, truth)]
+        rotation = [reg._angle_deg(np.linalg.inv(t) @ p) for p, t in zip(poses, truth)]
+        aligned = reg.absolute_trajectory_error(walk["poses"], truth)
+        report["ground_truth"] = {
+            "position_error_mean_m": float(np.mean(position)),
+            "position_error_max_m": float(np.max(position)),
+            "rotation_error_mean_deg": float(np.mean(rotation)),
+            "rotation_error_max_deg": float(np.max(rotation)),
+            "walk_ate_rmse_m": aligned["ate_rmse_m"], "walk_ate_max_m": aligned["ate_max_m"],
+            "placement_error_m": float(np.linalg.norm(placement[:3, 3] - truth[0][:3, 3])),
+            "placement_error_deg": reg._angle_deg(np.linalg.inv(truth[0]) @ placement),
+        }
+        g = report["ground_truth"]
+        log(f"  {'fused' if fused else 'placed (not fused)'}, against the true poses: position {g['position_error_mean_m'] * 100:.1f} cm mean, "
+            f"{g['position_error_max_m'] * 100:.1f} cm max; rotation {g['rotation_error_mean_deg']:.2f} "
+            f"deg mean (placement was {g['placement_error_m'] * 100:.0f} cm, "
+            f"{g['placement_error_deg']:.1f} deg off); the walk alone: ATE "
+            f"{g['walk_ate_rmse_m'] * 100:.1f} cm")
+    for warning in report["warnings"]:
+        log(f"  warning: {warning}")
+    write_json(out_dir / "poses.json", {"names": names, "T_world_frame": report["poses"]})
+    return report
+
+
 _mesh_defaults = surface_stage.default_options()
 define_section(
     "mesh",
@@ -153,6 +295,11 @@ def _run_mesh(scene: Scene, out_dir: Path, log: Log) -> dict[str, Any]:
     # The ingest stage's outputs, named as it names them.
     clouds = [out_dir.parent / "ingest" / f"{name}.ply"
               for name in _unique_names(scene.section("ingest")["inputs"])]
+    if scene.has("register"):
+        # The walk, when the [register] stage could fuse it with the survey.
+        walk = out_dir.parent / "register" / f"{scene.section('register')['sequence'].name}.ply"
+        if walk.exists():
+            clouds.append(walk)
     if len(clouds) == 1:
         source = clouds[0]
     else:
@@ -360,7 +507,8 @@ def _run_cad(scene: Scene, out_dir: Path, log: Log) -> dict[str, Any]:
     return report
 
 
-STAGES: list[Stage] = [Stage("ingest", _run_ingest), Stage("mesh", _run_mesh),
+STAGES: list[Stage] = [Stage("ingest", _run_ingest), Stage("register", _run_register),
+                       Stage("mesh", _run_mesh),
                        Stage("plants", _run_plants), Stage("site", _run_site),
                        Stage("layout", _run_layout), Stage("cad", _run_cad)]
 

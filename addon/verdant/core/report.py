@@ -25,6 +25,28 @@ def markdown(report: dict[str, Any]) -> str:
             lines.append(f"| `{Path(cloud['output']).name}` | {cloud['points']:,} | "
                          f"{_ms(cloud['timings_ms']['total'])} |")
         lines += [""]
+    if "register" in stages:
+        r = stages["register"]
+        f = r["fusion"]
+        lines += ["## Registration", "",
+                  f"{r['frames']} frames of `{Path(r['sequence']).name}` registered frame to frame "
+                  f"({r['pairs']['kept']} of {r['pairs']['tried']} pairs kept, pose graph: "
+                  f"{r['walk']['pose_graph']['stop_reason']}); fusion onto `{r['survey']}` "
+                  f"({f['method']}): {'converged' if r['fused'] else 'did not converge'}, "
+                  f"{f['stop_reason']}, fitness {f['fitness']:.3f}, inlier RMSE "
+                  f"{f['inlier_rmse_m'] * 1e3:.1f} mm; {r['points']:,} points in "
+                  f"`{Path(r['output']).name}`; {_ms(timings.get('register'))}.", ""]
+        g = r.get("ground_truth")
+        if g:
+            lines += ["| against the true poses | mean | max |", "| --- | ---: | ---: |",
+                      f"| position, {'fused' if r['fused'] else 'placed, not fused'} | "
+                      f"{g['position_error_mean_m'] * 100:.1f} cm | {g['position_error_max_m'] * 100:.1f} cm |",
+                      f"| rotation | {g['rotation_error_mean_deg']:.2f} deg | {g['rotation_error_max_deg']:.2f} deg |",
+                      f"| the walk alone (ATE after alignment) | {g['walk_ate_rmse_m'] * 100:.1f} cm (RMSE) | "
+                      f"{g['walk_ate_max_m'] * 100:.1f} cm |",
+                      f"| the placement it started from | {g['placement_error_m'] * 100:.1f} cm, "
+                      f"{g['placement_error_deg']:.1f} deg | |", ""]
+        lines += [f"Warning: {w}" for w in r["warnings"]] + ([""] if r["warnings"] else [])
     if "mesh" in stages:
         m = stages["mesh"]
         q = m["quality"]

@@ -128,15 +128,23 @@ def test_render_says_when_blender_is_missing(tmp_path, monkeypatch):
 def test_demo_site_is_deterministic(tmp_path):
     for name in ("a", "b"):
         result = verdant("demo-site", "--out", tmp_path / name, "--seed", "5", "--density", "3",
-                         "--json", tmp_path / f"{name}.json")
+                         "--kinect-frames", "2", "--json", tmp_path / f"{name}.json")
         assert result.returncode == 0, result.stderr
     first = (tmp_path / "a" / "drone_lidar.ply").read_bytes()
     assert first == (tmp_path / "b" / "drone_lidar.ply").read_bytes()
+    # The Kinect walk too, frame by frame, whichever core cast it.
+    walk = sorted(p.relative_to(tmp_path / "a") for p in (tmp_path / "a" / "kinect_walk").rglob("*")
+                  if p.is_file())
+    assert len(walk) == 2 * 2 + 5  # depth and colour per frame, three indexes, calibration, placement
+    for name in walk:
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
     assert b"obj_info verdant_origin 243700 3486000 4" in first
     summary = json.loads((tmp_path / "a.json").read_text())
     assert summary["points"] > 5000 and summary["crs"] == "EPSG:32651"
-    other = verdant("demo-site", "--out", tmp_path / "c", "--seed", "6", "--density", "3")
+    other = verdant("demo-site", "--out", tmp_path / "c", "--seed", "6", "--density", "3",
+                    "--kinect-frames", "0")
     assert other.returncode == 0
     assert (tmp_path / "c" / "drone_lidar.ply").read_bytes() != first
+    assert not (tmp_path / "c" / "kinect_walk").exists()
     bad = verdant("demo-site", "--out", tmp_path / "d", "--density", "-1")
     assert bad.returncode == 1 and "outside (0, 2000]" in bad.stderr

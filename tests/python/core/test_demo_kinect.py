@@ -1,0 +1,120 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""verdant.core.demo_kinect and the [register] stage: the simulated Azure Kinect walk read back
+through the device's calibration lands on the park it was cast from, and the pipeline registers
+it, tries the fusion with the drone survey and scores both against the true poses."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from verdant.core import demo_kinect, demo_site, pipeline, rgbd
+from verdant.core.errors import SceneError
+from verdant.core.native import _native
+from verdant.core.scene import load_scene
+
+
+@pytest.fixture(scope="module")
+def survey(tmp_path_factory):
+    out = tmp_path_factory.mktemp("kinect")
+    # The demo's frame spacing (40 frames over the walk) over its first fifth.
+    demo_site.generate(out, seed=5, density_per_m2=20.0, kinect_frames=8, kinect_span=0.2)
+    return out
+
+
+def test_frames_land_on_the_true_surface(survey):
+    # Read through the device's calibration.json (normalised parameters, the colour camera's
+    # Rt), each frame at its true pose lies on the ground the park was cast from (known answer).
+    seq = rgbd.find_sequence(survey / "kinect_walk")
+    assert seq.kind == "tum" and len(seq.frames) == 8
+    calibration, source = rgbd.calibration_for(seq)
+    assert source.endswith("calibration.json")
+    site = demo_site.DemoSite()
+    origin = np.asarray(demo_site.SITE_ORIGIN)
+    for frame in seq.frames[::5]:
+        cloud, report = _native.rgbd_to_cloud(str(frame.depth), str(frame.color), calibration,
+                                              _native.RgbdOptions())
+        assert report["valid"] > 0.5 * report["pixels"]
+        # Depth and colour cameras differ: some depth pixels have no colour.
+        assert report["uncoloured"] > 0 and cloud.has_colors
+        T = frame.T_world_frame.copy()
+        T[:3, 3] -= origin
+        points = np.asarray(cloud.points, dtype=float) @ T[:3, :3].T + T[:3, 3]
+        residual = points[:, 2] - site.ground_z(points[:, 0], points[:, 1])
+        ground = np.abs(residual) < 0.05
+        assert ground.mean() > 0.6
+        # Zero-mean noise within the sensor's few millimetres at these ranges.
+        assert abs(residual[ground].mean()) < 0.002
+        assert residual[ground].std() < 0.01
+        # The garden's solids stand above the ground: the planters, kerbs and bollards.
+        assert (residual > 0.1).sum() > 1000
+
+
+def test_the_camera_model_is_the_device_mode():
+    fx, fy, cx, cy = demo_kinect.intrinsics(demo_kinect.DEPTH_SIZE, demo_kinect.DEPTH_FOV_DEG)
+    assert np.degrees(2 * np.arctan(320 / fx)) == pytest.approx(75.0)
+    assert np.degrees(2 * np.arctan(288 / fy)) == pytest.approx(65.0)
+    assert (cx, cy) == (319.5, 287.5)
+    T = demo_kinect.color_from_depth()
+    # The depth camera's axis, seen from the colour camera, points 6 degrees further down.
+    axis = T[:3, :3] @ np.array([0.0, 0.0, 1.0])
+    assert np.degrees(np.arctan2(axis[1], axis[2])) == pytest.approx(6.0)
+    assert demo_kinect.noise_sigma_m(np.array([3.86]))[0] < 0.017
+    for pose in demo_kinect.walk_poses(demo_site.DemoSite(), 5):
+        R = pose[:3, :3]
+        assert np.allclose(R @ R.T, np.eye(3)) and np.linalg.det(R) == pytest.approx(1.0)
+        assert R[2, 2] < -0.5  # looking down
+
+
+def test_a_walk_of_one_frame_is_refused(tmp_path):
+    with pytest.raises(ValueError, match="2 to 1000"):
+        demo_site.generate(tmp_path, density_per_m2=1.0, kinect_frames=1)
+
+
+def _scene(survey, tmp_path, placement):
+    text = f"""
+[scene]
+name = "walk"
+output_dir = "{tmp_path / 'out'}"
+[ingest]
+inputs = ["{survey / 'drone_lidar.ply'}"]
+units = "m"
+[register]
+sequence = "{survey / 'kinect_walk'}"
+placement = "{placement}"
+voxel_size_m = 0.08
+[mesh]
+method = "terrain"
+"""
+    path = tmp_path / "walk.toml"
+    path.write_text(text)
+    return load_scene(path)
+
+
+def test_the_register_stage_scores_the_walk(survey, tmp_path):
+    report = pipeline.run(_scene(survey, tmp_path, survey / "kinect_walk" / "placement.json"))
+    r = report["stages"]["register"]
+    assert r["frames"] == 8 and r["points"] > 1000
+    g = r["ground_truth"]
+    # The walk alone registers to centimetres; the fused (or merely placed) poses are as far
+    # from the truth as the fusion left them, and the report says which.
+    assert g["walk_ate_rmse_m"] < 0.1
+    assert g["placement_error_m"] == pytest.approx(0.3, abs=0.15)
+    out = tmp_path / "out" / "register"
+    written = out / ("kinect_walk.ply" if r["fused"] else "kinect_walk.placed.ply")
+    assert written.exists() and r["output"] == str(written)
+    assert r["fused"] == r["fusion"]["converged"]
+    if not r["fused"]:
+        assert any("could not be fused" in w for w in r["warnings"])
+    md = (tmp_path / "out" / "report.md").read_text()
+    assert "## Registration" in md and "against the true poses" in md
+
+
+def test_a_bad_placement_is_refused_clearly(survey, tmp_path):
+    bad = tmp_path / "placement.json"
+    bad.write_text(json.dumps({"T_world_frame": [[1, 0, 0]]}))
+    with pytest.raises(SceneError, match="T_world_frame"):
+        pipeline.run(_scene(survey, tmp_path, bad))
+    assert not (tmp_path / "out" / "register" / "kinect_walk.ply").exists()
