@@ -179,15 +179,7 @@ def _run_register(scene: Scene, out_dir: Path, log: Log) -> dict[str, Any]:
         f"{walk['timings_ms']['total']:.0f} ms); pose graph of {pose_graph['edges']} pairs: "
         f"{pose_graph['stop_reason']}")
     # The walk in its first frame's coordinates, then onto the survey from the placement.
-    moved = []
-    for cloud, pose in zip(clouds, walk["poses"]):
-        _native.transform_cloud(cloud, np.array(pose))
-        moved.append(cloud)
-    merged, _dropped = _native.merge_clouds(moved)
-    if section["merged_voxel_size_m"] > 0:
-        grid = _native.VoxelGridOptions()
-        grid.voxel_size_m = section["merged_voxel_size_m"]
-        merged, _ = _native.voxel_grid(merged, grid)
+    merged, _dropped = reg.merge_posed(clouds, walk["poses"], section["merged_voxel_size_m"])
     survey_name = _unique_names(scene.section("ingest")["inputs"])[0]
     survey, _ = _native.read_cloud(str(out_dir.parent / "ingest" / f"{survey_name}.ply"))
     # The survey is the sparser cloud: its spacing sets the grid both are compared on.

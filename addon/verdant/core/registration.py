@@ -546,6 +546,21 @@ def load_sequence(inputs: Sequence[str | os.PathLike[str]], units: str = "auto",
     return clouds, names, [None] * len(clouds)
 
 
+def merge_posed(clouds: Sequence[PointCloud], poses: Sequence[Any], voxel_size_m: float = 0.0
+                ) -> tuple[PointCloud, list[str]]:
+    """The clouds moved (in place) by their poses into one cloud, reduced to one point per voxel
+    when ``voxel_size_m`` > 0; also the attributes dropped because not every cloud had them."""
+    np = _np()
+    for cloud, pose in zip(clouds, poses):
+        _native.transform_cloud(cloud, np.array(pose))
+    merged, dropped = _native.merge_clouds(list(clouds))
+    if voxel_size_m > 0:
+        grid = _native.VoxelGridOptions()
+        grid.voxel_size_m = voxel_size_m
+        merged, _ = _native.voxel_grid(merged, grid)
+    return merged, dropped
+
+
 def register_sequence_files(inputs: Sequence[str | os.PathLike[str]], out: str | None = None,
                             options: dict[str, Any] | None = None,
                             sequence_options: dict[str, Any] | None = None, units: str = "auto",
@@ -563,16 +578,8 @@ def register_sequence_files(inputs: Sequence[str | os.PathLike[str]], out: str |
     if all(t is not None for t in truth):
         report["ground_truth"] = absolute_trajectory_error(report["poses"], truth)
     if out:
-        moved = []
-        for cloud, pose in zip(clouds, report["poses"]):
-            _native.transform_cloud(cloud, np.array(pose))
-            moved.append(cloud)
-        merged, dropped = _native.merge_clouds(moved)
-        voxel = report["sequence_options"]["merged_voxel_size_m"]
-        if voxel > 0:
-            grid = _native.VoxelGridOptions()
-            grid.voxel_size_m = voxel
-            merged, _ = _native.voxel_grid(merged, grid)
+        merged, dropped = merge_posed(clouds, report["poses"],
+                                      report["sequence_options"]["merged_voxel_size_m"])
         write = _native.PlyWriteOptions()
         write.comment = f"{len(clouds)} clouds merged by verdant register --sequence"
         _native.write_ply(merged, os.fspath(out), write)
