@@ -184,13 +184,24 @@ Eigen::Matrix4d apply_step(const Vector6d& delta, const Eigen::Vector3d& pivot, 
 
 }  // namespace
 
-std::vector<double> default_resolutions(const Target& target, double finest_m) {
-  Eigen::Vector3f lo = target.points().front(), hi = lo;
-  for (const auto& p : target.points()) {
+namespace {
+
+double extent_of(const Buffer<Eigen::Vector3f>& points) {
+  if (points.empty()) return 0.0;
+  Eigen::Vector3f lo = points.front(), hi = lo;
+  for (const auto& p : points) {
     lo = lo.cwiseMin(p);
     hi = hi.cwiseMax(p);
   }
-  const double extent = static_cast<double>((hi - lo).maxCoeff());
+  return static_cast<double>((hi - lo).maxCoeff());
+}
+
+}  // namespace
+
+std::vector<double> default_resolutions(const Target& target, double finest_m,
+                                        const Buffer<Eigen::Vector3f>* source) {
+  double extent = extent_of(target.points());
+  if (source != nullptr && !source->empty()) extent = std::min(extent, extent_of(*source));
   std::vector<double> levels;
   // A level within 1.5x of the finest adds iterations but no basin.
   for (double r = extent / 4.0; r > finest_m * 1.5; r /= 2.0) levels.push_back(r);
@@ -208,7 +219,7 @@ RegistrationResult ndt(const Buffer<Eigen::Vector3f>& source, const Target& targ
     throw std::invalid_argument("outlier_ratio must be in (0, 1)");
   }
   std::vector<double> levels = options.resolutions_m;
-  if (levels.empty()) levels = default_resolutions(target, std::max(4.0 * target.spacing(), 1e-6));
+  if (levels.empty()) levels = default_resolutions(target, std::max(4.0 * target.spacing(), 1e-6), &source);
   for (double r : levels) {
     if (!(std::isfinite(r) && r > 0)) throw std::invalid_argument("NDT resolutions must be positive");
   }

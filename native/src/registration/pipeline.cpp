@@ -96,7 +96,7 @@ RegistrationResult run_stages(const Prepared& p, const PipelineOptions& options,
                         options.method == Method::kNdt;
   if (uses_ndt) {
     NdtOptions ndt_options = options.ndt;
-    if (ndt_options.resolutions_m.empty()) ndt_options.resolutions_m = default_resolutions(p.index, 4.0 * p.voxel);
+    if (ndt_options.resolutions_m.empty()) ndt_options.resolutions_m = default_resolutions(p.index, 4.0 * p.voxel, &p.reduced.points);
     const RegistrationResult coarse = ndt(p.reduced.points, p.index, T, ndt_options, progress);
     T = coarse.T_target_source;
     result.converged = coarse.converged;
@@ -109,7 +109,7 @@ RegistrationResult run_stages(const Prepared& p, const PipelineOptions& options,
       result.converged = false;
       result.no_overlap = true;
       result.stop_reason = coarse.stop_reason;
-      result.T_target_source = local_transform(options.initial, p.index.origin());
+      result.T_target_source = Eigen::Matrix4d::Identity();  // the guess (the source starts there)
       return result;
     }
   } else if (feature_based(options.method)) {
@@ -189,7 +189,8 @@ RegistrationResult global_search(const Prepared& p, const PipelineOptions& optio
   const Eigen::Vector3d cs = centroid(p.reduced.points), ct = centroid(p.index.points());
   NdtOptions coarse_options = options.ndt;
   const std::vector<double> levels =
-      coarse_options.resolutions_m.empty() ? default_resolutions(p.index, 4.0 * p.voxel) : coarse_options.resolutions_m;
+      coarse_options.resolutions_m.empty() ? default_resolutions(p.index, 4.0 * p.voxel, &p.reduced.points)
+                                          : coarse_options.resolutions_m;
   coarse_options.resolutions_m = {levels.front()};
   std::vector<std::pair<double, Eigen::Matrix4d>> scored(rotations.size());
   parallel_for(rotations.size(), 1, [&](std::size_t begin, std::size_t end) {
@@ -299,7 +300,10 @@ RegistrationResult register_clouds(const PointCloud& source, const PointCloud& t
   }
   const Bounds tb = target.bounds();
   const double radius = std::max(0.5 * (tb.max - tb.min).norm(), voxel);
-  Prepared p{index, *target_used, voxel, radius, to_target_frame(source, index.origin()), {}, {}};
+  // The source starts where the guess puts it (a global search ignores the guess): the stages
+  // run from the identity and their result is composed with the guess at the end.
+  const Eigen::Matrix4d guess = options.global_search ? Eigen::Matrix4d::Identity() : options.initial;
+  Prepared p{index, *target_used, voxel, radius, to_target_frame(source, index.origin(), guess), {}, {}};
   const double prepare_ms = ms_since(start);
 
   // The paper's downsampling: a voxel grid of the source for the coarse stage, and a finer one
@@ -324,11 +328,13 @@ RegistrationResult register_clouds(const PointCloud& source, const PointCloud& t
 
   RegistrationResult result = options.global_search
                                   ? global_search(p, options, progress, log)
-                                  : run_stages(p, options, local_transform(options.initial, index.origin()), progress);
+                                  : run_stages(p, options, Eigen::Matrix4d::Identity(), progress);
   result.stages.insert(result.stages.begin(), log.begin(), log.end());
   result.timings_ms["prepare"] = prepare_ms;
   result.timings_ms["voxel_grid"] = grid_ms;
-  result.T_target_source = absolute_transform(result.T_target_source, index.origin());
+  // The information matrix is of perturbations on the target's side, which the guess, composed on
+  // the source's side, leaves as they are.
+  result.T_target_source = absolute_transform(result.T_target_source, index.origin()) * guess;
   result.information_pivot += index.origin();
   result.timings_ms["total"] = ms_since(start);
   return result;

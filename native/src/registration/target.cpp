@@ -78,11 +78,14 @@ void Target::require_normals(const std::vector<std::uint32_t>& indices) const {
   });
 }
 
-Buffer<Eigen::Vector3f> to_target_frame(const PointCloud& source, const Eigen::Vector3d& target_origin) {
-  const Eigen::Vector3d offset = source.origin - target_origin;
+Buffer<Eigen::Vector3f> to_target_frame(const PointCloud& source, const Eigen::Vector3d& target_origin,
+                                        const Eigen::Matrix4d& moved) {
+  // x_local = R (o_s + p) + t - o_t = R p + (R o_s + t - o_t): the constant part in float64.
+  const Eigen::Matrix3d R = moved.block<3, 3>(0, 0);
+  const Eigen::Vector3d offset = R * source.origin + moved.block<3, 1>(0, 3) - target_origin;
   Buffer<Eigen::Vector3f> out(source.size());
   parallel_for(source.size(), 1 << 16, [&](std::size_t begin, std::size_t end) {
-    for (std::size_t i = begin; i < end; ++i) out[i] = (offset + source.points[i].cast<double>()).cast<float>();
+    for (std::size_t i = begin; i < end; ++i) out[i] = (offset + R * source.points[i].cast<double>()).cast<float>();
   });
   return out;
 }

@@ -89,6 +89,35 @@ TEST(Pipeline, SurveyCoordinatesKeepMillimetres) {
   EXPECT_LT(translation_error_m(local, estimate), 2e-3);
 }
 
+TEST(Pipeline, ASensorFrameCloudPlacedOntoASurveyKeepsMillimetres) {
+  // A scan in its sensor's frame (origin 0) placed by its guess onto a survey 4,000 km from the
+  // origin: rounded to float32 in the survey's frame before the guess moved it, its points would
+  // keep steps of a quarter metre; moved first, in float64, they keep millimetres.
+  PointCloud target = terrain(10000, 23);
+  target.origin = Eigen::Vector3d(512345.0, 4123456.0, 250.0);
+  Eigen::Matrix4d place = pose(30.0, {0, 0, 1}, {0, 0, 0});
+  place.block<3, 1>(0, 3) = target.origin + Eigen::Vector3d(0.5, -0.25, 0.0);
+  // The source: the target's terrain seen from `place` (its points in the sensor's frame).
+  PointCloud source = terrain(10000, 24);
+  const Eigen::Matrix4d to_sensor = place.inverse();
+  for (auto& p : source.points) {
+    const Eigen::Vector3d absolute = target.origin + p.cast<double>();
+    p = (to_sensor.block<3, 3>(0, 0) * absolute + to_sensor.block<3, 1>(0, 3)).cast<float>();
+  }
+  source.origin = Eigen::Vector3d::Zero();
+  // The guess: 4 cm and 0.5 degrees off the truth.
+  PipelineOptions options;
+  options.initial = place * pose(0.5, {0, 0, 1}, {0.03, -0.02, 0.01});
+  const auto r = register_clouds(source, target, options);
+  EXPECT_TRUE(r.converged) << r.stop_reason;
+  EXPECT_LT(rotation_error_deg(place, r.T_target_source), 0.05);
+  // The error where the points are: the source's centre, moved by each transform.
+  const Eigen::Vector3d centre = source.points[0].cast<double>();
+  const Eigen::Vector3d a = place.block<3, 3>(0, 0) * centre + place.block<3, 1>(0, 3);
+  const Eigen::Vector3d b = r.T_target_source.block<3, 3>(0, 0) * centre + r.T_target_source.block<3, 1>(0, 3);
+  EXPECT_LT((a - b).norm(), 3e-3);
+}
+
 TEST(Pipeline, IdenticalCloudsGiveTheIdentity) {
   const PointCloud cloud = terrain(5000, 25);
   const auto r = register_clouds(cloud, cloud);

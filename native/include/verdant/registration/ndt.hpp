@@ -30,7 +30,11 @@ RegistrationResult ndt(const Buffer<Eigen::Vector3f>& source, const Target& targ
                        const Eigen::Matrix4d& initial, const NdtOptions& options,
                        const ProgressCallback& progress = {});
 
-// Resolutions from 1/4 of the target's extent down to `finest_m` by halving.
-std::vector<double> default_resolutions(const Target& target, double finest_m);
+// Resolutions from 1/4 of the extent down to `finest_m` by halving. The extent is the target's,
+// or the source's when that is smaller: a cell wider than the source holds it in one Gaussian,
+// whose gradient pulls the whole source toward the cell's mean wherever that lies (a walk of a
+// few metres onto a park-wide survey would otherwise start on 12 m cells and leave its basin).
+std::vector<double> default_resolutions(const Target& target, double finest_m,
+                                        const Buffer<Eigen::Vector3f>* source = nullptr);
 
 }  // namespace verdant::registration

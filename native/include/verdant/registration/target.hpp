@@ -49,9 +49,14 @@ class Target {
   mutable std::vector<std::uint8_t> known_;  // 1 once normals_[i] holds its estimate
 };
 
-// The source's points in the target's frame: each one float64 origin difference away, so two
-// scans of a survey in UTM coordinates align in float32 without losing millimetres.
-Buffer<Eigen::Vector3f> to_target_frame(const PointCloud& source, const Eigen::Vector3d& target_origin);
+// The source's points moved by `moved` (absolute, e.g. the initial guess) into the target's
+// frame, in float64 before they are rounded to float32. Two scans of a survey in UTM
+// coordinates thus align without losing millimetres, and so does a cloud in its sensor's frame
+// (origin 0) placed by its guess onto one: moved first, its points land near the target's, where
+// float32 still resolves them (rounded in the target's frame first, a point 3,500 km from the
+// target's origin would keep only a quarter of a metre).
+Buffer<Eigen::Vector3f> to_target_frame(const PointCloud& source, const Eigen::Vector3d& target_origin,
+                                        const Eigen::Matrix4d& moved = Eigen::Matrix4d::Identity());
 
 // Absolute T (maps absolute source coordinates to absolute target coordinates) from the
 // transform estimated in the target's local frame, and back.
