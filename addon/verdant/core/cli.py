@@ -184,7 +184,8 @@ def _cmd_mesh(args: argparse.Namespace) -> int:
         "max_gap_m": -1.0 if args.fill_all_gaps else args.max_gap,
         "smoothing": args.smoothing,
     }
-    report = surface_stage.mesh_file(args.cloud, args.out, options, units=args.units)
+    report = surface_stage.mesh_file(args.cloud, args.out, options, units=args.units,
+                                     reference=args.reference)
     _write_report(args, report)
     for warning in report["warnings"]:
         print(f"warning: {warning}", file=sys.stderr)
@@ -194,6 +195,11 @@ def _cmd_mesh(args: argparse.Namespace) -> int:
     print(f"{args.out}: {report['triangles']} triangles ({detail}), mean distance to the data "
           f"{q['mean_distance_m'] * 1e3:.1f} mm, {q['fraction_outside_support'] * 100:.1f} % of the "
           f"area outside the data's support, {report['timings_ms']['total']:.0f} ms")
+    if "reference" in report:
+        e = report["reference"]
+        print(f"against {args.reference}: vertical error {e['mean_abs_error_m'] * 1e3:.1f} mm mean, "
+              f"{e['p95_abs_error_m'] * 1e3:.1f} mm 95th percentile, {e['max_abs_error_m'] * 1e3:.0f} mm max "
+              f"({e['covered']} of {e['points']} points under the mesh)")
     return 0
 
 
@@ -502,6 +508,9 @@ def build_parser() -> argparse.ArgumentParser:
                       "measured heights (default: %(default)s)")
     mesh.add_argument("--units", choices=tuple(ingest_stage.UNITS_TO_METRES), default="auto",
                       help="units of the cloud (default: %(default)s, from the file)")
+    mesh.add_argument("--reference", metavar="CLOUD",
+                      help="points of the true surface (metres): report the mesh's vertical "
+                      "error against them")
     mesh.set_defaults(command_parser=mesh, handler=_cmd_mesh)
 
     site_defaults = site_stage.default_options()

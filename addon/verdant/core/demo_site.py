@@ -10,8 +10,9 @@ coloured PLY in survey coordinates (float64 origin), with the true layout of the
 for the later stages to be scored against.
 
 What a drone pass sees, and so what the cloud holds: the first return from the canopy where the
-beam hits a crown (some beams pass through gaps to the ground), roofs but hardly any walls, and
-few returns from open water (the beam reflects away specularly).
+beam hits a crown (some beams pass through gaps to the ground), roofs, and the walls and sides
+of the garden's solids at a third of the ground's density (the scanner sweeps to either side of
+its flight line), and few returns from open water (the beam reflects away specularly).
 """
 
 from __future__ import annotations
@@ -123,6 +124,20 @@ class DemoSite:
                 inside |= (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
         return inside
 
+    def true_surface(self, spacing_m: float = 0.5) -> Any:
+        """The surface a terrain of the survey should follow, sampled on a grid: the ground, and
+        the water level over the pond; under the building and the garden's solids, where no
+        survey sees the ground, nothing."""
+        xs = np.arange(spacing_m / 2, self.width_m, spacing_m)
+        ys = np.arange(spacing_m / 2, self.depth_m, spacing_m)
+        x, y = (a.ravel() for a in np.meshgrid(xs, ys))
+        z = np.where(self.in_pond(x, y), self.water_level(), self.ground_z(x, y))
+        solid = self.in_building(x, y)
+        for x0, y0, _, x1, y1, _, _ in self.garden_boxes():
+            solid |= (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
+        points = np.stack([x, y, z], axis=1)[~solid].astype(np.float32)
+        return _native.PointCloud(points, origin=SITE_ORIGIN)
+
     def site_plan(self) -> dict[str, Any]:
         """The site plan a surveyor hands over with the scan: zones as GeoJSON polygons and the
         existing trees as points, in survey coordinates (UTM 51N)."""
@@ -196,6 +211,41 @@ def _lawn_colour(rng: np.random.Generator, n: int, x: np.ndarray, y: np.ndarray)
     return lawn_albedo(x, y) + rng.normal(0.0, 9.0, (n, 3))
 
 
+# Returns per square metre of a vertical face, as a share of those on open ground: a scanner
+# sweeping +-35 degrees from nadir meets walls at 55 degrees or more from their normal.
+SIDE_SHARE = 0.3
+_SIDE_TONES = {"building": (166, 96, 74), "planter": (172, 168, 158), "bench": (120, 92, 64),
+               "kerb": (172, 168, 158), "bollard": (58, 62, 66)}
+
+
+def _vertical_returns(site: DemoSite, rng: np.random.Generator, density: float):
+    """Points on the walls of the building and the garden's solids and on the bollards."""
+    xs, ys, zs, tones, labels = [], [], [], [], []
+    solids = [(*site.building_box(), "building")] + site.garden_boxes()
+    for x0, y0, _, x1, y1, top, kind in solids:
+        for (ax, ay), (bx, by) in (((x0, y0), (x1, y0)), ((x1, y0), (x1, y1)),
+                                   ((x1, y1), (x0, y1)), ((x0, y1), (x0, y0))):
+            length = math.hypot(bx - ax, by - ay)
+            u = rng.uniform(size=rng.poisson(density * length * 2.0) + 1)
+            px, py = ax + u * (bx - ax), ay + u * (by - ay)
+            ground = site.ground_z(px, py)
+            # Walls stand from the ground to the flat top; sample the face as it is exposed.
+            pz = ground + rng.uniform(size=u.size) * np.clip(top - ground, 0.0, None)
+            xs.append(px), ys.append(py), zs.append(pz)
+            tones.append(np.broadcast_to(_SIDE_TONES[kind], (u.size, 3)))
+            labels.append(np.full(u.size, 3 if kind == "building" else 5, dtype=np.int8))
+    for bx, by in site.bollards:
+        angle = rng.uniform(0, 2 * math.pi, rng.poisson(density * 2 * math.pi * 0.1 * 0.9) + 1)
+        px, py = bx + 0.1 * np.cos(angle), by + 0.1 * np.sin(angle)
+        pz = site.ground_z(px, py) + rng.uniform(0, 0.9, angle.size)
+        xs.append(px), ys.append(py), zs.append(pz)
+        tones.append(np.broadcast_to(_SIDE_TONES["bollard"], (angle.size, 3)))
+        labels.append(np.full(angle.size, 5, dtype=np.int8))
+    colour = np.concatenate(tones) + rng.normal(0.0, 6.0, (sum(len(t) for t in tones), 3))
+    return (np.concatenate(xs), np.concatenate(ys), np.concatenate(zs), colour,
+            np.concatenate(labels))
+
+
 def generate(out_dir: str | Path, seed: int = 7, density_per_m2: float = 40.0,
              kinect_frames: int = 0, kinect_span: float = 1.0) -> dict[str, Any]:
     """Write the drone LiDAR cloud and the site truth into ``out_dir``, and with
@@ -252,6 +302,12 @@ def generate(out_dir: str | Path, seed: int = 7, density_per_m2: float = 40.0,
     # Open water returns few echoes: keep one in seven.
     keep = ~water | (rng.uniform(size=n) < 1.0 / 7.0)
     x, y, z, colour, label = x[keep], y[keep], z[keep], colour[keep], label[keep]
+    # The scanner sweeps to either side of the flight line, so vertical faces take returns too,
+    # fewer than open ground (the beams meet them at a grazing angle).
+    sides = _vertical_returns(site, rng, SIDE_SHARE * density_per_m2)
+    x, y, z = (np.concatenate([a, b]) for a, b in zip((x, y, z), sides[:3]))
+    colour = np.concatenate([colour, sides[3]])
+    label = np.concatenate([label, sides[4]])
     # A LiDAR file lists its points in the order they were measured: scan line after scan line
     # (0.25 m apart along the flight), each swept across the site, alternating direction.
     line = np.floor(y / 0.25).astype(np.int64)
@@ -276,6 +332,11 @@ def generate(out_dir: str | Path, seed: int = 7, density_per_m2: float = 40.0,
     }
     write_json(out / "site_truth.json", truth)
     write_json(out / "site_plan.geojson", site.site_plan())
+    terrain_truth = out / "terrain_truth.ply"
+    truth_cloud = site.true_surface(spacing_m=0.5)
+    options = _native.PlyWriteOptions()
+    options.comment = f"Verdant demo park, the true ground surface (water level over the pond), {CRS}"
+    _native.write_ply(truth_cloud, str(terrain_truth), options)
     walk = None
     if kinect_frames:
         from .demo_kinect import generate_walk
@@ -286,6 +347,7 @@ def generate(out_dir: str | Path, seed: int = 7, density_per_m2: float = 40.0,
         "kinect_walk": walk,
         "lidar": str(lidar_path),
         "truth": str(out / "site_truth.json"),
+        "terrain_truth": str(terrain_truth),
         "site_plan": str(out / "site_plan.geojson"),
         "points": len(cloud),
         "crs": CRS,

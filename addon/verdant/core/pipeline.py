@@ -272,6 +272,8 @@ define_section(
             "membrane weight against the data; 0 fits the data alone", minimum=0, maximum=1e6),
         Key("colour_neighbours", INT, _mesh_defaults["colour_neighbours"],
             "k of the colour mapping", minimum=1, maximum=1000),
+        Key("reference", PATH, None, "a cloud of the true ground (metres, survey coordinates) "
+            "to score the terrain against: the report gives its vertical error"),
     ],
 )
 
@@ -300,12 +302,18 @@ def _run_mesh(scene: Scene, out_dir: Path, log: Log) -> dict[str, Any]:
         merged, _dropped = _native.merge_clouds(parts)
         source = out_dir / "merged.ply"
         _native.write_ply(merged, str(source), _native.PlyWriteOptions())
-    report = surface_stage.mesh_file(source, out_dir / "terrain.ply", options, units="m")
+    report = surface_stage.mesh_file(source, out_dir / "terrain.ply", options, units="m",
+                                     reference=section["reference"])
     q = report["quality"]
     log(f"  mesh {report['method']}: {report['triangles']} triangles at "
         f"{report['terrain']['resolution_m']:.3g} m, mean distance {q['mean_distance_m'] * 1e3:.1f} mm, "
         f"{q['fraction_outside_support'] * 100:.1f} % outside the data "
         f"({report['timings_ms']['total']:.0f} ms)")
+    if "reference" in report:
+        e = report["reference"]
+        log(f"  against the true ground: {e['mean_abs_error_m'] * 1e3:.1f} mm mean, "
+            f"{e['p95_abs_error_m'] * 1e3:.1f} mm at the 95th percentile, "
+            f"{e['max_abs_error_m'] * 1e3:.0f} mm at most ({e['covered']} of {e['points']} points)")
     for warning in report["warnings"]:
         log(f"  warning: {warning}")
     return report

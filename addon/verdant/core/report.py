@@ -54,6 +54,12 @@ def markdown(report: dict[str, Any]) -> str:
                   f"{m['triangles']:,} triangles ({m['method']}), mean distance to the data "
                   f"{q['mean_distance_m'] * 1e3:.1f} mm, {q['fraction_outside_support'] * 100:.1f} % "
                   f"of the area outside the data's support; {_ms(timings.get('mesh'))}.", ""]
+        if "reference" in m:
+            e = m["reference"]
+            lines += [f"Against the true ground (`{Path(e['file']).name}`, {e['covered']:,} of "
+                      f"{e['points']:,} points under the mesh): mean error {e['mean_error_m'] * 1e3:+.1f} mm, "
+                      f"mean absolute {e['mean_abs_error_m'] * 1e3:.1f} mm, RMSE {e['rmse_m'] * 1e3:.1f} mm, "
+                      f"95th percentile {e['p95_abs_error_m'] * 1e3:.1f} mm, max {e['max_abs_error_m'] * 1e3:.0f} mm.", ""]
     if "plants" in stages:
         c = stages["plants"]["counts"]
         lines += ["## Plants", "",

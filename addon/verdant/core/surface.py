@@ -86,10 +86,31 @@ def quality(mesh: Any, cloud: Any, samples: int = 200000) -> dict[str, Any]:
     return _native.mesh_quality(mesh, cloud, o)
 
 
+def height_error(mesh: Any, reference: Any) -> dict[str, Any]:
+    """The mesh's vertical error against reference points of the true surface: the mesh height
+    under each point minus the point's height (points the mesh does not cover are counted, not
+    scored)."""
+    import numpy as np
+
+    xyz = np.asarray(reference.points, dtype=np.float64) + np.asarray(reference.origin)
+    under = np.asarray(_native.sample_heights(mesh, np.ascontiguousarray(xyz[:, :2])))
+    covered = np.isfinite(under)
+    if not covered.any():
+        raise UsageError("the reference points lie nowhere under the mesh: is it of the same site "
+                         "and in the same coordinates?")
+    error = under[covered] - xyz[covered, 2]
+    return {"points": int(len(xyz)), "covered": int(covered.sum()),
+            "mean_error_m": float(error.mean()), "mean_abs_error_m": float(np.abs(error).mean()),
+            "rmse_m": float(np.sqrt((error ** 2).mean())), "max_abs_error_m": float(np.abs(error).max()),
+            "p95_abs_error_m": float(np.percentile(np.abs(error), 95))}
+
+
 def mesh_file(path: str | os.PathLike[str], out: str | os.PathLike[str] | None,
               options: dict[str, Any] | None = None, *, units: str = "auto",
-              progress: Progress | None = None) -> dict[str, Any]:
-    """``bin/verdant mesh CLOUD --out MESH``: read, mesh, measure, write. Returns the report."""
+              progress: Progress | None = None,
+              reference: str | os.PathLike[str] | None = None) -> dict[str, Any]:
+    """``bin/verdant mesh CLOUD --out MESH``: read, mesh, measure, write. Returns the report;
+    with ``reference`` (a cloud of the true surface, in metres) also the vertical error."""
     effective = check_options(options)
     if out is not None and os.path.splitext(os.fspath(out))[1].lower() not in (".ply", ".obj"):
         raise UsageError(f"--out {os.fspath(out)}: give a .ply or .obj file name")
@@ -147,6 +168,10 @@ def mesh_file(path: str | os.PathLike[str], out: str | os.PathLike[str] | None,
                            f"{effective['method']} mesh of {os.path.basename(os.fspath(path))}")
         report["timings_ms"]["write"] = round((time.perf_counter() - write_started) * 1e3, 3)
         report["outputs"] = {"mesh": os.fspath(out)}
+    if reference is not None:
+        truth, truth_report = ingest.read_cloud(reference)
+        ingest.require_points(truth, reference, truth_report)
+        report["reference"] = {"file": os.fspath(reference), **height_error(mesh, truth)}
     report["timings_ms"]["total"] = round((time.perf_counter() - started) * 1e3, 3)
     return report
 

@@ -87,6 +87,8 @@ placement = "{placement}"
 voxel_size_m = 0.08
 [mesh]
 method = "terrain"
+resolution_m = 0.25
+reference = "{survey / 'terrain_truth.ply'}"
 """
     path = tmp_path / "walk.toml"
     path.write_text(text)
@@ -98,18 +100,21 @@ def test_the_register_stage_scores_the_walk(survey, tmp_path):
     r = report["stages"]["register"]
     assert r["frames"] == 8 and r["points"] > 1000
     g = r["ground_truth"]
-    # The walk alone registers to centimetres; the fused (or merely placed) poses are as far
-    # from the truth as the fusion left them, and the report says which.
+    # The walk alone registers to centimetres, and the fusion takes it from a placement 0.3 m
+    # and 4 degrees off to within centimetres of the truth.
     assert g["walk_ate_rmse_m"] < 0.1
     assert g["placement_error_m"] == pytest.approx(0.3, abs=0.15)
-    out = tmp_path / "out" / "register"
-    written = out / ("kinect_walk.ply" if r["fused"] else "kinect_walk.placed.ply")
+    assert r["fused"] and r["fusion"]["converged"]
+    assert g["position_error_mean_m"] < 0.1 and g["rotation_error_mean_deg"] < 1.0
+    written = tmp_path / "out" / "register" / "kinect_walk.ply"
     assert written.exists() and r["output"] == str(written)
-    assert r["fused"] == r["fusion"]["converged"]
-    if not r["fused"]:
-        assert any("could not be fused" in w for w in r["warnings"])
+    assert not (tmp_path / "out" / "register" / "kinect_walk.placed.ply").exists()
     md = (tmp_path / "out" / "report.md").read_text()
     assert "## Registration" in md and "against the true poses" in md
+    # The terrain against the park's true ground: centimetres at 20 points per square metre.
+    e = report["stages"]["mesh"]["reference"]
+    assert e["covered"] > 0.95 * e["points"] and e["mean_abs_error_m"] < 0.05
+    assert "Against the true ground" in md
 
 
 def test_a_bad_placement_is_refused_clearly(survey, tmp_path):

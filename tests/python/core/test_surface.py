@@ -70,6 +70,27 @@ def test_terrain_follows_a_known_hill_and_keeps_the_origin():
     assert q["fraction_outside_support"] < 0.01
 
 
+def test_height_error_against_the_true_surface():
+    origin = (400000.0, 5000000.0, 200.0)
+    cloud = _native.PointCloud(hill(), origin=origin)
+    mesh, _, _ = surface.terrain(cloud, {"ground": "all", "resolution_m": 0.5})
+    rng = np.random.default_rng(4)
+    x, y = rng.uniform(1, 29, 500), rng.uniform(1, 19, 500)
+    truth = np.column_stack([x, y, height(x, y)])
+    # Known answer: the hill's own heights, then the same raised 0.1 m (the mesh 0.1 m low).
+    exact = surface.height_error(mesh, _native.PointCloud(truth, origin=origin))
+    assert exact["covered"] == 500 and exact["mean_abs_error_m"] < 0.01
+    raised = truth + [0.0, 0.0, 0.1]
+    low = surface.height_error(mesh, _native.PointCloud(raised, origin=origin))
+    assert low["mean_error_m"] == pytest.approx(-0.1, abs=0.01)
+    assert low["rmse_m"] == pytest.approx(0.1, abs=0.01)
+    # Points beyond the mesh are counted, not scored; a reference elsewhere is refused.
+    beyond = np.vstack([truth, [[100.0, 100.0, 0.0]]])
+    assert surface.height_error(mesh, _native.PointCloud(beyond, origin=origin))["covered"] == 500
+    with pytest.raises(UsageError, match="nowhere under the mesh"):
+        surface.height_error(mesh, _native.PointCloud(truth + [1000.0, 0.0, 0.0], origin=origin))
+
+
 def test_cli_mesh_writes_ply_and_obj_with_the_report(tmp_path):
     rng = np.random.default_rng(4)
     points = hill(20000)
