@@ -164,20 +164,28 @@ def _node_group(collection: bpy.types.Collection) -> bpy.types.NodeTree:
 
 
 def instance_layout(scene: bpy.types.Scene, layout_path: str | os.PathLike[str]) -> bpy.types.Object:
-    """Put the plants of a layout.json on the scene as instances; replaces earlier ones."""
+    """Put the plants of a layout.json and the site's existing trees on the scene as instances;
+    replaces earlier ones."""
     doc = json.loads(Path(layout_path).read_text(encoding="utf-8"))
     plants = doc.get("plants") or []
     if not plants:
         raise ValueError(f"{layout_path} holds no plants to instance")
     origin = np.asarray(doc["origin"], dtype=np.float64)
     site = scan_objects.ensure_site_origin(scene, origin)
-    xyz = np.array([[p["x"], p["y"], p["z"]] for p in plants], dtype=np.float64)
+    # The existing trees the survey found, with the sizes it measured, as round-crowned trees
+    # where their species is unknown.
+    existing = [{"species": t.get("species") or "", "form": "tree", "rotation_deg": 0.0, **t}
+                for t in doc.get("existing_trees") or []
+                if t.get("crown_diameter_m", 0) > 0 and t.get("height_m", 0) > 0]
+    everything = plants + existing
+    xyz = np.array([[p["x"], p["y"], p["z"]] for p in everything], dtype=np.float64)
     kinds = np.array([assets.KINDS.index(assets.asset_kind(p["species"], p["form"],
                                                             p.get("genus", "")))
-                      for p in plants], dtype=np.int32)
+                      for p in everything], dtype=np.int32)
     size = np.array([[p["crown_diameter_m"], p["crown_diameter_m"], p["height_m"]]
-                     for p in plants], dtype=np.float32)
-    turn = np.array([math.radians(p.get("rotation_deg", 0.0)) for p in plants], dtype=np.float32)
+                     for p in everything], dtype=np.float32)
+    turn = np.array([math.radians(p.get("rotation_deg", 0.0)) for p in everything],
+                    dtype=np.float32)
 
     old = bpy.data.objects.get(PLANTS_OBJECT)
     if old is not None:
@@ -185,7 +193,7 @@ def instance_layout(scene: bpy.types.Scene, layout_path: str | os.PathLike[str])
         bpy.data.objects.remove(old)
         bpy.data.meshes.remove(mesh)
     mesh = bpy.data.meshes.new(PLANTS_OBJECT)
-    mesh.vertices.add(len(plants))
+    mesh.vertices.add(len(everything))
     mesh.vertices.foreach_set("co", xyz.astype(np.float32).ravel())
     for name, kind, values in ((KIND_ATTRIBUTE, "INT", kinds), (SCALE_ATTRIBUTE, "FLOAT_VECTOR", size),
                                (TURN_ATTRIBUTE, "FLOAT", turn)):

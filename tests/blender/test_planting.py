@@ -61,6 +61,22 @@ def test_a_new_layout_replaces_the_old_in_place(tmp_path):
     assert first_count > 0
 
 
+def test_existing_trees_stand_with_the_plants_at_their_measured_size(tmp_path):
+    path = layout_file(tmp_path)
+    doc = json.loads(path.read_text())
+    doc["existing_trees"] = [{"x": 5.0, "y": 5.0, "z": 0.0, "crown_diameter_m": 9.0,
+                              "height_m": 13.5, "species": None},
+                             {"x": 9.0, "y": 9.0, "z": 0.0, "crown_diameter_m": 0.0,
+                              "height_m": 0.0, "species": None}]  # no size: not drawn
+    path.write_text(json.dumps(doc))
+    obj = planting.instance_layout(bpy.context.scene, path)
+    assert planting.instance_count(obj) == len(doc["plants"]) + 1
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    heights = [round(inst.matrix_world.to_scale()[2], 3) for inst in depsgraph.object_instances
+               if inst.is_instance and inst.parent.original == obj]
+    assert 13.5 in heights
+
+
 def test_a_layout_without_plants_is_refused(tmp_path):
     empty = tmp_path / "empty.json"
     empty.write_text(json.dumps({"origin": [0, 0, 0], "plants": []}))
@@ -83,7 +99,9 @@ def test_headless_render_of_a_planted_scene(tmp_path):
         "[render]\nsamples = 2\nresolution_x = 96\nresolution_y = 54\n")
     report = headless.render_scene(scene_file, tmp_path / "out")
     doc = json.loads((tmp_path / "out" / "layout" / "layout.json").read_text())
-    assert report["render"]["plant_instances"] == len(doc["plants"]) > 0
+    # The plants and the park's four existing trees.
+    assert len(doc["existing_trees"]) == 4
+    assert report["render"]["plant_instances"] == len(doc["plants"]) + 4 > 4
     assert (tmp_path / "out" / "render" / "birdseye.png").exists()
     assert (tmp_path / "out" / "render" / "eye_level.png").exists()
     text = (tmp_path / "out" / "report.md").read_text()

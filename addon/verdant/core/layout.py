@@ -130,10 +130,15 @@ def plan(db: plant_network.PlantDatabase, zones: dict[str, Any], site: selection
     # Plants, on the terrain when there is one.
     p = result["plants"]
     xy = np.asarray(p["xy"], dtype=np.float64)
+    # The existing trees stand on the terrain too, so that a scene shows the site as it will be.
+    existing = zones.get("trees") or []
+    existing_xy = np.array([[t["x"], t["y"]] for t in existing], dtype=np.float64).reshape(-1, 2)
     z = np.zeros(len(xy))
+    existing_z = np.zeros(len(existing_xy))
     terrain_info = None
     if terrain is not None and len(xy):
-        z, terrain_info = _heights(terrain, xy)
+        both, terrain_info = _heights(terrain, np.vstack([xy, existing_xy]))
+        z, existing_z = both[:len(xy)], both[len(xy):]
     origin = [float(zones["origin"][0]), float(zones["origin"][1]), 0.0]
     symbols = _symbols(list(by_name))
     sizes = {s.form: s for s in db.sizes() if s.default}
@@ -171,6 +176,12 @@ def plan(db: plant_network.PlantDatabase, zones: dict[str, Any], site: selection
         "units": "m" if zones.get("units") == "m" else zones.get("units", "unknown"),
         "crs": zones.get("crs"), "origin": origin,
         "plants": plants_out, "polygons": polygons_out, "plantings": plantings,
+        "existing_trees": [
+            {"x": round(float(t["x"] - origin[0]), 4), "y": round(float(t["y"] - origin[1]), 4),
+             "z": round(float(existing_z[k]), 4),
+             "crown_diameter_m": float(t.get("crown_diameter_m") or 0.0),
+             "height_m": float(t.get("height_m") or 0.0), "species": t.get("species")}
+            for k, t in enumerate(existing)],
         "metrics": metrics,
         "pso": {"iterations": result["iterations"], "evaluations": result["evaluations"],
                 "converged": result["converged"], "stop_reason": result["stop_reason"],
