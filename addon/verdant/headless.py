@@ -22,8 +22,10 @@ if __name__ == "__main__":
 import bpy  # noqa: E402
 
 import verdant  # noqa: E402
-from verdant import planting, render, scan_objects  # noqa: E402
+from verdant import planting, render, scan_objects, site_objects  # noqa: E402
 from verdant.core import pipeline  # noqa: E402
+from verdant.core import site as site_stage  # noqa: E402
+from verdant.core.native import _native  # noqa: E402
 from verdant.core.errors import EXPECTED_ERRORS  # noqa: E402
 from verdant.core import report as report_md  # noqa: E402
 from verdant.core.files import write_json  # noqa: E402
@@ -40,8 +42,10 @@ def render_scene(scene_path: str | Path, out_dir: str | Path | None = None) -> d
     print("[render] building the Blender scene")
     bpy.ops.wm.read_homefile(use_empty=True)
     scene = bpy.context.scene
+    clouds = []
     for cloud in report["stages"].get("ingest", {}).get("clouds", []):
         bpy.ops.verdant.import_scan(filepath=cloud["output"])
+        clouds.append(_native.read_cloud(cloud["output"])[0])
     terrain = report["stages"].get("mesh", {}).get("outputs", {}).get("mesh")
     if terrain:
         bpy.ops.verdant.import_terrain(filepath=terrain)
@@ -49,6 +53,12 @@ def render_scene(scene_path: str | Path, out_dir: str | Path | None = None) -> d
         # file for reference.
         for obj in scan_objects.scan_objects(scene):
             obj.hide_render = True
+    buildings = []
+    zones_json = report["stages"].get("site", {}).get("zones")
+    if zones_json and clouds:
+        # Blocks on the building zones at the heights the survey measured on them.
+        buildings = site_stage.buildings(site_stage.read_zones(zones_json), clouds)
+        site_objects.add_buildings(scene, buildings)
     layout_json = report["stages"].get("layout", {}).get("layout")
     plants = planting.instance_layout(scene, layout_json) if layout_json else None
     objects = scan_objects.terrain_objects(scene) or scan_objects.scan_objects(scene)
@@ -76,6 +86,7 @@ def render_scene(scene_path: str | Path, out_dir: str | Path | None = None) -> d
         "blend": str(blend),
         "objects": [obj.name for obj in objects],
         "plant_instances": planting.instance_count(plants) if plants else 0,
+        "buildings": len(buildings),
         "timings_ms": {
             "build": round((built - started) * 1e3, 3),
             "render": round((rendered - built) * 1e3, 3),

@@ -102,6 +102,10 @@ def test_headless_render_of_a_planted_scene(tmp_path):
     # The plants and the park's four existing trees.
     assert len(doc["existing_trees"]) == 4
     assert report["render"]["plant_instances"] == len(doc["plants"]) + 4 > 4
+    # The park's building as a block on its footprint, as tall as the survey saw it.
+    assert report["render"]["buildings"] == 1
+    block = bpy.data.objects["Verdant Buildings"]
+    assert block.dimensions.z == pytest.approx(demo_site.DemoSite().building_height_m, abs=0.5)
     assert (tmp_path / "out" / "render" / "birdseye.png").exists()
     assert (tmp_path / "out" / "render" / "eye_level.png").exists()
     text = (tmp_path / "out" / "report.md").read_text()

@@ -321,3 +321,42 @@ def describe(report: dict[str, Any]) -> str:
     return (f"{report['zones']}: {report['width']} x {report['height']} cells of "
             f"{report['cell_size']:g} m ({parts}); {report['trees']} existing trees")
 
+
+
+def _inside(ring: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """Even-odd test of points (N, 2) against a ring (M, 2), vectorised over the points."""
+    inside = np.zeros(len(xy), dtype=bool)
+    x, y = xy[:, 0], xy[:, 1]
+    for (ax, ay), (bx, by) in zip(ring, np.roll(ring, 1, axis=0)):
+        crosses = (ay > y) != (by > y)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            at = (bx - ax) * (y - ay) / (by - ay) + ax
+        inside ^= crosses & (x < at)
+    return inside
+
+
+def buildings(zones_doc: dict[str, Any], clouds: list[Any]) -> list[dict[str, Any]]:
+    """The site's buildings as blocks for a 3-D scene: each building zone's outline (absolute,
+    simplified within half a cell) with its roof height, the 90th percentile of the survey
+    points on it, standing on the 10th percentile of those within 2 m around it. A building no
+    point falls on is left out (its height is unknown)."""
+    label = LABELS.index("building")
+    skip = [k for k in range(len(LABELS)) if k != label]
+    outlines = _native.vectorize_zones(raster(zones_doc), 0.5 * float(zones_doc["cell_size"]), skip)
+    if not outlines:
+        return []
+    xyz = np.vstack([np.asarray(c.points, dtype=np.float64) + np.asarray(c.origin) for c in clouds])
+    out = []
+    for outer, _holes, _label in outlines:
+        ring = np.asarray(outer, dtype=np.float64)
+        lo, hi = ring.min(axis=0) - 2.0, ring.max(axis=0) + 2.0
+        near = xyz[np.all((xyz[:, :2] >= lo) & (xyz[:, :2] <= hi), axis=1)]
+        on = _inside(ring, near[:, :2])
+        if on.sum() < 3 or (~on).sum() < 3:
+            continue
+        top = float(np.percentile(near[on, 2], 90))
+        base = float(np.percentile(near[~on, 2], 10))
+        if top > base:
+            out.append({"outline": ring.tolist(), "base_z": base, "top_z": top,
+                        "points": int(on.sum())})
+    return out

@@ -12,6 +12,7 @@ import pytest
 
 from verdant.core import demo_site, site
 from verdant.core.errors import FormatError
+from verdant.core.native import _native
 
 
 def square(x0, y0, side):
@@ -172,3 +173,31 @@ def test_classified_airborne_lidar_ground_against_the_files_classes(tmp_path):
     ground_points = classes == 2
     assert np.isin(labels[ground_points], ground_labels).mean() >= 0.9
     assert len(zones["trees"]) > 20
+
+
+def test_buildings_stand_on_their_footprints_at_the_surveyed_height():
+    # Known answer: a 10 x 8 m footprint whose roof points are 6 m above ground at 100 m.
+    plan = [([[0, 0], [30, 0], [30, 30], [0, 30]], [], site.LABELS.index("lawn")),
+            ([[10, 10], [20, 10], [20, 18], [10, 18]], [], site.LABELS.index("building"))]
+    grid = _native.rasterize_zones([(np.array(o, float), h, k) for o, h, k in plan], 0.5,
+                                   site.LABELS.index("outside"))
+    doc = {"_grid": np.asarray(grid.cells).reshape(grid.height, grid.width),
+           "origin": [grid.origin_x, grid.origin_y], "cell_size": 0.5}
+    rng = np.random.default_rng(1)
+    xy = rng.uniform(0, 30, (20000, 2))
+    roof = (xy[:, 0] > 10) & (xy[:, 0] < 20) & (xy[:, 1] > 10) & (xy[:, 1] < 18)
+    z = np.where(roof, 106.0, 100.0) + rng.normal(0, 0.02, len(xy))
+    cloud = _native.PointCloud(np.column_stack([xy, z - 100.0]).astype(np.float32),
+                               origin=(500000.0, 4000000.0, 100.0))
+    doc["origin"] = [doc["origin"][0] + 500000.0, doc["origin"][1] + 4000000.0]
+    blocks = site.buildings(doc, [cloud])
+    assert len(blocks) == 1
+    b = blocks[0]
+    assert b["top_z"] == pytest.approx(106.0, abs=0.1) and b["base_z"] == pytest.approx(100.0, abs=0.1)
+    ring = np.asarray(b["outline"]) - [500000.0, 4000000.0]
+    assert ring.min(axis=0) == pytest.approx([10, 10], abs=0.3)
+    assert ring.max(axis=0) == pytest.approx([20, 18], abs=0.3)
+    # No survey point on it: its height is unknown and it is left out.
+    bare = _native.PointCloud(np.column_stack([xy[~roof], z[~roof] - 100.0]).astype(np.float32),
+                              origin=(500000.0, 4000000.0, 100.0))
+    assert site.buildings(doc, [bare]) == []
