@@ -42,10 +42,9 @@ def render_scene(scene_path: str | Path, out_dir: str | Path | None = None) -> d
     print("[render] building the Blender scene")
     bpy.ops.wm.read_homefile(use_empty=True)
     scene = bpy.context.scene
-    clouds = []
-    for cloud in report["stages"].get("ingest", {}).get("clouds", []):
-        bpy.ops.verdant.import_scan(filepath=cloud["output"])
-        clouds.append(_native.read_cloud(cloud["output"])[0])
+    surveys = [cloud["output"] for cloud in report["stages"].get("ingest", {}).get("clouds", [])]
+    for survey in surveys:
+        bpy.ops.verdant.import_scan(filepath=survey)
     terrain = report["stages"].get("mesh", {}).get("outputs", {}).get("mesh")
     if terrain:
         bpy.ops.verdant.import_terrain(filepath=terrain)
@@ -55,8 +54,9 @@ def render_scene(scene_path: str | Path, out_dir: str | Path | None = None) -> d
             obj.hide_render = True
     buildings = []
     zones_json = report["stages"].get("site", {}).get("zones")
-    if zones_json and clouds:
+    if zones_json and surveys:
         # Blocks on the building zones at the heights the survey measured on them.
+        clouds = [_native.read_cloud(survey)[0] for survey in surveys]
         buildings = site_stage.buildings(site_stage.read_zones(zones_json), clouds)
         site_objects.add_buildings(scene, buildings)
     layout_json = report["stages"].get("layout", {}).get("layout")
