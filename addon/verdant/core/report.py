@@ -87,7 +87,8 @@ def markdown(report: dict[str, Any]) -> str:
         lines += ["## Render", "",
                   f"Cycles CPU, {render['samples']} samples, {render['resolution'][0]} x "
                   f"{render['resolution'][1]}: {images}; {render.get('plant_instances', 0)} plant "
-                  f"instances; build {_ms(render['timings_ms']['build'])}, render "
+                  f"instances (the existing trees among them), {render.get('buildings', 0)} "
+                  f"building{'' if render.get('buildings', 0) == 1 else 's'}; build {_ms(render['timings_ms']['build'])}, render "
                   f"{_ms(render['timings_ms']['render'])}.", ""]
     lines += [f"Total (stages without rendering): {_ms(timings.get('total'))}.", ""]
     return "\n".join(lines)
