@@ -300,6 +300,9 @@ void bind_layout(py::module_& m) {
         out["plants"] = plants;
         out["polygons_requested"] = r.polygons_requested;
         out["polygons_dropped"] = r.polygons_dropped;
+        out["polygons_shrunk"] = r.polygons_shrunk;
+        out["polygons_added"] = r.polygons_added;
+        out["polygons_added"] = r.polygons_added;
         out["heuristic"] = parts_dict(r.heuristic);
         out["final"] = parts_dict(r.final);
         out["history"] = r.history;

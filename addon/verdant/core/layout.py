@@ -300,6 +300,9 @@ def _metrics(plants, plantings, result, zones, rules, entry, tree_mix, shrub_mix
         "canopy_cover": round(crown_area / lawn, 4) if lawn else 0.0,
         "polygons": {"requested": result["polygons_requested"], "placed": len(polygons),
                      "no_room": result["polygons_dropped"],
+                     "shrunk_to_fit": result["polygons_shrunk"],
+                     "added_to_fill": result["polygons_added"],
+                     "added_to_fill": result["polygons_added"],
                      "by_type": counts(polygons, "type")},
         "trees": len(trees), "shrubs": len(shrubs),
         "herbaceous_plants": sum(m["count"] for m in plantings),
@@ -328,6 +331,7 @@ ZONE_COLOURS = {
     "road": (90, 90, 95), "path": (215, 200, 170), "paving": (200, 195, 185),
     "tree": (160, 200, 140), "steep": (190, 170, 140), "outside": (255, 255, 255),
 }
+BED_COLOURS = {"herbaceous": (222, 214, 150), "mulch": (176, 150, 118)}
 
 
 def write_png(path: str | os.PathLike[str], rgb: np.ndarray) -> None:
@@ -350,7 +354,8 @@ def write_png(path: str | os.PathLike[str], rgb: np.ndarray) -> None:
 
 def render_plan(doc: dict[str, Any], zones: dict[str, Any], path: str | os.PathLike[str],
                 max_pixels: int = 1600) -> dict[str, Any]:
-    """A top view: zones, planting polygons, tree and shrub crowns (north up)."""
+    """A top view: zones, planting beds (tinted by their herbaceous layer or mulch), the
+    existing trees kept, and tree and shrub crowns (north up)."""
     grid = zones["_grid"]
     h, w = grid.shape
     cell = float(zones["cell_size"])
@@ -379,6 +384,27 @@ def render_plan(doc: dict[str, Any], zones: dict[str, Any], path: str | os.PathL
         image[y0:y1, x0:x1][d <= rp] = colour
         image[y0:y1, x0:x1][(d <= rp) & (d > rp - 1.2)] = edge
 
+    def fill(ring, colour):
+        # Even-odd rule over the pixels of the ring's box, all crossings at once.
+        px = np.array([to_px(x, y) for x, y in ring])
+        x0, y0 = np.maximum(np.floor(px.min(axis=0)).astype(int), 0)
+        x1, y1 = np.minimum(np.ceil(px.max(axis=0)).astype(int) + 1, (iw, ih))
+        if x0 >= x1 or y0 >= y1:
+            return
+        yy, xx = np.mgrid[y0:y1, x0:x1] + 0.5
+        inside = np.zeros(xx.shape, dtype=bool)
+        for (ax, ay), (bx, by) in zip(px, np.roll(px, -1, axis=0)):
+            if ay == by:
+                continue
+            crosses = (ay > yy) != (by > yy)
+            at = ax + (yy - ay) * (bx - ax) / (by - ay)
+            inside ^= crosses & (xx < at)
+        image[y0:y1, x0:x1][inside] = colour
+
+    # Beds tinted by what fills them below the crowns: a herbaceous layer, or mulch.
+    herbaceous = {m["polygon"] for m in doc.get("plantings", [])}
+    for poly in doc["polygons"]:
+        fill(poly["vertices"], BED_COLOURS["herbaceous" if poly["id"] in herbaceous else "mulch"])
     for poly in doc["polygons"]:
         ring = np.asarray(poly["vertices"])
         closed = np.vstack([ring, ring[:1]])
@@ -388,6 +414,9 @@ def render_plan(doc: dict[str, Any], zones: dict[str, Any], path: str | os.PathL
                 px, py = to_px(*(a + t * (b - a)))
                 if 0 <= px < iw and 0 <= py < ih:
                     image[int(py), int(px)] = (120, 90, 40)
+    for tree in doc.get("existing_trees", []):  # kept trees: crown in grey-green, trunk dark
+        disk(tree["x"], tree["y"], tree["crown_diameter_m"] / 2, (118, 150, 110), (70, 95, 65))
+        disk(tree["x"], tree["y"], 0.35, (70, 60, 45), (70, 60, 45))
     for plant in sorted(doc["plants"], key=lambda x: x["form"] in TREE_FORMS):
         tree = plant["form"] in TREE_FORMS
         disk(plant["x"], plant["y"], plant["crown_diameter_m"] / 2,

@@ -38,7 +38,12 @@ double ms_since(Clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
 }
 
-double dist(Vec2 a, Vec2 b) { return std::hypot(a.x - b.x, a.y - b.y); }
+// sqrt of the sum, not std::hypot: no overflow is possible at site scales and hypot was a
+// fifth of the layout's time.
+double dist(Vec2 a, Vec2 b) {
+  const double dx = a.x - b.x, dy = a.y - b.y;
+  return std::sqrt(dx * dx + dy * dy);
+}
 
 // ---------------------------------------------------------------------------------------------
 // The scoring grid: the zone raster resampled to the score cell. A coarse cell is layout area
@@ -173,9 +178,10 @@ double edge_distance(const Ring& ring, Vec2 p) {
     const double len2 = ex * ex + ey * ey;
     double t = len2 > 0 ? ((p.x - a.x) * ex + (p.y - a.y) * ey) / len2 : 0.0;
     t = std::clamp(t, 0.0, 1.0);
-    best = std::min(best, std::hypot(p.x - (a.x + t * ex), p.y - (a.y + t * ey)));
+    const double dx = p.x - (a.x + t * ex), dy = p.y - (a.y + t * ey);
+    best = std::min(best, dx * dx + dy * dy);
   }
-  return best;
+  return std::sqrt(best);
 }
 
 Ring rotate(const Ring& ring, double angle) {
@@ -229,12 +235,13 @@ Ring blob(std::mt19937_64& rng, double area) {
   return r;
 }
 
-double segment_distance(Vec2 p, Vec2 a, Vec2 b) {
+double segment_distance2(Vec2 p, Vec2 a, Vec2 b) {
   const double ex = b.x - a.x, ey = b.y - a.y;
   const double len2 = ex * ex + ey * ey;
   const double t =
       len2 > 0 ? std::clamp(((p.x - a.x) * ex + (p.y - a.y) * ey) / len2, 0.0, 1.0) : 0.0;
-  return std::hypot(p.x - (a.x + t * ex), p.y - (a.y + t * ey));
+  const double dx = p.x - (a.x + t * ex), dy = p.y - (a.y + t * ey);
+  return dx * dx + dy * dy;
 }
 
 // Masks of every rotation: the cells the polygon covers any part of (its inside by scanlines,
@@ -286,10 +293,10 @@ void build_masks(Shape& s, int rotations, double cell, double gap) {
         for (int dc = c0; dc <= c1; ++dc) {
           std::uint8_t& v = at(dc, dr);
           if (v == 1) continue;
-          const double d = segment_distance({dc * cell, dr * cell}, a, b);
-          if (d <= half_diagonal) {
+          const double d2 = segment_distance2({dc * cell, dr * cell}, a, b);
+          if (d2 <= half_diagonal * half_diagonal) {
             v = 1;
-          } else if (d <= r) {
+          } else if (d2 <= r * r) {
             v = 2;
           }
         }
@@ -332,25 +339,29 @@ struct Pool {
   std::vector<int> drawn;
   int total = 0;
   bool empty() const { return species.empty(); }
-  std::size_t draw(std::mt19937_64& rng) const {
+  // Draws an entry whose crown is at most `crown_limit`; species.size() when none is.
+  std::size_t draw(std::mt19937_64& rng, double crown_limit = kInf) const {
     std::uniform_real_distribution<double> u(0.0, 1.0);
     double sum = 0;
     thread_local std::vector<double> weight;
     weight.resize(species.size());
+    std::size_t last = species.size();
     for (std::size_t e = 0; e < species.size(); ++e) {
       // The share, raised for species behind their share and lowered for those ahead: the
       // mix stays close to Q without always drawing the one broad crown that fits nowhere.
       const double expected = share[e] * (total + 1);
       const double behind = std::clamp((expected - drawn[e]) / (expected + 1.0), -0.45, 1.0);
-      weight[e] = share[e] * (1.0 + 2.0 * behind);
+      weight[e] = crown[e] <= crown_limit ? share[e] * (1.0 + 2.0 * behind) : 0.0;
+      if (weight[e] > 0) last = e;
       sum += weight[e];
     }
+    if (last == species.size()) return last;
     double x = u(rng) * sum;
     for (std::size_t e = 0; e < species.size(); ++e) {
       x -= weight[e];
-      if (x <= 0) return e;
+      if (x <= 0 && weight[e] > 0) return e;
     }
-    return species.size() - 1;
+    return last;
   }
   void count(std::size_t entry) {
     ++drawn[entry];
@@ -442,7 +453,8 @@ void fill_layer(const Ring& ring, double r_out, Pool& pool, Layer layer, double 
            (static_cast<std::int64_t>(std::floor(p.y / cell)) & 0xffffffff);
   };
   const auto fits = [&](Vec2 p, double crown) {
-    if (std::hypot(p.x, p.y) > r_out || !point_in(ring, p) || edge_distance(ring, p) < crown) {
+    if (p.x * p.x + p.y * p.y > r_out * r_out || !point_in(ring, p) ||
+        edge_distance(ring, p) < crown) {
       return false;
     }
     const std::int64_t cx = static_cast<std::int64_t>(std::floor(p.x / cell));
@@ -472,11 +484,44 @@ void fill_layer(const Ring& ring, double r_out, Pool& pool, Layer layer, double 
     active.push_back(static_cast<int>(mine.size()) - 1);
   };
   const int tries = 24;
+  // Seed sites: a lattice over the polygon with each point's room to the outline, so a seed
+  // is drawn among the points where its crown fits instead of by luck in the bounding box
+  // (a narrow bed has little area where a broad crown fits, and it is that area that counts).
+  // About 400 points, whatever the polygon's size.
+  struct Site {
+    Vec2 p;
+    double room;
+  };
+  std::vector<Site> sites;
+  {
+    const double area = std::abs(ring_area(ring));
+    const double step = std::max(0.1, std::sqrt(area / 400.0));
+    const int n = static_cast<int>(std::ceil(r_out / step));
+    const double jitter = u(rng);
+    for (int r = -n; r <= n; ++r) {
+      for (int c = -n; c <= n; ++c) {
+        const Vec2 p{(c + 0.5 * jitter) * step, (r + 0.5 * jitter) * step};
+        if (p.x * p.x + p.y * p.y > r_out * r_out || !point_in(ring, p)) continue;
+        sites.push_back({p, edge_distance(ring, p)});
+      }
+    }
+  }
+  double widest = 0;
+  for (const Site& st : sites) widest = std::max(widest, st.room);
+  std::vector<std::size_t> roomy;
   // Seeds anywhere in the polygon, again and again, so pockets cut off by blockers fill too.
   for (int round = 0; round < 6; ++round) {
     for (int attempt = 0; attempt < 40; ++attempt) {
-      const std::size_t e = pool.draw(rng);
-      const Vec2 p{(2 * u(rng) - 1) * r_out, (2 * u(rng) - 1) * r_out};
+      const std::size_t e = pool.draw(rng, widest);
+      if (e >= pool.species.size()) break;  // no crown of this layer fits the polygon
+      roomy.clear();
+      for (std::size_t k = 0; k < sites.size(); ++k) {
+        if (sites[k].room >= pool.crown[e]) roomy.push_back(k);
+      }
+      const Vec2 p =
+          sites[roomy[static_cast<std::size_t>(u(rng) * static_cast<double>(roomy.size())) %
+                      roomy.size()]]
+              .p;
       if (fits(p, pool.crown[e])) {
         add(p, e);
         break;
@@ -534,6 +579,11 @@ struct Problem {
   // Per layer: species by crown, largest first, for the feasibility test of the assignment.
   std::array<std::vector<int>, 2> by_crown;
   std::vector<int> crown_rank;  // position of each species in its layer's by_crown
+  double min_area = 0;          // the heuristic shrinks a polygon no further than this
+  std::size_t requested = 0;    // shapes[0, requested) are asked for, the rest a reserve
+  double target_area = 0;       // the reserve is drawn on until the beds cover this much
+  int shrunk = 0;               // polygons the heuristic shrank to find room
+  int added = 0;                // reserve polygons placed to make up the fill
 
   const std::vector<std::pair<double, int>>& candidates_for(int drawn, int community) const {
     return candidates[static_cast<std::size_t>(drawn) * (communities + 1) +
@@ -867,6 +917,7 @@ class MaxTree {
     t_[i] = v;
     for (i >>= 1; i >= 1; i >>= 1) t_[i] = std::max(t_[2 * i], t_[2 * i + 1]);
   }
+  float max() const { return t_[1]; }
   // size() when there is none.
   std::size_t first_at_least(std::size_t from, float x) const { return find(1, 0, size_, from, x); }
 
@@ -913,11 +964,18 @@ std::vector<Pose> heuristic(Problem& p, std::vector<int>& dropped, ProgressRepor
                    [](const Candidate& a, const Candidate& b) { return a.d < b.d; });
 
   const std::size_t m = p.shapes.size();
+  // The requested polygons largest first, then the reserve, largest first, drawn on only
+  // while the beds cover less than the fill target (shrunk beds leave room for more).
+  const std::size_t requested = std::min(p.requested, m);
   std::vector<std::size_t> by_size(m);
   std::iota(by_size.begin(), by_size.end(), 0);
-  std::stable_sort(by_size.begin(), by_size.end(), [&](std::size_t a, std::size_t b) {
+  const auto larger = [&](std::size_t a, std::size_t b) {
     return p.shapes[a].area > p.shapes[b].area;
-  });
+  };
+  std::stable_sort(by_size.begin(), by_size.begin() + static_cast<std::ptrdiff_t>(requested),
+                   larger);
+  std::stable_sort(by_size.begin() + static_cast<std::ptrdiff_t>(requested), by_size.end(), larger);
+  double placed_area = 0;
   std::vector<Pose> poses(m);
   std::vector<bool> placed(m, false);
   std::vector<Count> occupancy(g.layout.size(), 0), halo(g.layout.size(), 0);
@@ -949,138 +1007,169 @@ std::vector<Pose> heuristic(Problem& p, std::vector<int>& dropped, ProgressRepor
   };
   for (std::size_t k = 0; k < positions.size(); ++k) eligible.set(k, key(k));
   const int ring_width = std::max(1, static_cast<int>(std::round(2.0 / g.cell)));
+  // A polygon that finds no room is shrunk and tried again, down to the smallest bed the
+  // polygons were drawn with: on a lawn cut up by paths and root protection zones the beds
+  // then follow the room there is instead of leaving it empty.
+  const auto shrink = [&](Shape& s, double factor) {
+    factor = std::max(factor, std::sqrt(p.min_area / s.area));
+    if (!(factor < 1.0 - 1e-9)) return false;
+    for (Vec2& v : s.local) v = {v.x * factor, v.y * factor};
+    s.area *= factor * factor;
+    s.r_in *= factor;
+    s.r_out *= factor;
+    build_masks(s, rotations, g.cell, opt.gap_m);
+    return true;
+  };
+  constexpr double kShrink = 0.85;
   for (std::size_t order = 0; order < m; ++order) {
     progress.update(0.3 * static_cast<double>(order) / static_cast<double>(m));
     const std::size_t i = by_size[order];
-    const Shape& shape = p.shapes[i];
-    if (shape.r_in >= failed_r_in) {  // a larger polygon found no room: neither will this one
-      dropped.push_back(static_cast<int>(i));
-      continue;
+    Shape& shape = p.shapes[i];
+    const bool reserve = order >= requested;
+    if (reserve) {
+      if (placed_area >= p.target_area) break;
+      if (shape.mask.empty()) build_masks(shape, rotations, g.cell, opt.gap_m);
     }
-    double best_score = -kInf;
-    Pose best;
-    int first_ring = -1;
-    int feasible_positions = 0;
-    const float need = static_cast<float>(shape.r_in);
-    for (std::size_t k = eligible.first_at_least(0, need); k < positions.size();
-         k = eligible.first_at_least(k + 1, need)) {
-      const Candidate& cand = positions[k];
-      const int ring = static_cast<int>(cand.d) / ring_width;
-      // The hierarchy: the first ring with room and the next two, at most kLookAhead feasible
-      // positions of them (rings grow with the site; the work per polygon must not).
-      if (first_ring >= 0 && (ring > first_ring + 2 || feasible_positions >= kLookAhead)) break;
-      const std::size_t cell = g.index(cand.c, cand.r);
-      if (occupancy[cell] > 0) {
-        eligible.set(k, key(k));
-        continue;
+    const double drawn_area = shape.area;
+    for (;;) {
+      if (shape.r_in >= failed_r_in) {  // a larger polygon found no room: neither will this one
+        if (shrink(shape, std::min(kShrink, 0.95 * failed_r_in / shape.r_in))) continue;
+        if (!reserve) dropped.push_back(static_cast<int>(i));
+        break;
       }
-      const double free_b = g.free_m[cell];
-      if (free_b < shape.r_in - g.cell) {  // non-layout area inside: infeasible
-        room[k] = static_cast<float>(free_b);
-        eligible.set(k, key(k));
-        continue;
-      }
-      const Vec2 here = g.centre(cand.c, cand.r);
-      bool clear = true;
-      // Room here: no more than the distance to B, nor to the inscribed disk of any placed
-      // polygon (which lies inside it).
-      double free_room = free_b;
-      const int64_t hx = static_cast<int64_t>(std::floor(here.x / hcell));
-      const int64_t hy = static_cast<int64_t>(std::floor(here.y / hcell));
-      for (int64_t dy = -1; dy <= 1; ++dy) {
-        for (int64_t dx = -1; dx <= 1; ++dx) {
-          const auto it = hash.find(((hx + dx) << 32) ^ ((hy + dy) & 0xffffffff));
-          if (it == hash.end()) continue;
-          for (int j : it->second) {
-            const double d = dist(here, centres[static_cast<std::size_t>(j)]);
-            const Shape& other =
-                p.shapes[static_cast<std::size_t>(owners[static_cast<std::size_t>(j)])];
-            free_room = std::min(free_room, d - other.r_in);
-            if (d < shape.r_out + other.r_out + opt.gap_m + 2 * g.cell) clear = false;
-          }
+      double best_score = -kInf;
+      Pose best;
+      int first_ring = -1;
+      int feasible_positions = 0;
+      const float need = static_cast<float>(shape.r_in);
+      for (std::size_t k = eligible.first_at_least(0, need); k < positions.size();
+           k = eligible.first_at_least(k + 1, need)) {
+        const Candidate& cand = positions[k];
+        const int ring = static_cast<int>(cand.d) / ring_width;
+        // The hierarchy: the first ring with room and the next two, at most kLookAhead feasible
+        // positions of them (rings grow with the site; the work per polygon must not).
+        if (first_ring >= 0 && (ring > first_ring + 2 || feasible_positions >= kLookAhead)) break;
+        const std::size_t cell = g.index(cand.c, cand.r);
+        if (occupancy[cell] > 0) {
+          eligible.set(k, key(k));
+          continue;
         }
-      }
-      room[k] = static_cast<float>(free_room);
-      if (free_room < shape.r_in) {
-        eligible.set(k, key(k));
-        continue;
-      }
-      bool any_rotation = false;
-      const bool free_of_b = free_b >= shape.r_out + 1.5 * g.cell;
-      for (int rot = 0; rot < rotations; ++rot) {
-        double score;
-        if (!(free_of_b && clear)) {
-          // Cheap rejection first: a vertex or edge midpoint on B or on another polygon.
-          bool hit = false;
-          for (const Offset& o : shape.probe[static_cast<std::size_t>(rot)]) {
-            const int cc = cand.c + o.dc, rr = cand.r + o.dr;
-            if (!g.inside(cc, rr) || !g.layout[g.index(cc, rr)] || occupancy[g.index(cc, rr)] > 0) {
-              hit = true;
-              break;
+        const double free_b = g.free_m[cell];
+        if (free_b < shape.r_in - g.cell) {  // non-layout area inside: infeasible
+          room[k] = static_cast<float>(free_b);
+          eligible.set(k, key(k));
+          continue;
+        }
+        const Vec2 here = g.centre(cand.c, cand.r);
+        bool clear = true;
+        // Room here: no more than the distance to B, nor to the inscribed disk of any placed
+        // polygon (which lies inside it).
+        double free_room = free_b;
+        const int64_t hx = static_cast<int64_t>(std::floor(here.x / hcell));
+        const int64_t hy = static_cast<int64_t>(std::floor(here.y / hcell));
+        for (int64_t dy = -1; dy <= 1; ++dy) {
+          for (int64_t dx = -1; dx <= 1; ++dx) {
+            const auto it = hash.find(((hx + dx) << 32) ^ ((hy + dy) & 0xffffffff));
+            if (it == hash.end()) continue;
+            for (int j : it->second) {
+              const double d = dist(here, centres[static_cast<std::size_t>(j)]);
+              const Shape& other =
+                  p.shapes[static_cast<std::size_t>(owners[static_cast<std::size_t>(j)])];
+              free_room = std::min(free_room, d - other.r_in);
+              if (d < shape.r_out + other.r_out + opt.gap_m + 2 * g.cell) clear = false;
             }
           }
-          if (hit) continue;
         }
-        if (free_of_b && clear) {
-          score = opt.weights[0] + opt.weights[1];  // every cell on lawn, none near others
-        } else {
-          const PolygonCounts n = count_cells(
-              g, shape.mask[static_cast<std::size_t>(rot)], cand.c, cand.r,
-              [&](std::size_t j) { return occupancy[j]; }, [&](std::size_t j) { return halo[j]; });
-          if (n.on_b > 0 || n.overlap > 0) continue;  // the rules: never on B, never overlapping
-          score = polygon_score(n, opt.weights);
+        room[k] = static_cast<float>(free_room);
+        if (free_room < shape.r_in) {
+          eligible.set(k, key(k));
+          continue;
         }
-        any_rotation = true;
-        if (first_ring < 0) first_ring = ring;
-        if (score > best_score) {
-          best_score = score;
-          best = {cand.c, cand.r, rot, -1};
-        }
-        if (free_of_b && clear) break;  // every rotation scores the same here
-      }
-      if (!any_rotation) {
-        failed[k] = std::min(failed[k], static_cast<float>(shape.r_in));
-        eligible.set(k, key(k));
-      }
-      feasible_positions += any_rotation;
-    }
-    if (first_ring < 0) {
-      failed_r_in = std::min(failed_r_in, shape.r_in);
-      dropped.push_back(static_cast<int>(i));
-      continue;
-    }
-    // Refinement: the cells around the best and the rotations beside its own (nothing to gain
-    // where it already scores the most a polygon can).
-    if (best_score < opt.weights[0] + opt.weights[1] - 1e-12) {
-      const Pose base = best;
-      for (int dr = -stride; dr <= stride; ++dr) {
-        for (int dc = -stride; dc <= stride; ++dc) {
-          for (int turn = -1; turn <= 1; ++turn) {
-            const int c = base.c + dc, r = base.r + dr;
-            const int rot = ((base.k + turn) % rotations + rotations) % rotations;
-            if (!g.inside(c, r) || (dc == 0 && dr == 0 && turn == 0)) continue;
+        bool any_rotation = false;
+        const bool free_of_b = free_b >= shape.r_out + 1.5 * g.cell;
+        for (int rot = 0; rot < rotations; ++rot) {
+          double score;
+          if (!(free_of_b && clear)) {
+            // Cheap rejection first: a vertex or edge midpoint on B or on another polygon.
+            bool hit = false;
+            for (const Offset& o : shape.probe[static_cast<std::size_t>(rot)]) {
+              const int cc = cand.c + o.dc, rr = cand.r + o.dr;
+              if (!g.inside(cc, rr) || !g.layout[g.index(cc, rr)] ||
+                  occupancy[g.index(cc, rr)] > 0) {
+                hit = true;
+                break;
+              }
+            }
+            if (hit) continue;
+          }
+          if (free_of_b && clear) {
+            score = opt.weights[0] + opt.weights[1];  // every cell on lawn, none near others
+          } else {
             const PolygonCounts n = count_cells(
-                g, shape.mask[static_cast<std::size_t>(rot)], c, r,
+                g, shape.mask[static_cast<std::size_t>(rot)], cand.c, cand.r,
                 [&](std::size_t j) { return occupancy[j]; },
                 [&](std::size_t j) { return halo[j]; });
-            if (n.on_b > 0 || n.overlap > 0) continue;
-            const double score = polygon_score(n, opt.weights);
-            if (score > best_score + 1e-12) {
-              best_score = score;
-              best = {c, r, rot, -1};
+            if (n.on_b > 0 || n.overlap > 0) continue;  // the rules: never on B, never overlapping
+            score = polygon_score(n, opt.weights);
+          }
+          any_rotation = true;
+          if (first_ring < 0) first_ring = ring;
+          if (score > best_score) {
+            best_score = score;
+            best = {cand.c, cand.r, rot, -1};
+          }
+          if (free_of_b && clear) break;  // every rotation scores the same here
+        }
+        if (!any_rotation) {
+          failed[k] = std::min(failed[k], static_cast<float>(shape.r_in));
+          eligible.set(k, key(k));
+        }
+        feasible_positions += any_rotation;
+      }
+      if (first_ring < 0) {
+        failed_r_in = std::min(failed_r_in, shape.r_in);
+        // Straight to the widest room any position may still have, when that is narrower.
+        if (shrink(shape, std::min(kShrink, eligible.max() / shape.r_in))) continue;
+        if (!reserve) dropped.push_back(static_cast<int>(i));
+        break;
+      }
+      // Refinement: the cells around the best and the rotations beside its own (nothing to gain
+      // where it already scores the most a polygon can).
+      if (best_score < opt.weights[0] + opt.weights[1] - 1e-12) {
+        const Pose base = best;
+        for (int dr = -stride; dr <= stride; ++dr) {
+          for (int dc = -stride; dc <= stride; ++dc) {
+            for (int turn = -1; turn <= 1; ++turn) {
+              const int c = base.c + dc, r = base.r + dr;
+              const int rot = ((base.k + turn) % rotations + rotations) % rotations;
+              if (!g.inside(c, r) || (dc == 0 && dr == 0 && turn == 0)) continue;
+              const PolygonCounts n = count_cells(
+                  g, shape.mask[static_cast<std::size_t>(rot)], c, r,
+                  [&](std::size_t j) { return occupancy[j]; },
+                  [&](std::size_t j) { return halo[j]; });
+              if (n.on_b > 0 || n.overlap > 0) continue;
+              const double score = polygon_score(n, opt.weights);
+              if (score > best_score + 1e-12) {
+                best_score = score;
+                best = {c, r, rot, -1};
+              }
             }
           }
         }
       }
+      poses[i] = best;
+      placed[i] = true;
+      paint(g, shape.mask[static_cast<std::size_t>(best.k)], best.c, best.r, occupancy, touched);
+      paint(g, shape.halo[static_cast<std::size_t>(best.k)], best.c, best.r, halo, touched);
+      const Vec2 centre = g.centre(best.c, best.r);
+      centres.push_back(centre);
+      owners.push_back(static_cast<int>(i));
+      hash[hkey(centre.x, centre.y)].push_back(static_cast<int>(centres.size()) - 1);
+      if (shape.area < drawn_area) ++p.shrunk;
+      p.added += reserve;
+      placed_area += shape.area;
+      break;
     }
-    poses[i] = best;
-    placed[i] = true;
-    paint(g, shape.mask[static_cast<std::size_t>(best.k)], best.c, best.r, occupancy, touched);
-    paint(g, shape.halo[static_cast<std::size_t>(best.k)], best.c, best.r, halo, touched);
-    const Vec2 centre = g.centre(best.c, best.r);
-    centres.push_back(centre);
-    owners.push_back(static_cast<int>(i));
-    hash[hkey(centre.x, centre.y)].push_back(static_cast<int>(centres.size()) - 1);
   }
   std::vector<Pose> kept;
   std::vector<Shape> shapes;
@@ -1168,8 +1257,13 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
   const int m =
       std::max(1, static_cast<int>(std::round(opt.fill_fraction * grid.lawn_m2 / mean_area)));
   result.polygons_requested = m;
+  problem.min_area = 0.25 * mean_area;
+  problem.requested = static_cast<std::size_t>(m);
+  problem.target_area = opt.fill_fraction * grid.lawn_m2;
+  // The reserve: twice as many again, for the room that shrunk beds leave.
+  const int drawn = 3 * m;
   std::lognormal_distribution<double> size(std::log(mean_area) - 0.08, 0.4);
-  for (int i = 0; i < m; ++i) {
+  for (int i = 0; i < drawn; ++i) {
     Shape s;
     s.area = std::clamp(size(rng), 0.25 * mean_area, 4.0 * mean_area);
     s.local = blob(rng, s.area);
@@ -1192,6 +1286,8 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
   std::vector<int> dropped;
   std::vector<Pose> poses = heuristic(problem, dropped, progress);
   result.polygons_dropped = static_cast<int>(dropped.size());
+  result.polygons_shrunk = problem.shrunk;
+  result.polygons_added = problem.added;
   if (poses.empty()) {
     throw Error("no planting polygon fits on the lawn (the smallest, " +
                 std::to_string(static_cast<int>(mean_area * 0.25)) +

@@ -131,18 +131,29 @@ TEST(Layout, SpeciesSharesAreKeptAndNoSpeciesExceedsTheCap) {
   o.max_species_share = 0.25;  // six tree species can meet it (6 x 25 % > 100 %)
   const LayoutResult r = plan_layout(park(), species, o);
   std::map<int, int> trees;
-  int total = 0;
+  int total = 0, rooms_for_0 = 0;
   for (const auto& p : r.plants) {
     if (species[static_cast<std::size_t>(p.species)].layer == Layer::Tree) {
       ++trees[p.species];
       ++total;
+      rooms_for_0 += p.slot_radius_m >= species[0].crown_radius_m;
     }
   }
   ASSERT_GT(total, 10);
   EXPECT_EQ(r.over_quota, 0);
   // The cap moves the excess to smaller-crowned species (they fit its rooms).
-  EXPECT_LE(trees[0], static_cast<int>(std::floor(0.25 * total)));
-  EXPECT_GE(trees[0], static_cast<int>(std::floor(0.25 * total)) - 1);  // and no further
+  const int cap = static_cast<int>(std::floor(0.25 * total));
+  EXPECT_LE(trees[0], cap);
+  // And no further: species 0 keeps its cap, or its share of the rooms broad enough for it,
+  // which it shares with the trees of its size class (crowns down to 75 % of its own).
+  double class_share = 0;
+  for (const auto& sp : species) {
+    if (sp.layer == Layer::Tree && sp.crown_radius_m >= 0.75 * species[0].crown_radius_m)
+      class_share += sp.share;
+  }
+  const int its_rooms = static_cast<int>(std::floor(rooms_for_0 * species[0].share / class_share));
+  EXPECT_GE(trees[0], std::min(cap, its_rooms) - 1);
+  EXPECT_GE(rooms_for_0, 3);
 }
 
 TEST(Layout, SiteWithoutLawnOrRoomIsAnError) {
@@ -152,6 +163,39 @@ TEST(Layout, SiteWithoutLawnOrRoomIsAnError) {
   // A lawn strip one cell wide: no polygon fits.
   for (int c = 0; c < z.width; ++c) z.cells[static_cast<std::size_t>(10 * z.width + c)] = 0;
   EXPECT_THROW(plan_layout(z, palette(), options(1, false)), verdant::Error);
+}
+
+// Lawn strips 12 m wide between 3 m paths: beds drawn at 300 m2 (about 10 m across) cannot lie
+// in them whole, so the heuristic shrinks them to the room there is instead of leaving the
+// strips bare.
+ZoneRaster strips() {
+  ZoneRaster z = park();
+  for (int r = 0; r < z.height; ++r) {
+    for (int c = 0; c < z.width; ++c) {
+      const double y = (r + 0.5) * 0.5;
+      auto& cell = z.cells[static_cast<std::size_t>(r * z.width + c)];
+      cell = static_cast<std::uint8_t>(std::fmod(y, 15.0) < 3.0 ? Zone::Path : Zone::Lawn);
+    }
+  }
+  return z;
+}
+
+TEST(Layout, PolygonsTooBroadForTheLawnAreShrunkToFit) {
+  LayoutOptions o = options(3, false);
+  o.mean_polygon_area_m2 = 300.0;
+  const LayoutResult r = plan_layout(strips(), palette(), o);
+  EXPECT_GT(r.polygons_shrunk, r.polygons_requested / 2);
+  double planted = 0;
+  for (const auto& p : r.polygons) {
+    planted += p.area_m2;
+    EXPECT_GE(p.area_m2, 0.25 * 300.0 - 1e-6);  // never below the smallest bed drawn
+  }
+  // 80 % of the site is lawn (7,680 m2); the beds, asked for 55 % of it, get at least 35 %.
+  EXPECT_GT(planted, 0.35 * 7680.0);
+  EXPECT_EQ(check_layout(strips(), r.polygons, r.plants, palette()).total(), 0);
+  // On an open lawn most beds keep the size they were drawn with.
+  const LayoutResult open = plan_layout(park(), palette(), o);
+  EXPECT_LT(open.polygons_shrunk, open.polygons_requested / 2);
 }
 
 TEST(Layout, BadOptionsAndSpeciesAreRefused) {

@@ -111,6 +111,64 @@ def edge_distance(ring, points):
     return best
 
 
+def read_png(path):
+    """RGB rows of a PNG written with filter 0 (as write_png does), top row first."""
+    import struct
+    import zlib
+    data = Path(path).read_bytes()
+    pos, idat, size = 8, b"", None
+    while pos < len(data):
+        n, kind = struct.unpack(">I4s", data[pos:pos + 8])
+        body = data[pos + 8:pos + 8 + n]
+        if kind == b"IHDR":
+            size = struct.unpack(">II", body[:8])
+        elif kind == b"IDAT":
+            idat += body
+        pos += 12 + n
+    w, h = size
+    raw = np.frombuffer(zlib.decompress(idat), dtype=np.uint8).reshape(h, 1 + 3 * w)
+    assert (raw[:, 0] == 0).all()
+    return raw[:, 1:].reshape(h, w, 3)
+
+
+def test_plan_png_shows_beds_and_crowns(tmp_path):
+    zones = park_zones(tmp_path)
+    out, doc = run_layout(tmp_path, zones)
+    image = read_png(out.with_suffix(".png"))
+    zones_doc = site.read_zones(zones)
+    ox = zones_doc["origin"][0] - doc["origin"][0]
+    oy = zones_doc["origin"][1] - doc["origin"][1]
+    k = doc["plan_png"]["pixels_per_m"]
+
+    def pixel(x, y):
+        return tuple(image[image.shape[0] - 1 - int((y - oy) * k), int((x - ox) * k)])
+
+    xy = np.array([[p["x"], p["y"]] for p in doc["plants"]])
+    r = np.array([p["crown_diameter_m"] / 2 for p in doc["plants"]])
+    herbaceous = {m["polygon"] for m in doc["plantings"]}
+    checked = 0
+    for poly in doc["polygons"]:
+        ring = np.asarray(poly["vertices"])
+        lo, hi = ring.min(axis=0), ring.max(axis=0)
+        grid = np.mgrid[lo[0]:hi[0]:0.5, lo[1]:hi[1]:0.5].reshape(2, -1).T
+        grid = grid[inside_ring(ring, grid) & (edge_distance(ring, grid) > 0.5)]
+        if len(xy):
+            clear = (np.hypot(grid[:, None, 0] - xy[None, :, 0], grid[:, None, 1] - xy[None, :, 1])
+                     > r[None, :] + 0.5).all(axis=1)
+            grid = grid[clear]
+        if len(grid):  # bare ground of the bed, between the crowns
+            kind = "herbaceous" if poly["id"] in herbaceous else "mulch"
+            assert pixel(*grid[0]) == layout.BED_COLOURS[kind], poly["id"]
+            checked += 1
+    assert checked >= len(doc["polygons"]) // 2
+    for p in doc["plants"]:
+        colour = pixel(p["x"], p["y"])
+        assert colour in ((60, 130, 60), (120, 175, 90)), (p, colour)
+    lawn = [(x, y) for x in np.arange(1, 89, 2.0) for y in np.arange(1, 89, 2.0)
+            if pixel(x, y) == layout.ZONE_COLOURS["lawn"]]
+    assert lawn, "open lawn stays lawn-coloured"
+
+
 def test_same_seed_same_bytes_other_seed_other_layout(tmp_path):
     zones = park_zones(tmp_path)
     a, _ = run_layout(tmp_path, zones, seed=4)

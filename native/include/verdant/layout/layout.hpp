@@ -180,7 +180,9 @@ struct LayoutResult {
   std::vector<PlacedPolygon> polygons;
   std::vector<PlacedPlant> plants;
   int polygons_requested = 0;
-  int polygons_dropped = 0;     // found no room anywhere
+  int polygons_dropped = 0;     // found no room anywhere, even at the smallest size
+  int polygons_shrunk = 0;      // placed smaller than drawn, to fit the room there was
+  int polygons_added = 0;       // placed beyond those requested, to make up the fill target
   ObjectiveParts heuristic;     // the inner heuristic alone
   ObjectiveParts final;         // after PSO (equal to heuristic when optimise is false)
   std::vector<double> history;  // best J after each PSO iteration
