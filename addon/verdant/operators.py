@@ -8,7 +8,7 @@ from pathlib import Path
 import bpy
 from bpy_extras.io_utils import ImportHelper
 
-from . import scan_objects
+from . import flow, properties, scan_objects
 from .core import ingest as core_ingest
 from .core import surface as core_surface
 from .core.errors import EXPECTED_ERRORS
@@ -110,9 +110,250 @@ class VERDANT_OT_import_terrain(bpy.types.Operator, ImportHelper):
         return {"FINISHED"}
 
 
+class _Step:
+    """An operator that runs one step of the flow: progress in the window, an expected error
+    (bad input, a step that did not converge) as an error report, never a traceback."""
+
+    def run(self, context, work):
+        window_manager = context.window_manager
+        window_manager.progress_begin(0, 100)
+        try:
+            return work(lambda fraction: window_manager.progress_update(int(fraction * 100)))
+        except EXPECTED_ERRORS as error:
+            self.report({"ERROR"}, " ".join(str(error).split()))
+            return None
+        finally:
+            window_manager.progress_end()
+
+
+def _object_mode(cls, context, what):
+    if context.mode != "OBJECT":
+        cls.poll_message_set(f"Switch to Object Mode to {what}")
+        return False
+    return True
+
+
+class VERDANT_OT_register_scans(_Step, bpy.types.Operator):
+    """Register the selected scans onto the active one, from where they stand now, and move
+    each that converged"""
+
+    bl_idname = "verdant.register_scans"
+    bl_label = "Register Scans"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        if not _object_mode(cls, context, "register scans"):
+            return False
+        active = context.active_object
+        if active is None or active.get(scan_objects.OBJECT_KIND_KEY) != "scan":
+            cls.poll_message_set("Make the scan to register onto the active object")
+            return False
+        if not any(o is not active and o.get(scan_objects.OBJECT_KIND_KEY) == "scan"
+                   for o in context.selected_objects):
+            cls.poll_message_set("Select the scans to register as well as the active one")
+            return False
+        return True
+
+    def execute(self, context):
+        target = context.active_object
+        sources = [o for o in context.selected_objects
+                   if o is not target and o.get(scan_objects.OBJECT_KIND_KEY) == "scan"]
+
+        def work(progress):
+            options = properties.registration_options(context.scene.verdant)
+            return flow.register_objects(context.scene, target, sources, options, progress)
+
+        results = self.run(context, work)
+        if results is None:
+            return {"CANCELLED"}
+        flow.remember(context.scene, "register", {"pairs": results})
+        moved = [r for r in results if r["converged"]]
+        for r in results:
+            if not r["converged"]:
+                self.report({"WARNING"}, f"{r['source']} did not converge ({r['stop_reason']}); "
+                            "left where it was: move it closer by hand or try Global Search")
+        if not moved:
+            return {"CANCELLED"}
+        self.report({"INFO"}, "Registered " + ", ".join(
+            f"{r['source']} (fitness {r['fitness']:.2f}, RMSE {r['inlier_rmse_m'] * 1e3:.1f} mm)"
+            for r in moved) + f" onto {target.name}")
+        return {"FINISHED"}
+
+
+class VERDANT_OT_make_terrain(_Step, bpy.types.Operator):
+    """Reconstruct the coloured terrain surface from the visible scans"""
+
+    bl_idname = "verdant.make_terrain"
+    bl_label = "Make Terrain"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        if not _object_mode(cls, context, "make the terrain"):
+            return False
+        if not scan_objects.scan_objects(context.scene):
+            cls.poll_message_set("Import a scan first")
+            return False
+        return True
+
+    def execute(self, context):
+        def work(progress):
+            options = properties.section_values(context.scene.verdant, "mesh")
+            return flow.make_terrain(context, options, progress)
+
+        made = self.run(context, work)
+        if made is None:
+            return {"CANCELLED"}
+        obj, report = made
+        q = report["quality"]
+        summary = {"triangles": report["triangles"], "method": report["method"],
+                   "resolution_m": report.get("terrain", {}).get("resolution_m"),
+                   "mean_distance_m": q["mean_distance_m"],
+                   "outside_support": q["fraction_outside_support"],
+                   "warnings": report["warnings"]}
+        flow.remember(context.scene, "mesh", summary)
+        for warning in report["warnings"]:
+            self.report({"WARNING"}, warning)
+        self.report({"INFO"}, f"{obj.name}: {report['triangles']:,} triangles, mean distance to "
+                    f"the scans {q['mean_distance_m'] * 1e3:.1f} mm")
+        return {"FINISHED"}
+
+
+class VERDANT_OT_find_zones(_Step, bpy.types.Operator):
+    """Find the site's zones (lawn, buildings, water, paths, existing trees) from the scans or
+    a site plan, and show them over the site"""
+
+    bl_idname = "verdant.find_zones"
+    bl_label = "Find Zones"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        if not _object_mode(cls, context, "find the zones"):
+            return False
+        settings = context.scene.verdant
+        if settings.site_source == "SCANS" and not scan_objects.scan_objects(context.scene):
+            cls.poll_message_set("Import a scan first, or take the zones from a site plan")
+            return False
+        return True
+
+    def execute(self, context):
+        settings = context.scene.verdant
+
+        def work(progress):
+            options = properties.section_values(settings, "site")
+            return flow.find_zones(context.scene, settings.site_source, settings.site_plan,
+                                   options)
+
+        report = self.run(context, work)
+        if report is None:
+            return {"CANCELLED"}
+        flow.remember(context.scene, "site", report)
+        for warning in report.get("warnings", []):
+            self.report({"WARNING"}, warning)
+        area = report["area_m2"]
+        self.report({"INFO"}, f"Zones {report['width']} x {report['height']} cells: lawn "
+                    f"{area.get('lawn', 0):,.0f} m², {report['trees']} existing trees")
+        return {"FINISHED"}
+
+
+class VERDANT_OT_generate_planting(_Step, bpy.types.Operator):
+    """Lay out the plant communities on the lawn and instance them on the terrain"""
+
+    bl_idname = "verdant.generate_planting"
+    bl_label = "Generate Planting"
+    bl_options = {"REGISTER", "UNDO"}
+
+    optimise: bpy.props.BoolProperty(
+        name="Optimise", description="Refine the heuristic layout by particle-swarm optimisation",
+        default=False)
+    reseed: bpy.props.BoolProperty(
+        name="Re-seed", description="Take the next seed first, for another layout of the same "
+        "rules", default=False)
+
+    @classmethod
+    def description(cls, context, properties_):
+        if properties_.reseed:
+            return "Take the next seed and lay out the planting again"
+        if properties_.optimise:
+            return "Lay out the planting and refine it by particle-swarm optimisation"
+        return cls.__doc__
+
+    @classmethod
+    def poll(cls, context):
+        return _object_mode(cls, context, "plant")
+
+    def execute(self, context):
+        settings = context.scene.verdant
+        if self.reseed:
+            settings.seed += 1
+
+        def work(progress):
+            return flow.plant(context.scene, self.optimise, progress)
+
+        made = self.run(context, work)
+        if made is None:
+            return {"CANCELLED"}
+        obj, doc = made
+        m = doc["metrics"]
+        summary = {"seed": settings.seed, "trees": m["trees"], "shrubs": m["shrubs"],
+                   "polygons": m["polygons"]["placed"], "canopy_cover": m["canopy_cover"],
+                   "objective": m["objective"], "violations": m["violations"]["total"],
+                   "pso": {k: v for k, v in doc.get("pso", {}).items() if k != "history"}}
+        flow.remember(context.scene, "layout", summary)
+        pso = doc.get("pso") or {}
+        if self.optimise and pso and not pso.get("converged", True):
+            self.report({"WARNING"}, f"the optimisation stopped at its cap: {pso['stop_reason']}")
+        self.report({"INFO"}, f"{m['trees']} trees and {m['shrubs']} shrubs in "
+                    f"{m['polygons']['placed']} beds (seed {settings.seed})")
+        return {"FINISHED"}
+
+
+class VERDANT_OT_export_plan(_Step, bpy.types.Operator):
+    """Write the planting plan (DXF) and the plant schedule (CSV) into the work folder"""
+
+    bl_idname = "verdant.export_plan"
+    bl_label = "Export Plan"
+    bl_options = {"REGISTER"}
+
+    def execute(self, context):
+        report = self.run(context, lambda progress: flow.export_plan(context.scene))
+        if report is None:
+            return {"CANCELLED"}
+        flow.remember(context.scene, "cad", {k: report[k] for k in ("dxf", "schedule", "inserts",
+                                                                    "plants", "species")
+                                             if k in report})
+        self.report({"INFO"}, f"{report['inserts']} plants of {report['species']} species in "
+                    f"{report['dxf']}")
+        return {"FINISHED"}
+
+
+class VERDANT_OT_render_views(_Step, bpy.types.Operator):
+    """Render a bird's-eye and an eye-level view of the site (Cycles) into the work folder"""
+
+    bl_idname = "verdant.render_views"
+    bl_label = "Render Views"
+    bl_options = {"REGISTER"}
+
+    @classmethod
+    def poll(cls, context):
+        return _object_mode(cls, context, "render")
+
+    def execute(self, context):
+        images = self.run(context, lambda progress: flow.render_views(context.scene))
+        if images is None:
+            return {"CANCELLED"}
+        flow.remember(context.scene, "render", images)
+        self.report({"INFO"}, "Rendered " + ", ".join(images.values()))
+        return {"FINISHED"}
+
+
 def menu_import(self, context):
     self.layout.operator(VERDANT_OT_import_scan.bl_idname, text="Verdant Scan (.ply, .pcd)")
     self.layout.operator(VERDANT_OT_import_terrain.bl_idname, text="Verdant Terrain (.ply)")
 
 
-CLASSES = (VERDANT_OT_import_scan, VERDANT_OT_import_terrain)
+CLASSES = (VERDANT_OT_import_scan, VERDANT_OT_import_terrain, VERDANT_OT_register_scans,
+           VERDANT_OT_make_terrain, VERDANT_OT_find_zones, VERDANT_OT_generate_planting,
+           VERDANT_OT_export_plan, VERDANT_OT_render_views)

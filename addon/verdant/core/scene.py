@@ -190,6 +190,55 @@ def _check_value(key: Key, value: Any, base_dir: Path) -> tuple[Any, str | None]
     raise RuntimeError(f"unknown key kind {key.kind!r}")
 
 
+def _check_section(section: Section, content: dict[str, Any], base_dir: Path,
+                   required: bool = True) -> tuple[dict[str, Any], list[str]]:
+    """(converted values with the defaults filled in, problems)."""
+    problems: list[str] = []
+    checked: dict[str, Any] = {}
+    for key_name, value in content.items():
+        key = section.keys.get(key_name)
+        if key is None:
+            problems.append(
+                f"[{section.name}] unknown key '{key_name}'"
+                f"{_suggest(key_name, list(section.keys))}; known keys: "
+                f"{', '.join(section.keys)}"
+            )
+            continue
+        converted, reason = _check_value(key, value, base_dir)
+        if reason is not None:
+            problems.append(f"[{section.name}] {key_name}: {reason}")
+        else:
+            checked[key_name] = converted
+    for key in section.keys.values():
+        if key.name in checked or key.name in content:
+            continue
+        if key.default is REQUIRED:
+            if required:
+                problems.append(f"[{section.name}] {key.name}: required ({key.doc})")
+        else:
+            checked[key.name] = key.default
+    if section.check is not None and not problems:
+        reason = section.check(checked)
+        if reason:
+            problems.append(f"[{section.name}] {reason}")
+    return checked, problems
+
+
+def check_section(name: str, content: dict[str, Any], base_dir: Path,
+                  required: bool = True) -> dict[str, Any]:
+    """One section's values checked as a scene file's would be (the add-on's settings go
+    through here): converted, defaults filled in; raises SceneError naming every problem.
+    With ``required`` False a required key that is not given is left out, not an error (the
+    add-on gives a stage its inputs itself)."""
+    if name not in SCHEMA:
+        raise SceneError(f"unknown section [{name}]; known sections: {', '.join(sorted(SCHEMA))}")
+    checked, problems = _check_section(SCHEMA[name], content, base_dir, required)
+    if problems:
+        more = f" (and {len(problems) - 1} more: {'; '.join(problems[1:])})" if len(problems) > 1 else ""
+        raise SceneError(f"{problems[0]}{more}")
+    return checked
+
+
 def parse_scene(text: str, base_dir: Path, source: str = "<scene>",
                 default_name: str = "scene") -> Scene:
     """Validate TOML text against the schema. Relative paths are taken from ``base_dir``."""
@@ -211,35 +260,9 @@ def parse_scene(text: str, base_dir: Path, source: str = "<scene>",
         if not isinstance(content, dict):
             problems.append(f"'{section_name}' must be a section ([{section_name}]), not a value")
             continue
-        section = SCHEMA[section_name]
-        checked: dict[str, Any] = {}
-        for key_name, value in content.items():
-            key = section.keys.get(key_name)
-            if key is None:
-                problems.append(
-                    f"[{section_name}] unknown key '{key_name}'"
-                    f"{_suggest(key_name, list(section.keys))}; known keys: "
-                    f"{', '.join(section.keys)}"
-                )
-                continue
-            converted, reason = _check_value(key, value, base_dir)
-            if reason is not None:
-                problems.append(f"[{section_name}] {key_name}: {reason}")
-            else:
-                checked[key_name] = converted
-        for key in section.keys.values():
-            if key.name in checked or key.name in content:
-                continue
-            if key.default is REQUIRED:
-                problems.append(f"[{section_name}] {key.name}: required ({key.doc})")
-            else:
-                checked[key.name] = key.default
+        checked, found = _check_section(SCHEMA[section_name], content, base_dir)
         values[section_name] = checked
-        if section.check is not None and not any(p.startswith(f"[{section_name}]")
-                                                 for p in problems):
-            reason = section.check(checked)
-            if reason:
-                problems.append(f"[{section_name}] {reason}")
+        problems += found
 
     if problems:
         more = f" (and {len(problems) - 1} more: {'; '.join(problems[1:])})" if len(problems) > 1 else ""

@@ -1,0 +1,321 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The panels' flow on the scene's objects: scans as clouds where the viewport shows them,
+registration applied to their objects, the terrain, the zones overlay, the planting, the plan
+and the renders. Each step writes its files into the work folder, laid out as a scene file's
+output folder (mesh/, site/, layout/, cad/, render/), and calls the verdant.core function the
+command line calls, so the panels and `bin/verdant` give the same results.
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from pathlib import Path
+from typing import Any, Callable
+
+import bpy
+import numpy as np
+
+from . import planting, properties, render, scan_objects
+from .core import cad as core_cad
+from .core import layout as core_layout
+from .core import plants as core_plants
+from .core import registration as core_registration
+from .core import site as core_site
+from .core import surface as core_surface
+from .core.errors import UsageError
+from .core.native import _native
+
+ZONES_OBJECT = "Verdant Zones"
+REPORT_KEY = "verdant_reports"  # the last report of each step, as JSON, for the panels
+Progress = Callable[[float], Any]
+
+
+def work_folder(scene: bpy.types.Scene) -> Path:
+    """The work folder, made when missing. A path relative to the .blend ('//') needs the file
+    saved; until then the work goes to a temporary folder named after the scene."""
+    chosen = scene.verdant.work_dir or "//verdant"
+    if chosen.startswith("//") and not bpy.data.filepath:
+        folder = Path(tempfile.gettempdir()) / f"verdant-{scene.name}" / chosen[2:]
+    else:
+        folder = Path(bpy.path.abspath(chosen))
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
+
+
+def remember(scene: bpy.types.Scene, step: str, report: dict[str, Any]) -> None:
+    reports = json.loads(scene.get(REPORT_KEY, "{}"))
+    reports[step] = report
+    scene[REPORT_KEY] = json.dumps(reports)
+
+
+def recalled(scene: bpy.types.Scene, step: str) -> dict[str, Any] | None:
+    return json.loads(scene.get(REPORT_KEY, "{}")).get(step)
+
+
+# --- Scans ---------------------------------------------------------------------------------
+
+def object_cloud(scene: bpy.types.Scene, obj: bpy.types.Object) -> Any:
+    """A scan object's points where the viewport shows them (its transform applied), as a
+    cloud in survey coordinates: float32 points about the site origin, which stays float64."""
+    mesh = obj.data
+    count = len(mesh.vertices)
+    if count == 0:
+        raise UsageError(f"{obj.name} has no points")
+    local = np.empty(count * 3, dtype=np.float32)
+    mesh.vertices.foreach_get("co", local)
+    matrix = np.array(obj.matrix_world, dtype=np.float64)
+    world = local.reshape(-1, 3).astype(np.float64) @ matrix[:3, :3].T + matrix[:3, 3]
+    site = scan_objects.site_origin(scene)
+    colours = None
+    attribute = mesh.color_attributes.get(scan_objects.COLOR_ATTRIBUTE)
+    if attribute is not None and attribute.domain == "POINT":
+        rgba = np.empty(count * 4, dtype=np.float32)
+        attribute.data.foreach_get("color_srgb", rgba)
+        colours = np.clip(np.round(rgba.reshape(-1, 4)[:, :3] * 255), 0, 255).astype(np.uint8)
+    return _native.PointCloud(np.ascontiguousarray(world, dtype=np.float32), colors=colours,
+                              origin=tuple(float(v) for v in site))
+
+
+def visible_scans(scene: bpy.types.Scene) -> list[bpy.types.Object]:
+    return [obj for obj in scan_objects.scan_objects(scene) if obj.visible_get()]
+
+
+def write_scans(scene: bpy.types.Scene, objects: list[bpy.types.Object], path: Path) -> Path:
+    """The objects' clouds as one PLY (written to a temporary file, then renamed)."""
+    if not objects:
+        raise UsageError("there is no visible scan: import one (Scan panel) or unhide it")
+    clouds = [object_cloud(scene, obj) for obj in objects]
+    merged = clouds[0] if len(clouds) == 1 else _native.merge_clouds(clouds)[0]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    options = _native.PlyWriteOptions()
+    options.comment = "scans of " + ", ".join(obj.name for obj in objects)
+    _native.write_ply(merged, str(path), options)
+    return path
+
+
+# --- Register ------------------------------------------------------------------------------
+
+def register_objects(scene: bpy.types.Scene, target: bpy.types.Object,
+                     sources: list[bpy.types.Object], options: dict[str, Any],
+                     progress: Progress | None = None) -> list[dict[str, Any]]:
+    """Registers each source scan onto the target from where they stand now, and moves each
+    source whose registration converged; a source that did not converge stays where it was and
+    its report says why."""
+    if not sources:
+        raise UsageError("select the scans to register and, last, the scan to register them onto "
+                         "(the active object)")
+    target_cloud = object_cloud(scene, target)
+    site = scan_objects.site_origin(scene)
+    results = []
+    for obj in sources:
+        report = core_registration.register(object_cloud(scene, obj), target_cloud, options,
+                                            progress)
+        summary = {"source": obj.name, "target": target.name, "method": report["method"],
+                   "converged": bool(report["converged"]),
+                   "stop_reason": report.get("stop_reason", ""),
+                   "fitness": report["fitness"], "inlier_rmse_m": report["inlier_rmse_m"],
+                   "iterations": report["iterations"], "degenerate": report["degenerate"],
+                   "ms": report["timings_ms"].get("total")}
+        if report["converged"]:
+            # T acts on survey coordinates; the viewport's are those less the site origin:
+            # p' = R (p + site) + t - site.
+            T = np.array(report["T_target_source"], dtype=np.float64)
+            in_view = np.array(T)
+            in_view[:3, 3] = T[:3, :3] @ site + T[:3, 3] - site
+            obj.matrix_world = _matrix(in_view @ np.array(obj.matrix_world, dtype=np.float64))
+            summary["T_target_source"] = T.tolist()
+        results.append(summary)
+    return results
+
+
+def _matrix(a: np.ndarray):
+    from mathutils import Matrix
+
+    return Matrix([[float(v) for v in row] for row in a])
+
+
+# --- Surface -------------------------------------------------------------------------------
+
+def make_terrain(context: bpy.types.Context, options: dict[str, Any],
+                 progress: Progress | None = None) -> tuple[bpy.types.Object, dict[str, Any]]:
+    """The coloured terrain of the visible scans, as the scene's terrain object (an earlier
+    Verdant terrain is replaced); `mesh/terrain.ply` in the work folder."""
+    scene = context.scene
+    folder = work_folder(scene) / "mesh"
+    source = write_scans(scene, visible_scans(scene), folder / "scans.ply")
+    report = core_surface.mesh_file(source, folder / "terrain.ply", options, units="m",
+                                    progress=progress)
+    for old in scan_objects.terrain_objects(scene):
+        mesh = old.data
+        bpy.data.objects.remove(old)
+        if mesh.users == 0:
+            bpy.data.meshes.remove(mesh)
+    obj = scan_objects.mesh_to_object(context, core_surface.read_mesh(folder / "terrain.ply"),
+                                      "Verdant Terrain", folder / "terrain.ply")
+    return obj, report
+
+
+# --- Site ----------------------------------------------------------------------------------
+
+def find_zones(scene: bpy.types.Scene, source: str, plan: str,
+               options: dict[str, Any]) -> dict[str, Any]:
+    """`site/zones.json` from the visible scans or a site plan, and the zones overlay."""
+    folder = work_folder(scene) / "site"
+    folder.mkdir(parents=True, exist_ok=True)
+    if source == "PLAN":
+        if not plan:
+            raise UsageError("choose the site plan file (GeoJSON) first")
+        path = Path(bpy.path.abspath(plan))
+        if not path.is_file():
+            raise UsageError(f"the site plan {path} does not exist")
+    else:
+        path = write_scans(scene, visible_scans(scene), folder / "scans.ply")
+        options = {**options, "units": "m"}  # the scene's clouds are in metres
+    report = core_site.site_file(path, folder / "zones.json", options)
+    zones_overlay(scene, folder / "zones.json")
+    return report
+
+
+def zones_overlay(scene: bpy.types.Scene, zones_path: Path) -> bpy.types.Object:
+    """The zones as a coloured plane above the site (viewport only, not rendered), coloured as
+    the plan PNG colours them; replaces an earlier one."""
+    doc = core_site.read_zones(zones_path)
+    grid = doc["_grid"]
+    h, w = grid.shape
+    palette = np.array([core_layout.ZONE_COLOURS[name] for name in core_site.LABELS],
+                       dtype=np.float32) / 255.0
+    rgba = np.ones((h, w, 4), dtype=np.float32)
+    rgba[..., :3] = palette[grid] ** 2.2  # sRGB to the linear values images store
+    rgba[..., 3] = np.where(grid == core_site.LABELS.index("outside"), 0.0, 0.6)
+    name = ZONES_OBJECT
+    image = bpy.data.images.get(name)
+    if image is not None and tuple(image.size) != (w, h):
+        bpy.data.images.remove(image)
+        image = None
+    if image is None:
+        image = bpy.data.images.new(name, w, h, alpha=True, float_buffer=False)
+    image.pixels.foreach_set(rgba.ravel())  # rows run south to north, as images do
+    image.pack()
+
+    old = bpy.data.objects.get(name)
+    if old is not None:
+        mesh = old.data
+        bpy.data.objects.remove(old)
+        bpy.data.meshes.remove(mesh)
+    origin = np.array([doc["origin"][0], doc["origin"][1], 0.0])
+    site = scan_objects.ensure_site_origin(scene, origin)
+    size_x, size_y = w * float(doc["cell_size"]), h * float(doc["cell_size"])
+    top = _site_top(scene)
+    mesh = bpy.data.meshes.new(name)
+    mesh.from_pydata([(0, 0, 0), (size_x, 0, 0), (size_x, size_y, 0), (0, size_y, 0)], [],
+                     [(0, 1, 2, 3)])
+    uv = mesh.uv_layers.new(name="UVMap")
+    uv.data.foreach_set("uv", [0, 0, 1, 0, 1, 1, 0, 1])
+    mesh.materials.append(_overlay_material(image))
+    obj = bpy.data.objects.new(name, mesh)
+    obj.location = (float(origin[0] - site[0]), float(origin[1] - site[1]), top)
+    obj.hide_render = True
+    obj[scan_objects.OBJECT_KIND_KEY] = "zones"
+    scene.collection.objects.link(obj)
+    return obj
+
+
+def _site_top(scene: bpy.types.Scene) -> float:
+    objects = scan_objects.terrain_objects(scene) or scan_objects.scan_objects(scene)
+    try:
+        return float(render.world_bounds(objects)[1][2]) + 0.1 if objects else 0.0
+    except ValueError:
+        return 0.0
+
+
+def _overlay_material(image: bpy.types.Image) -> bpy.types.Material:
+    material = bpy.data.materials.get(ZONES_OBJECT) or bpy.data.materials.new(ZONES_OBJECT)
+    material.use_nodes = True
+    material.blend_method = "BLEND"
+    nodes, links = material.node_tree.nodes, material.node_tree.links
+    nodes.clear()
+    texture = nodes.new("ShaderNodeTexImage")
+    texture.image = image
+    texture.interpolation = "Closest"  # cells, not a blur
+    emission = nodes.new("ShaderNodeEmission")
+    transparent = nodes.new("ShaderNodeBsdfTransparent")
+    mix = nodes.new("ShaderNodeMixShader")
+    output = nodes.new("ShaderNodeOutputMaterial")
+    links.new(texture.outputs["Color"], emission.inputs["Color"])
+    links.new(texture.outputs["Alpha"], mix.inputs["Fac"])
+    links.new(transparent.outputs[0], mix.inputs[1])
+    links.new(emission.outputs[0], mix.inputs[2])
+    links.new(mix.outputs[0], output.inputs["Surface"])
+    return material
+
+
+# --- Planting ------------------------------------------------------------------------------
+
+def plant(scene: bpy.types.Scene, optimise: bool,
+          progress: Progress | None = None) -> tuple[bpy.types.Object, dict[str, Any]]:
+    """`layout/layout.json` on the zones with the panel's conditions, rules and seed, set on the
+    terrain when there is one, and its plants instanced on the scene."""
+    settings = scene.verdant
+    folder = work_folder(scene)
+    zones = folder / "site" / "zones.json"
+    if not zones.is_file():
+        raise UsageError("find the site zones first (Site panel)")
+    values = properties.section_values(settings, "plants")
+    conditions = {key: values[key] for key in core_plants.CONDITION_KEYS}
+    database = values.get("database")
+    options = {**properties.section_values(settings, "layout"), "seed": settings.seed,
+               "optimise": optimise}
+    terrain = folder / "mesh" / "terrain.ply"
+    (folder / "layout").mkdir(exist_ok=True)
+    doc = core_layout.layout_file(zones, folder / "layout" / "layout.json", conditions, options,
+                                  terrain=terrain if terrain.is_file() else None,
+                                  database=database, progress=progress)
+    return planting.instance_layout(scene, folder / "layout" / "layout.json"), doc
+
+
+# --- Output --------------------------------------------------------------------------------
+
+def export_plan(scene: bpy.types.Scene) -> dict[str, Any]:
+    folder = work_folder(scene)
+    layout_path = folder / "layout" / "layout.json"
+    if not layout_path.is_file():
+        raise UsageError("generate the planting first (Planting panel)")
+    values = properties.section_values(scene.verdant, "cad")
+    zones = folder / "site" / "zones.json"
+    (folder / "cad").mkdir(exist_ok=True)
+    return core_cad.export(layout_path, folder / "cad" / "plan.dxf",
+                           schedule_path=folder / "cad" / "schedule.csv",
+                           per_area=values["per_area"],
+                           project=values["project"] or Path(bpy.data.filepath).stem or scene.name,
+                           scale=values["scale"], zones_path=zones if zones.is_file() else None)
+
+
+def render_views(scene: bpy.types.Scene) -> dict[str, str]:
+    """A bird's-eye and an eye-level still of the site (Cycles), in render/ of the work folder."""
+    objects = scan_objects.terrain_objects(scene) or scan_objects.scan_objects(scene)
+    if not objects:
+        raise UsageError("there is nothing to render: import a scan or make the terrain first")
+    values = properties.section_values(scene.verdant, "render")
+    low, high = render.world_bounds(objects)
+    for name in ("Verdant Bird's-eye", "Verdant Eye level"):
+        old = bpy.data.objects.get(name)
+        if old is not None:
+            data = old.data
+            bpy.data.objects.remove(old)
+            bpy.data.cameras.remove(data)
+    birdseye = render.add_birdseye_camera(scene, low, high)
+    if bpy.data.objects.get("Verdant Sun") is None:
+        render.add_sun(scene)
+    render.set_sky(scene)
+    render.configure_cycles(scene, values["samples"], values["resolution_x"],
+                            values["resolution_y"])
+    folder = work_folder(scene) / "render"
+    scene.camera = birdseye
+    images = {"birdseye": str(render.render_still(scene, folder / "birdseye.png"))}
+    if bpy.data.objects.get(planting.PLANTS_OBJECT) is not None:
+        scene.camera = render.add_eye_level_camera(scene, low, high)
+        images["eye_level"] = str(render.render_still(scene, folder / "eye_level.png"))
+    scene.camera = birdseye
+    return images
+

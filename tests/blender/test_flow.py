@@ -1,0 +1,305 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The panels' flow, operator by operator, on a small synthetic site: settings that come from
+the scene-file schema, registration of scan objects, the terrain, the zones, the planting with
+Generate / Optimise / Re-seed, the plan export and the renders; and bad input, which must give
+an error report and change nothing."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+import bpy
+import numpy as np
+import pytest
+from mathutils import Matrix
+
+from verdant import flow, planting, properties, scan_objects
+from verdant.core import registration
+from verdant.core import scene as core_scene
+from verdant.core.native import _native
+
+ORIGIN = (512000.0, 3500000.0, 3.0)  # UTM-sized, so float32 alone would lose the detail
+
+
+def site_cloud(seed=0, n=40000, noise=0.003):
+    """A 40 m x 30 m lawn with relief, a 6 m x 4 m block and a low wall (so registration has
+    something to hold on to in every direction), green, the block grey."""
+    rng = np.random.default_rng(seed)
+    x, y = rng.uniform(0, 40, n), rng.uniform(0, 30, n)
+    z = 0.4 * np.sin(x / 6.0) + 0.3 * np.cos(y / 5.0)
+    colours = np.tile(np.array([[70, 150, 60]], dtype=np.uint8), (n, 1))
+    block = (x > 10) & (x < 16) & (y > 8) & (y < 12)
+    z[block] += 3.0
+    colours[block] = (150, 150, 150)
+    wall = (x > 25) & (x < 25.4) & (y > 5) & (y < 25)
+    z[wall] += 1.2
+    points = np.column_stack([x, y, z + rng.normal(0, noise, n)])
+    return _native.PointCloud(points, colors=colours, origin=ORIGIN)
+
+
+def add_scan(name, cloud):
+    return scan_objects.cloud_to_object(bpy.context, cloud, name, f"{name}.ply", 0.05)
+
+
+def use_work_folder(tmp_path):
+    bpy.context.scene.verdant.work_dir = str(tmp_path / "work")
+    return tmp_path / "work"
+
+
+def site_plan(tmp_path):
+    def square(x0, y0, w, h):
+        return [[x0, y0], [x0 + w, y0], [x0 + w, y0 + h], [x0, y0 + h], [x0, y0]]
+
+    origin_x, origin_y = ORIGIN[0], ORIGIN[1]
+    features = [{"type": "Feature", "properties": {"zone": zone},
+                 "geometry": {"type": "Polygon", "coordinates": [
+                     [[origin_x + px, origin_y + py] for px, py in ring]]}}
+                for zone, ring in (("lawn", square(0, 0, 40, 30)),
+                                   ("building", square(10, 8, 6, 4)),
+                                   ("path", square(0, 14, 40, 2)))]
+    path = tmp_path / "plan.geojson"
+    path.write_text(json.dumps({"type": "FeatureCollection", "features": features}))
+    return path
+
+
+def plan_ready(tmp_path):
+    """A scene with the site's scan, its terrain and its zones from the site plan."""
+    use_work_folder(tmp_path)
+    add_scan("survey", site_cloud())
+    settings = bpy.context.scene.verdant
+    settings.mesh.ground = "all"
+    assert bpy.ops.verdant.make_terrain() == {"FINISHED"}
+    settings.site_source = "PLAN"
+    settings.site_plan = str(site_plan(tmp_path))
+    settings.site.units = "m"
+    assert bpy.ops.verdant.find_zones() == {"FINISHED"}
+    settings.plants.zone = "9a"
+    settings.plants.light = "full-sun"
+    settings.plants.region = "yangtze-delta"
+    settings.plants.database = str(tmp_path / "plants.sqlite")
+    return settings
+
+
+def test_settings_defaults_bounds_and_choices_come_from_the_schema():
+    settings = bpy.context.scene.verdant
+    for section, names in properties.SECTION_KEYS.items():
+        keys = core_scene.SCHEMA[section].keys
+        group = getattr(settings, section)
+        for name in names:
+            key, prop = keys[name], group.bl_rna.properties[name]
+            value = getattr(group, name)
+            if key.kind == core_scene.CHOICE:
+                assert [i.identifier for i in prop.enum_items] == \
+                    [c or properties.NOT_GIVEN for c in key.choices], name
+                assert value == (key.default or properties.NOT_GIVEN), name
+            elif key.kind == core_scene.PATH:
+                assert value == "", name
+            elif key.kind == core_scene.FLOAT:
+                assert value == pytest.approx(key.default, rel=1e-6), name
+                if key.minimum is not None:
+                    assert prop.hard_min == pytest.approx(key.minimum, rel=1e-6), name
+            else:
+                assert value == key.default, name
+            assert prop.description.lower() == key.doc.lower(), name
+    defaults = registration.default_options()
+    for name in ("method", "voxel_size_m", "max_iterations", "global_search"):
+        assert getattr(settings.register, name) == pytest.approx(defaults[name]), name
+    assert settings.seed == core_scene.SCHEMA["scene"].keys["seed"].default
+    # What the panels hold is the scene file's defaults once checked.
+    assert properties.section_values(settings, "layout")["fill_fraction"] == \
+        core_scene.SCHEMA["layout"].keys["fill_fraction"].default
+    assert set(properties.section_values(settings, "mesh")) == set(properties.SECTION_KEYS["mesh"])
+
+
+def test_panels_are_in_the_order_of_the_flow():
+    names = [cls.bl_label for cls in (bpy.types.VIEW3D_PT_verdant_scan,
+                                      bpy.types.VIEW3D_PT_verdant_register,
+                                      bpy.types.VIEW3D_PT_verdant_surface,
+                                      bpy.types.VIEW3D_PT_verdant_site,
+                                      bpy.types.VIEW3D_PT_verdant_planting,
+                                      bpy.types.VIEW3D_PT_verdant_output)]
+    assert names == ["Scan", "Register", "Surface", "Site", "Planting", "Output"]
+    for op in ("register_scans", "make_terrain", "find_zones", "generate_planting"):
+        assert "UNDO" in getattr(bpy.types, f"VERDANT_OT_{op}").bl_options
+
+
+def test_register_moves_the_scan_back_onto_the_target(tmp_path):
+    use_work_folder(tmp_path)
+    target = add_scan("target", site_cloud(seed=1))
+    source = add_scan("source", site_cloud(seed=2))
+    true_matrix = source.matrix_world.copy()
+    # Knocked 3 degrees about z and 0.4 m aside, as a rough hand placement would leave it.
+    knock = Matrix.Translation((0.4, -0.3, 0.05)) @ Matrix.Rotation(math.radians(3), 4, "Z")
+    source.matrix_world = knock @ true_matrix
+    source.select_set(True)
+    target.select_set(True)
+    bpy.context.view_layer.objects.active = target
+    assert bpy.ops.verdant.register_scans() == {"FINISHED"}
+    # Points of the source where they belong, to within a few millimetres.
+    corners = [np.array(c) for c in ((0, 0, 0), (40, 30, 0), (40, 0, 3), (0, 30, 1))]
+    for c in corners:
+        error = (source.matrix_world @ _v(c)) - (true_matrix @ _v(c))
+        assert error.length < 0.01, error
+    report = flow.recalled(bpy.context.scene, "register")["pairs"][0]
+    assert report["converged"] and report["source"] == "source"
+
+
+def _v(a):
+    from mathutils import Vector
+    return Vector(tuple(float(v) for v in a))
+
+
+def test_register_that_cannot_converge_leaves_the_scan_where_it_was(tmp_path):
+    use_work_folder(tmp_path)
+    target = add_scan("target", site_cloud(seed=1))
+    far = add_scan("far", site_cloud(seed=2))
+    far.matrix_world = Matrix.Translation((500.0, 0.0, 0.0)) @ far.matrix_world  # no overlap
+    before = far.matrix_world.copy()
+    far.select_set(True)
+    target.select_set(True)
+    bpy.context.view_layer.objects.active = target
+    assert bpy.ops.verdant.register_scans() == {"CANCELLED"}
+    assert far.matrix_world == before
+    assert not flow.recalled(bpy.context.scene, "register")["pairs"][0]["converged"]
+
+
+def test_register_polls_for_a_target_and_sources():
+    add_scan("only", site_cloud(n=2000))
+    bpy.context.view_layer.objects.active = None
+    assert not bpy.ops.verdant.register_scans.poll()
+
+
+def test_terrain_zones_planting_plan_and_renders(tmp_path):
+    settings = plan_ready(tmp_path)
+    work = tmp_path / "work"
+    terrain = scan_objects.terrain_objects(bpy.context.scene)
+    assert len(terrain) == 1 and len(terrain[0].data.polygons) > 1000
+    assert (work / "mesh" / "terrain.ply").is_file()
+    # The zones overlay: one pixel per zone cell, shown in the viewport only.
+    zones = json.loads((work / "site" / "zones.json").read_text())
+    overlay = bpy.data.objects[flow.ZONES_OBJECT]
+    assert tuple(bpy.data.images[flow.ZONES_OBJECT].size) == (zones["width"], zones["height"])
+    assert overlay.hide_render and overlay.dimensions.x == pytest.approx(40.0, abs=0.51)
+
+    assert bpy.ops.verdant.generate_planting() == {"FINISHED"}
+    layout = json.loads((work / "layout" / "layout.json").read_text())
+    plants = bpy.data.objects[planting.PLANTS_OBJECT]
+    assert planting.instance_count(plants) == len(layout["plants"]) + len(layout["existing_trees"])
+    assert layout["plants"] and layout["pso"]["iterations"] == 0  # Generate: the heuristic alone
+    # The plants stand on the terrain the panel made.
+    z = np.array([p["z"] for p in layout["plants"]])
+    assert np.all(np.abs(z - ORIGIN[2]) < 1.0)
+
+    first = [(p["x"], p["y"]) for p in layout["plants"]]
+    assert bpy.ops.verdant.generate_planting(reseed=True) == {"FINISHED"}
+    assert settings.seed == 1
+    again = json.loads((work / "layout" / "layout.json").read_text())
+    assert [(p["x"], p["y"]) for p in again["plants"]] != first
+    assert sum(1 for o in bpy.data.objects if o.name.startswith(planting.PLANTS_OBJECT)) == 1
+
+    settings.layout.max_iterations = 40
+    assert bpy.ops.verdant.generate_planting(optimise=True) == {"FINISHED"}
+    optimised = json.loads((work / "layout" / "layout.json").read_text())
+    assert optimised["pso"]["iterations"] > 0
+    m = optimised["metrics"]["objective"]
+    assert m["final"]["objective"] <= m["heuristic"]["objective"]
+
+    assert bpy.ops.verdant.export_plan() == {"FINISHED"}
+    dxf = (work / "cad" / "plan.dxf").read_text()
+    assert "\nHEADER\n" in dxf and dxf.endswith("  0\nEOF\n")
+    assert flow.recalled(bpy.context.scene, "cad")["plants"] == len(optimised["plants"])
+    with open(work / "cad" / "schedule.csv", newline="") as stream:
+        rows = list(csv.DictReader(stream))
+    # Rows without a spacing are counted plants; the rest are mass plantings by area.
+    assert sum(int(r["quantity"]) for r in rows if not r["spacing_m"]) == len(optimised["plants"])
+
+    settings.render.resolution_x, settings.render.resolution_y = 64, 36
+    settings.render.samples = 1
+    assert bpy.ops.verdant.render_views() == {"FINISHED"}
+    for name in ("birdseye", "eye_level"):
+        assert (work / "render" / f"{name}.png").read_bytes().startswith(b"\x89PNG")
+
+
+def test_zones_from_the_scans(tmp_path):
+    use_work_folder(tmp_path)
+    add_scan("survey", site_cloud())
+    assert bpy.ops.verdant.find_zones() == {"FINISHED"}
+    report = flow.recalled(bpy.context.scene, "site")
+    assert report["area_m2"]["lawn"] > 0.5 * 40 * 30
+
+
+@pytest.mark.parametrize("setup, operator, message", [
+    (lambda s, t: None, "generate_planting", "find the site zones first"),
+    (lambda s, t: setattr(s, "site_source", "PLAN"), "find_zones", "choose the site plan"),
+    (lambda s, t: (setattr(s, "site_source", "PLAN"), setattr(s, "site_plan", str(t / "no.geojson"))),
+     "find_zones", "does not exist"),
+    (lambda s, t: None, "export_plan", "generate the planting first"),
+])
+def test_bad_input_is_an_error_report_and_nothing_changes(tmp_path, setup, operator, message):
+    use_work_folder(tmp_path)
+    add_scan("survey", site_cloud(n=5000))
+    setup(bpy.context.scene.verdant, tmp_path)
+    objects = set(bpy.data.objects.keys())
+    with pytest.raises(RuntimeError, match=message):
+        getattr(bpy.ops.verdant, operator)()
+    assert set(bpy.data.objects.keys()) == objects
+
+
+def test_a_bad_setting_is_named_in_the_report(tmp_path):
+    settings = plan_ready(tmp_path)
+    settings.plants.zone = "99z"
+    with pytest.raises(RuntimeError, match="hardiness zone '99z'"):
+        bpy.ops.verdant.generate_planting()
+    assert planting.PLANTS_OBJECT not in bpy.data.objects
+
+
+class _Layout:
+    """Stands in for a panel's UILayout: records what a draw() asks for and checks it exists."""
+
+    def __init__(self, seen):
+        self.seen = seen
+
+    def _child(self, *args, **kwargs):
+        return _Layout(self.seen)
+
+    column = row = box = split = _child
+
+    def prop(self, data, name, **kwargs):
+        assert name in data.bl_rna.properties, f"{type(data).__name__} has no property {name}"
+        self.seen.append(("prop", name))
+
+    def operator(self, idname, **kwargs):
+        module, name = idname.split(".")
+        assert hasattr(getattr(bpy.ops, module), name), idname
+        self.seen.append(("operator", idname))
+
+        class Properties:
+            pass
+        return Properties()
+
+    def label(self, **kwargs):
+        self.seen.append(("label", kwargs.get("text", "")))
+
+
+def test_every_panel_draws_its_settings_buttons_and_reports(tmp_path):
+    settings = plan_ready(tmp_path)
+    assert bpy.ops.verdant.generate_planting() == {"FINISHED"}
+    assert bpy.ops.verdant.export_plan() == {"FINISHED"}
+    settings.site_source = "PLAN"
+    drawn = {}
+    for cls in (bpy.types.VIEW3D_PT_verdant_scan, bpy.types.VIEW3D_PT_verdant_register,
+                bpy.types.VIEW3D_PT_verdant_surface, bpy.types.VIEW3D_PT_verdant_site,
+                bpy.types.VIEW3D_PT_verdant_planting, bpy.types.VIEW3D_PT_verdant_output):
+        seen = []
+        panel = type("Stub", (), {"layout": _Layout(seen)})()
+        cls.draw(panel, bpy.context)
+        drawn[cls.bl_label] = seen
+    assert ("operator", "verdant.make_terrain") in drawn["Surface"]
+    assert ("operator", "verdant.generate_planting") in drawn["Planting"]
+    assert ("prop", "site_plan") in drawn["Site"]
+    labels = [text for kind, text in drawn["Planting"] if kind == "label"]
+    assert any("trees" in text and "beds" in text for text in labels)
+    labels = [text for kind, text in drawn["Output"] if kind == "label"]
+    assert any(text.startswith("plan: ") for text in labels)
