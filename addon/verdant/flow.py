@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import tempfile
+import threading
 from pathlib import Path
 from typing import Any, Callable
 
@@ -23,12 +24,55 @@ from .core import plants as core_plants
 from .core import registration as core_registration
 from .core import site as core_site
 from .core import surface as core_surface
-from .core.errors import UsageError
+from .core.errors import Cancelled, UsageError
 from .core.native import _native
 
 ZONES_OBJECT = "Verdant Zones"
 REPORT_KEY = "verdant_reports"  # the last report of each step, as JSON, for the panels
 Progress = Callable[[float], Any]
+
+
+class Step:
+    """One step of the flow in three parts, so that the long middle can run off Blender's main
+    thread: the step's function reads the scene and returns a Step; ``compute`` touches no bpy
+    data (files and native work only, cancelled when ``progress`` returns False); ``finish``
+    puts its result into the scene, on the main thread again."""
+
+    def __init__(self, compute: Callable[[Progress | None], Any], finish: Callable[[Any], Any]):
+        self.compute, self.finish = compute, finish
+
+    def run(self, progress: Progress | None = None) -> Any:
+        """Compute and finish in line (headless, scripts, tests)."""
+        return self.finish(self.compute(progress))
+
+
+class Job(threading.Thread):
+    """A Step's compute on a worker thread: its progress readable, cancellable (the native
+    loops stop at their next progress report with Cancelled), its result or error kept for
+    the main thread to finish or report."""
+
+    def __init__(self, step: Step):
+        super().__init__(name="verdant-step", daemon=True)
+        self.step = step
+        self.fraction = 0.0
+        self.result: Any = None
+        self.error: BaseException | None = None
+        self._cancel = threading.Event()
+
+    def cancel(self) -> None:
+        self._cancel.set()
+
+    def _progress(self, fraction: float) -> bool:
+        self.fraction = float(fraction)
+        return not self._cancel.is_set()
+
+    def run(self) -> None:
+        try:
+            if self._cancel.is_set():  # Esc before the work began
+                raise Cancelled()
+            self.result = self.step.compute(self._progress)
+        except BaseException as error:  # handed to the main thread, which reports it
+            self.error = error
 
 
 def work_folder(scene: bpy.types.Scene) -> Path:
@@ -97,8 +141,7 @@ def write_scans(scene: bpy.types.Scene, objects: list[bpy.types.Object], path: P
 # --- Register ------------------------------------------------------------------------------
 
 def register_objects(scene: bpy.types.Scene, target: bpy.types.Object,
-                     sources: list[bpy.types.Object], options: dict[str, Any],
-                     progress: Progress | None = None) -> list[dict[str, Any]]:
+                     sources: list[bpy.types.Object], options: dict[str, Any]) -> Step:
     """Registers each source scan onto the target from where they stand now, and moves each
     source whose registration converged; a source that did not converge stays where it was and
     its report says why."""
@@ -106,27 +149,41 @@ def register_objects(scene: bpy.types.Scene, target: bpy.types.Object,
         raise UsageError("select the scans to register and, last, the scan to register them onto "
                          "(the active object)")
     target_cloud = object_cloud(scene, target)
+    clouds = [(obj.name, object_cloud(scene, obj)) for obj in sources]
     site = scan_objects.site_origin(scene)
-    results = []
-    for obj in sources:
-        report = core_registration.register(object_cloud(scene, obj), target_cloud, options,
-                                            progress)
-        summary = {"source": obj.name, "target": target.name, "method": report["method"],
-                   "converged": bool(report["converged"]),
-                   "stop_reason": report.get("stop_reason", ""),
-                   "fitness": report["fitness"], "inlier_rmse_m": report["inlier_rmse_m"],
-                   "iterations": report["iterations"], "degenerate": report["degenerate"],
-                   "ms": report["timings_ms"].get("total")}
-        if report["converged"]:
+    target_name = target.name
+
+    def compute(progress):
+        results = []
+        for k, (name, cloud) in enumerate(clouds):
+            def share(fraction, k=k):
+                return progress((k + fraction) / len(clouds)) if progress else None
+
+            report = core_registration.register(cloud, target_cloud, options, share)
+            results.append({"source": name, "target": target_name, "method": report["method"],
+                            "converged": bool(report["converged"]),
+                            "stop_reason": report.get("stop_reason", ""),
+                            "fitness": report["fitness"], "inlier_rmse_m": report["inlier_rmse_m"],
+                            "iterations": report["iterations"],
+                            "degenerate": report["degenerate"],
+                            "ms": report["timings_ms"].get("total"),
+                            "T_target_source": report["T_target_source"]})
+        return results
+
+    def finish(results):
+        for summary in results:
+            if not summary["converged"]:
+                continue
+            obj = bpy.data.objects[summary["source"]]
             # T acts on survey coordinates; the viewport's are those less the site origin:
             # p' = R (p + site) + t - site.
-            T = np.array(report["T_target_source"], dtype=np.float64)
+            T = np.array(summary["T_target_source"], dtype=np.float64)
             in_view = np.array(T)
             in_view[:3, 3] = T[:3, :3] @ site + T[:3, 3] - site
             obj.matrix_world = _matrix(in_view @ np.array(obj.matrix_world, dtype=np.float64))
-            summary["T_target_source"] = T.tolist()
-        results.append(summary)
-    return results
+        return results
+
+    return Step(compute, finish)
 
 
 def _matrix(a: np.ndarray):
@@ -137,29 +194,35 @@ def _matrix(a: np.ndarray):
 
 # --- Surface -------------------------------------------------------------------------------
 
-def make_terrain(context: bpy.types.Context, options: dict[str, Any],
-                 progress: Progress | None = None) -> tuple[bpy.types.Object, dict[str, Any]]:
+def make_terrain(context: bpy.types.Context, options: dict[str, Any]) -> Step:
     """The coloured terrain of the visible scans, as the scene's terrain object (an earlier
     Verdant terrain is replaced); `mesh/terrain.ply` in the work folder."""
     scene = context.scene
     folder = work_folder(scene) / "mesh"
     source = write_scans(scene, visible_scans(scene), folder / "scans.ply")
-    report = core_surface.mesh_file(source, folder / "terrain.ply", options, units="m",
-                                    progress=progress)
-    for old in scan_objects.terrain_objects(scene):
-        mesh = old.data
-        bpy.data.objects.remove(old)
-        if mesh.users == 0:
-            bpy.data.meshes.remove(mesh)
-    obj = scan_objects.mesh_to_object(context, core_surface.read_mesh(folder / "terrain.ply"),
-                                      "Verdant Terrain", folder / "terrain.ply")
-    return obj, report
+
+    def compute(progress):
+        report = core_surface.mesh_file(source, folder / "terrain.ply", options, units="m",
+                                        progress=progress)
+        return report, core_surface.read_mesh(folder / "terrain.ply")
+
+    def finish(computed):
+        report, mesh_data = computed
+        for old in scan_objects.terrain_objects(scene):
+            mesh = old.data
+            bpy.data.objects.remove(old)
+            if mesh.users == 0:
+                bpy.data.meshes.remove(mesh)
+        obj = scan_objects.mesh_to_object(context, mesh_data, "Verdant Terrain",
+                                          folder / "terrain.ply")
+        return obj, report
+
+    return Step(compute, finish)
 
 
 # --- Site ----------------------------------------------------------------------------------
 
-def find_zones(scene: bpy.types.Scene, source: str, plan: str,
-               options: dict[str, Any]) -> dict[str, Any]:
+def find_zones(scene: bpy.types.Scene, source: str, plan: str, options: dict[str, Any]) -> Step:
     """`site/zones.json` from the visible scans or a site plan, and the zones overlay."""
     folder = work_folder(scene) / "site"
     folder.mkdir(parents=True, exist_ok=True)
@@ -172,9 +235,13 @@ def find_zones(scene: bpy.types.Scene, source: str, plan: str,
     else:
         path = write_scans(scene, visible_scans(scene), folder / "scans.ply")
         options = {**options, "units": "m"}  # the scene's clouds are in metres
-    report = core_site.site_file(path, folder / "zones.json", options)
-    zones_overlay(scene, folder / "zones.json")
-    return report
+
+    def finish(report):
+        zones_overlay(scene, folder / "zones.json")
+        return report
+
+    return Step(lambda progress: core_site.site_file(path, folder / "zones.json", options),
+                finish)
 
 
 def zones_overlay(scene: bpy.types.Scene, zones_path: Path) -> bpy.types.Object:
@@ -252,8 +319,7 @@ def _overlay_material(image: bpy.types.Image) -> bpy.types.Material:
 
 # --- Planting ------------------------------------------------------------------------------
 
-def plant(scene: bpy.types.Scene, optimise: bool,
-          progress: Progress | None = None) -> tuple[bpy.types.Object, dict[str, Any]]:
+def plant(scene: bpy.types.Scene, optimise: bool, seed: int | None = None) -> Step:
     """`layout/layout.json` on the zones with the panel's conditions, rules and seed, set on the
     terrain when there is one, and its plants instanced on the scene."""
     settings = scene.verdant
@@ -264,19 +330,23 @@ def plant(scene: bpy.types.Scene, optimise: bool,
     values = properties.section_values(settings, "plants")
     conditions = {key: values[key] for key in core_plants.CONDITION_KEYS}
     database = values.get("database")
-    options = {**properties.section_values(settings, "layout"), "seed": settings.seed,
-               "optimise": optimise}
+    options = {**properties.section_values(settings, "layout"),
+               "seed": settings.seed if seed is None else seed, "optimise": optimise}
     terrain = folder / "mesh" / "terrain.ply"
     (folder / "layout").mkdir(exist_ok=True)
-    doc = core_layout.layout_file(zones, folder / "layout" / "layout.json", conditions, options,
-                                  terrain=terrain if terrain.is_file() else None,
-                                  database=database, progress=progress)
-    return planting.instance_layout(scene, folder / "layout" / "layout.json"), doc
+    out = folder / "layout" / "layout.json"
+
+    def compute(progress):
+        return core_layout.layout_file(zones, out, conditions, options,
+                                       terrain=terrain if terrain.is_file() else None,
+                                       database=database, progress=progress)
+
+    return Step(compute, lambda doc: (planting.instance_layout(scene, out), doc))
 
 
 # --- Output --------------------------------------------------------------------------------
 
-def export_plan(scene: bpy.types.Scene) -> dict[str, Any]:
+def export_plan(scene: bpy.types.Scene) -> Step:
     folder = work_folder(scene)
     layout_path = folder / "layout" / "layout.json"
     if not layout_path.is_file():
@@ -284,15 +354,22 @@ def export_plan(scene: bpy.types.Scene) -> dict[str, Any]:
     values = properties.section_values(scene.verdant, "cad")
     zones = folder / "site" / "zones.json"
     (folder / "cad").mkdir(exist_ok=True)
-    return core_cad.export(layout_path, folder / "cad" / "plan.dxf",
-                           schedule_path=folder / "cad" / "schedule.csv",
-                           per_area=values["per_area"],
-                           project=values["project"] or Path(bpy.data.filepath).stem or scene.name,
-                           scale=values["scale"], zones_path=zones if zones.is_file() else None)
+    project = values["project"] or Path(bpy.data.filepath).stem or scene.name
+
+    def compute(progress):
+        return core_cad.export(layout_path, folder / "cad" / "plan.dxf",
+                               schedule_path=folder / "cad" / "schedule.csv",
+                               per_area=values["per_area"], project=project,
+                               scale=values["scale"],
+                               zones_path=zones if zones.is_file() else None)
+
+    return Step(compute, lambda report: report)
 
 
 def render_views(scene: bpy.types.Scene) -> dict[str, str]:
-    """A bird's-eye and an eye-level still of the site (Cycles), in render/ of the work folder."""
+    """A bird's-eye and an eye-level still of the site (Cycles), in render/ of the work folder.
+    Blender's renderer runs on the main thread (it shows its own progress), so this is not a
+    Step."""
     objects = scan_objects.terrain_objects(scene) or scan_objects.scan_objects(scene)
     if not objects:
         raise UsageError("there is nothing to render: import a scan or make the terrain first")

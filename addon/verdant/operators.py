@@ -11,7 +11,7 @@ from bpy_extras.io_utils import ImportHelper
 from . import flow, properties, scan_objects
 from .core import ingest as core_ingest
 from .core import surface as core_surface
-from .core.errors import EXPECTED_ERRORS
+from .core.errors import EXPECTED_ERRORS, Cancelled
 
 
 def _display_radius(cloud) -> float:
@@ -111,19 +111,78 @@ class VERDANT_OT_import_terrain(bpy.types.Operator, ImportHelper):
 
 
 class _Step:
-    """An operator that runs one step of the flow: progress in the window, an expected error
-    (bad input, a step that did not converge) as an error report, never a traceback."""
+    """An operator that runs one step of the flow (verdant.flow.Step).
 
-    def run(self, context, work):
+    From a button (invoke) the long part runs on a worker thread while Blender stays
+    responsive: progress in the status bar, Esc cancels. From a script or headless (execute)
+    it runs in line. Either way an expected error (bad input, a step that did not converge) is
+    an error report, never a traceback, and a cancelled or failed step changes nothing.
+    Subclasses give ``prepare(context) -> flow.Step`` and ``conclude(context, result)``.
+    """
+
+    _timer = None
+
+    def _fail(self, error) -> set[str]:
+        if isinstance(error, Cancelled):
+            self.report({"WARNING"}, f"{self.bl_label}: cancelled; nothing was changed")
+        else:
+            self.report({"ERROR"}, " ".join(str(error).split()))
+        return {"CANCELLED"}
+
+    def execute(self, context):
         window_manager = context.window_manager
         window_manager.progress_begin(0, 100)
         try:
-            return work(lambda fraction: window_manager.progress_update(int(fraction * 100)))
+            step = self.prepare(context)
+            result = step.run(lambda f: window_manager.progress_update(int(f * 100)))
         except EXPECTED_ERRORS as error:
-            self.report({"ERROR"}, " ".join(str(error).split()))
-            return None
+            return self._fail(error)
         finally:
             window_manager.progress_end()
+        return self.conclude(context, result)
+
+    def invoke(self, context, event):
+        if bpy.app.background or context.window is None:
+            return self.execute(context)
+        try:
+            self._step = self.prepare(context)
+        except EXPECTED_ERRORS as error:
+            return self._fail(error)
+        self._job = flow.Job(self._step)
+        self._job.start()
+        window_manager = context.window_manager
+        window_manager.progress_begin(0, 100)
+        self._timer = window_manager.event_timer_add(0.1, window=context.window)
+        window_manager.modal_handler_add(self)
+        context.workspace.status_text_set(f"{self.bl_label}: running (Esc to cancel)")
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        job = self._job
+        if event.type == "ESC":
+            job.cancel()
+        if event.type != "TIMER" and event.type != "ESC":
+            return {"PASS_THROUGH"}
+        context.window_manager.progress_update(int(job.fraction * 100))
+        if job.is_alive() and event.type == "TIMER":
+            return {"RUNNING_MODAL"}
+        job.join()
+        self._end(context)
+        if job.error is not None:
+            return self._fail(job.error)
+        try:
+            result = self._step.finish(job.result)
+        except EXPECTED_ERRORS as error:
+            return self._fail(error)
+        return self.conclude(context, result)
+
+    def _end(self, context):
+        window_manager = context.window_manager
+        if self._timer is not None:
+            window_manager.event_timer_remove(self._timer)
+            self._timer = None
+        window_manager.progress_end()
+        context.workspace.status_text_set(None)
 
 
 def _object_mode(cls, context, what):
@@ -155,19 +214,16 @@ class VERDANT_OT_register_scans(_Step, bpy.types.Operator):
             return False
         return True
 
-    def execute(self, context):
+    def prepare(self, context):
         target = context.active_object
         sources = [o for o in context.selected_objects
                    if o is not target and o.get(scan_objects.OBJECT_KIND_KEY) == "scan"]
+        options = properties.registration_options(context.scene.verdant)
+        return flow.register_objects(context.scene, target, sources, options)
 
-        def work(progress):
-            options = properties.registration_options(context.scene.verdant)
-            return flow.register_objects(context.scene, target, sources, options, progress)
-
-        results = self.run(context, work)
-        if results is None:
-            return {"CANCELLED"}
-        flow.remember(context.scene, "register", {"pairs": results})
+    def conclude(self, context, results):
+        flow.remember(context.scene, "register", {"pairs": [
+            {k: v for k, v in r.items() if k != "T_target_source"} for r in results]})
         moved = [r for r in results if r["converged"]]
         for r in results:
             if not r["converged"]:
@@ -177,7 +233,7 @@ class VERDANT_OT_register_scans(_Step, bpy.types.Operator):
             return {"CANCELLED"}
         self.report({"INFO"}, "Registered " + ", ".join(
             f"{r['source']} (fitness {r['fitness']:.2f}, RMSE {r['inlier_rmse_m'] * 1e3:.1f} mm)"
-            for r in moved) + f" onto {target.name}")
+            for r in moved) + f" onto {results[0]['target']}")
         return {"FINISHED"}
 
 
@@ -197,22 +253,17 @@ class VERDANT_OT_make_terrain(_Step, bpy.types.Operator):
             return False
         return True
 
-    def execute(self, context):
-        def work(progress):
-            options = properties.section_values(context.scene.verdant, "mesh")
-            return flow.make_terrain(context, options, progress)
+    def prepare(self, context):
+        return flow.make_terrain(context, properties.section_values(context.scene.verdant, "mesh"))
 
-        made = self.run(context, work)
-        if made is None:
-            return {"CANCELLED"}
+    def conclude(self, context, made):
         obj, report = made
         q = report["quality"]
-        summary = {"triangles": report["triangles"], "method": report["method"],
-                   "resolution_m": report.get("terrain", {}).get("resolution_m"),
-                   "mean_distance_m": q["mean_distance_m"],
-                   "outside_support": q["fraction_outside_support"],
-                   "warnings": report["warnings"]}
-        flow.remember(context.scene, "mesh", summary)
+        flow.remember(context.scene, "mesh", {
+            "triangles": report["triangles"], "method": report["method"],
+            "resolution_m": report.get("terrain", {}).get("resolution_m"),
+            "mean_distance_m": q["mean_distance_m"],
+            "outside_support": q["fraction_outside_support"], "warnings": report["warnings"]})
         for warning in report["warnings"]:
             self.report({"WARNING"}, warning)
         self.report({"INFO"}, f"{obj.name}: {report['triangles']:,} triangles, mean distance to "
@@ -238,17 +289,12 @@ class VERDANT_OT_find_zones(_Step, bpy.types.Operator):
             return False
         return True
 
-    def execute(self, context):
+    def prepare(self, context):
         settings = context.scene.verdant
+        return flow.find_zones(context.scene, settings.site_source, settings.site_plan,
+                               properties.section_values(settings, "site"))
 
-        def work(progress):
-            options = properties.section_values(settings, "site")
-            return flow.find_zones(context.scene, settings.site_source, settings.site_plan,
-                                   options)
-
-        report = self.run(context, work)
-        if report is None:
-            return {"CANCELLED"}
+    def conclude(self, context, report):
         flow.remember(context.scene, "site", report)
         for warning in report.get("warnings", []):
             self.report({"WARNING"}, warning)
@@ -284,25 +330,22 @@ class VERDANT_OT_generate_planting(_Step, bpy.types.Operator):
     def poll(cls, context):
         return _object_mode(cls, context, "plant")
 
-    def execute(self, context):
+    def prepare(self, context):
+        # Re-seed takes the next seed, kept only when the new layout is made.
+        self._seed = context.scene.verdant.seed + int(self.reseed)
+        return flow.plant(context.scene, self.optimise, self._seed)
+
+    def conclude(self, context, made):
         settings = context.scene.verdant
-        if self.reseed:
-            settings.seed += 1
-
-        def work(progress):
-            return flow.plant(context.scene, self.optimise, progress)
-
-        made = self.run(context, work)
-        if made is None:
-            return {"CANCELLED"}
+        settings.seed = self._seed
         obj, doc = made
         m = doc["metrics"]
-        summary = {"seed": settings.seed, "trees": m["trees"], "shrubs": m["shrubs"],
-                   "polygons": m["polygons"]["placed"], "canopy_cover": m["canopy_cover"],
-                   "objective": m["objective"], "violations": m["violations"]["total"],
-                   "pso": {k: v for k, v in doc.get("pso", {}).items() if k != "history"}}
-        flow.remember(context.scene, "layout", summary)
         pso = doc.get("pso") or {}
+        flow.remember(context.scene, "layout", {
+            "seed": self._seed, "trees": m["trees"], "shrubs": m["shrubs"],
+            "polygons": m["polygons"]["placed"], "canopy_cover": m["canopy_cover"],
+            "objective": m["objective"], "violations": m["violations"]["total"],
+            "pso": {k: v for k, v in pso.items() if k != "history"}})
         if self.optimise and pso and not pso.get("converged", True):
             self.report({"WARNING"}, f"the optimisation stopped at its cap: {pso['stop_reason']}")
         self.report({"INFO"}, f"{m['trees']} trees and {m['shrubs']} shrubs in "
@@ -317,10 +360,10 @@ class VERDANT_OT_export_plan(_Step, bpy.types.Operator):
     bl_label = "Export Plan"
     bl_options = {"REGISTER"}
 
-    def execute(self, context):
-        report = self.run(context, lambda progress: flow.export_plan(context.scene))
-        if report is None:
-            return {"CANCELLED"}
+    def prepare(self, context):
+        return flow.export_plan(context.scene)
+
+    def conclude(self, context, report):
         flow.remember(context.scene, "cad", {k: report[k] for k in ("dxf", "schedule", "inserts",
                                                                     "plants", "species")
                                              if k in report})
@@ -329,7 +372,7 @@ class VERDANT_OT_export_plan(_Step, bpy.types.Operator):
         return {"FINISHED"}
 
 
-class VERDANT_OT_render_views(_Step, bpy.types.Operator):
+class VERDANT_OT_render_views(bpy.types.Operator):
     """Render a bird's-eye and an eye-level view of the site (Cycles) into the work folder"""
 
     bl_idname = "verdant.render_views"
@@ -341,8 +384,10 @@ class VERDANT_OT_render_views(_Step, bpy.types.Operator):
         return _object_mode(cls, context, "render")
 
     def execute(self, context):
-        images = self.run(context, lambda progress: flow.render_views(context.scene))
-        if images is None:
+        try:
+            images = flow.render_views(context.scene)
+        except EXPECTED_ERRORS as error:
+            self.report({"ERROR"}, " ".join(str(error).split()))
             return {"CANCELLED"}
         flow.remember(context.scene, "render", images)
         self.report({"INFO"}, "Rendered " + ", ".join(images.values()))

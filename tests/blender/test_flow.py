@@ -303,3 +303,69 @@ def test_every_panel_draws_its_settings_buttons_and_reports(tmp_path):
     assert any("trees" in text and "beds" in text for text in labels)
     labels = [text for kind, text in drawn["Output"] if kind == "label"]
     assert any(text.startswith("plan: ") for text in labels)
+
+
+def test_a_step_on_a_worker_thread_reports_progress_and_can_be_cancelled(tmp_path):
+    from verdant.core.errors import Cancelled
+
+    work = use_work_folder(tmp_path)
+    add_scan("survey", site_cloud())
+    settings = bpy.context.scene.verdant
+    settings.mesh.ground = "all"
+    options = properties.section_values(settings, "mesh")
+    job = flow.Job(flow.make_terrain(bpy.context, options))
+    job.cancel()  # Esc before the native loop's first report
+    job.start()
+    job.join(timeout=120)
+    assert isinstance(job.error, Cancelled)
+    assert not (work / "mesh" / "terrain.ply").exists()  # no half-written mesh either
+    assert not scan_objects.terrain_objects(bpy.context.scene)
+
+    job = flow.Job(flow.make_terrain(bpy.context, options))
+    job.start()
+    job.join(timeout=120)
+    assert job.error is None
+    assert not scan_objects.terrain_objects(bpy.context.scene)  # nothing until finished
+    obj, report = job.step.finish(job.result)
+    assert scan_objects.terrain_objects(bpy.context.scene) == [obj]
+    assert len(obj.data.polygons) == report["triangles"]
+
+
+def test_invoked_without_a_window_the_step_runs_in_line(tmp_path):
+    use_work_folder(tmp_path)
+    add_scan("survey", site_cloud(n=5000))
+    bpy.context.scene.verdant.mesh.ground = "all"
+    assert bpy.ops.verdant.make_terrain("INVOKE_DEFAULT") == {"FINISHED"}
+    assert scan_objects.terrain_objects(bpy.context.scene)
+
+
+def test_esc_stops_the_optimisation_in_its_native_loop(tmp_path):
+    import time
+
+    from verdant.core.errors import Cancelled
+
+    use_work_folder(tmp_path)
+    settings = bpy.context.scene.verdant
+    side = 400.0  # a 16 ha lawn: seconds of work, so Esc comes in the middle of it
+    ring = [[ORIGIN[0] + x, ORIGIN[1] + y] for x, y in ((0, 0), (side, 0), (side, side),
+                                                           (0, side), (0, 0))]
+    (tmp_path / "big.geojson").write_text(json.dumps({"type": "FeatureCollection", "features": [
+        {"type": "Feature", "properties": {"zone": "lawn"},
+         "geometry": {"type": "Polygon", "coordinates": [ring]}}]}))
+    settings.site_source, settings.site_plan = "PLAN", str(tmp_path / "big.geojson")
+    settings.site.units = "m"
+    assert bpy.ops.verdant.find_zones() == {"FINISHED"}
+    settings.plants.zone, settings.plants.region = "9a", "yangtze-delta"
+    settings.plants.database = str(tmp_path / "plants.sqlite")
+    job = flow.Job(flow.plant(bpy.context.scene, optimise=True))
+    job.start()
+    waited = 0.0
+    while job.fraction <= 0.0 and job.is_alive() and waited < 60:
+        time.sleep(0.01)
+        waited += 0.01
+    assert job.is_alive(), "the layout finished before it could be cancelled"
+    job.cancel()
+    job.join(timeout=120)
+    assert isinstance(job.error, Cancelled)
+    assert not (tmp_path / "work" / "layout" / "layout.json").exists()
+    assert planting.PLANTS_OBJECT not in bpy.data.objects
