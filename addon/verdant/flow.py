@@ -319,6 +319,40 @@ def _overlay_material(image: bpy.types.Image) -> bpy.types.Material:
 
 # --- Planting ------------------------------------------------------------------------------
 
+def sync_edits(scene: bpy.types.Scene) -> dict[str, Any] | None:
+    """The designer's edits of the plants object (moved, deleted, swapped, locked points) written
+    back into layout/layout.json, and the plants instanced again from it. None when there is no
+    planting to edit."""
+    obj = bpy.data.objects.get(planting.PLANTS_OBJECT)
+    path = work_folder(scene) / "layout" / "layout.json"
+    if obj is None or not path.is_file() or obj.get(planting.LAYOUT_KEY) != str(path.resolve()):
+        return None
+    doc = json.loads(path.read_text(encoding="utf-8"))
+    points = planting.read_points(obj)
+    names = list(obj[planting.SPECIES_KEY])
+    site = scan_objects.site_origin(scene)
+    origin = np.asarray(doc["origin"], dtype=np.float64)
+    local = points["world"] + site - origin
+    mine = points["plant"] >= 0
+    terrain = work_folder(scene) / "mesh" / "terrain.ply"
+    z = local[mine, 2]
+    if terrain.is_file() and mine.any():  # moved plants stand on the ground where they now are
+        z = core_layout.heights(terrain, local[mine, :2] + origin[:2])
+    edits = [{"index": int(i), "x": float(x), "y": float(y), "z": float(h),
+              "species": names[int(k)], "locked": bool(lock)}
+             for i, (x, y), h, k, lock in zip(points["plant"][mine], local[mine, :2], z,
+                                               points["species"][mine], points["locked"][mine])]
+    edited = core_layout.edit_layout(doc, edits)
+    zones = folder_zones(scene)
+    core_layout.write_layout(edited, core_site.read_zones(zones), path, png=zones.is_file())
+    planting.instance_layout(scene, path)
+    return edited["metrics"]["edits"] | {"locked": edited["metrics"]["locked"]}
+
+
+def folder_zones(scene: bpy.types.Scene) -> Path:
+    return work_folder(scene) / "site" / "zones.json"
+
+
 def plant(scene: bpy.types.Scene, optimise: bool, seed: int | None = None) -> Step:
     """`layout/layout.json` on the zones with the panel's conditions, rules and seed, set on the
     terrain when there is one, and its plants instanced on the scene."""
@@ -327,6 +361,11 @@ def plant(scene: bpy.types.Scene, optimise: bool, seed: int | None = None) -> St
     zones = folder / "site" / "zones.json"
     if not zones.is_file():
         raise UsageError("find the site zones first (Site panel)")
+    # The designer's edits first: the plants they locked (or moved, or swapped) stay.
+    sync_edits(scene)
+    previous = folder / "layout" / "layout.json"
+    keep = (core_layout.locked_plants(json.loads(previous.read_text(encoding="utf-8")))
+            if previous.is_file() else [])
     values = properties.section_values(settings, "plants")
     conditions = {key: values[key] for key in core_plants.CONDITION_KEYS}
     database = values.get("database")
@@ -339,7 +378,7 @@ def plant(scene: bpy.types.Scene, optimise: bool, seed: int | None = None) -> St
     def compute(progress):
         return core_layout.layout_file(zones, out, conditions, options,
                                        terrain=terrain if terrain.is_file() else None,
-                                       database=database, progress=progress)
+                                       database=database, progress=progress, keep=keep)
 
     return Step(compute, lambda doc: (planting.instance_layout(scene, out), doc))
 
@@ -351,6 +390,7 @@ def export_plan(scene: bpy.types.Scene) -> Step:
     layout_path = folder / "layout" / "layout.json"
     if not layout_path.is_file():
         raise UsageError("generate the planting first (Planting panel)")
+    sync_edits(scene)  # the plan shows the planting as the designer left it
     values = properties.section_values(scene.verdant, "cad")
     zones = folder / "site" / "zones.json"
     (folder / "cad").mkdir(exist_ok=True)

@@ -8,7 +8,7 @@ from pathlib import Path
 import bpy
 from bpy_extras.io_utils import ImportHelper
 
-from . import flow, properties, scan_objects
+from . import flow, planting, properties, scan_objects
 from .core import ingest as core_ingest
 from .core import surface as core_surface
 from .core.errors import EXPECTED_ERRORS, Cancelled
@@ -353,6 +353,123 @@ class VERDANT_OT_generate_planting(_Step, bpy.types.Operator):
         return {"FINISHED"}
 
 
+def _plants_object(cls, context):
+    obj = context.active_object
+    if obj is None or obj.name != planting.PLANTS_OBJECT:
+        cls.poll_message_set("Make the plants (\"Verdant Plants\") the active object and select "
+                             "the plants in Edit Mode")
+        return None
+    return obj
+
+
+class VERDANT_OT_lock_plants(bpy.types.Operator):
+    """Lock the selected plants, so that Generate, Optimise and Re-seed leave them where they are"""
+
+    bl_idname = "verdant.lock_plants"
+    bl_label = "Lock Plants"
+    bl_options = {"REGISTER", "UNDO"}
+
+    lock: bpy.props.BoolProperty(name="Lock", default=True,
+                                 description="Lock the selected plants; off: unlock them")
+
+    @classmethod
+    def description(cls, context, properties_):
+        return cls.__doc__ if properties_.lock else "Unlock the selected plants"
+
+    @classmethod
+    def poll(cls, context):
+        return _plants_object(cls, context) is not None
+
+    def execute(self, context):
+        obj = context.active_object
+        changed = planting.set_selected(obj, planting.LOCKED_ATTRIBUTE, int(self.lock))
+        if not changed:
+            self.report({"WARNING"}, "No plant is selected (existing trees are the site's, not "
+                        "the planting's)")
+            return {"CANCELLED"}
+        self.report({"INFO"}, f"{'Locked' if self.lock else 'Unlocked'} {changed} plants")
+        return {"FINISHED"}
+
+
+def _layout_species(self, context):
+    obj = bpy.data.objects.get(planting.PLANTS_OBJECT)
+    names = list(obj.get(planting.SPECIES_KEY, [])) if obj is not None else []
+    # Blender keeps the strings of a dynamic enum only while the list lives: keep it here.
+    _layout_species.items = [(name, name, f"Plant {name} here") for name in names] or [
+        ("NONE", "No Species", "Generate the planting first")]
+    return _layout_species.items
+
+
+class VERDANT_OT_swap_species(bpy.types.Operator):
+    """Give the selected plants another of the layout's species (they are locked with it)"""
+
+    bl_idname = "verdant.swap_species"
+    bl_label = "Swap Species"
+    bl_options = {"REGISTER", "UNDO"}
+    bl_property = "species"
+
+    species: bpy.props.EnumProperty(name="Species", items=_layout_species)
+
+    @classmethod
+    def poll(cls, context):
+        return _plants_object(cls, context) is not None
+
+    def invoke(self, context, event):
+        context.window_manager.invoke_search_popup(self)
+        return {"RUNNING_MODAL"}
+
+    def execute(self, context):
+        obj = context.active_object
+        names = list(obj.get(planting.SPECIES_KEY, []))
+        if self.species not in names:
+            self.report({"ERROR"}, f"{self.species} is not among the layout's species")
+            return {"CANCELLED"}
+        changed = planting.set_selected(obj, planting.SPECIES_ATTRIBUTE, names.index(self.species))
+        if not changed:
+            self.report({"WARNING"}, "No plant is selected")
+            return {"CANCELLED"}
+        planting.set_selected(obj, planting.LOCKED_ATTRIBUTE, 1)
+        self.report({"INFO"}, f"{changed} plants are now {self.species} (and locked); Apply "
+                    "Edits or Generate shows them")
+        return {"FINISHED"}
+
+
+class VERDANT_OT_apply_edits(bpy.types.Operator):
+    """Write the plants as they are now (moved, deleted, swapped, locked) back into the layout,
+    so that the plan, the schedule and the next layout follow them"""
+
+    bl_idname = "verdant.apply_edits"
+    bl_label = "Apply Edits"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        if not _object_mode(cls, context, "apply the edits"):
+            return False
+        if planting.PLANTS_OBJECT not in bpy.data.objects:
+            cls.poll_message_set("Generate the planting first")
+            return False
+        return True
+
+    def execute(self, context):
+        try:
+            edits = flow.sync_edits(context.scene)
+        except EXPECTED_ERRORS as error:
+            self.report({"ERROR"}, " ".join(str(error).split()))
+            return {"CANCELLED"}
+        if edits is None:
+            self.report({"ERROR"}, "the plants object is not of the work folder's layout; "
+                        "generate the planting again")
+            return {"CANCELLED"}
+        flow.remember(context.scene, "edits", edits)
+        overlaps = edits["crown_overlaps"]
+        if overlaps:
+            self.report({"WARNING"}, f"{overlaps} pairs of crowns now overlap")
+        self.report({"INFO"}, f"Edits applied: {edits['moved']} moved, {edits['swapped']} "
+                    f"swapped, {edits['deleted']} deleted; {edits['locked']} plants locked")
+        return {"FINISHED"}
+
+
 class VERDANT_OT_export_plan(_Step, bpy.types.Operator):
     """Write the planting plan (DXF) and the plant schedule (CSV) into the work folder"""
 
@@ -401,4 +518,5 @@ def menu_import(self, context):
 
 CLASSES = (VERDANT_OT_import_scan, VERDANT_OT_import_terrain, VERDANT_OT_register_scans,
            VERDANT_OT_make_terrain, VERDANT_OT_find_zones, VERDANT_OT_generate_planting,
+           VERDANT_OT_lock_plants, VERDANT_OT_swap_species, VERDANT_OT_apply_edits,
            VERDANT_OT_export_plan, VERDANT_OT_render_views)

@@ -7,10 +7,12 @@ from __future__ import annotations
 import bpy
 
 from . import flow, scan_objects
-from .operators import (VERDANT_OT_export_plan, VERDANT_OT_find_zones,
-                        VERDANT_OT_generate_planting, VERDANT_OT_import_scan,
-                        VERDANT_OT_import_terrain, VERDANT_OT_make_terrain,
-                        VERDANT_OT_register_scans, VERDANT_OT_render_views)
+from .operators import (VERDANT_OT_apply_edits, VERDANT_OT_export_plan,
+                        VERDANT_OT_find_zones, VERDANT_OT_generate_planting,
+                        VERDANT_OT_import_scan, VERDANT_OT_import_terrain,
+                        VERDANT_OT_lock_plants, VERDANT_OT_make_terrain,
+                        VERDANT_OT_register_scans, VERDANT_OT_render_views,
+                        VERDANT_OT_swap_species)
 
 
 class _VerdantPanel:
@@ -154,6 +156,13 @@ class VIEW3D_PT_verdant_planting(_VerdantPanel, bpy.types.Panel):
         reseed = row.operator(VERDANT_OT_generate_planting.bl_idname, text="Re-seed",
                               icon="FILE_REFRESH")
         reseed.reseed = True
+        column = layout.column(align=True)
+        column.label(text="Edit the plants in Edit Mode of Verdant Plants")
+        row = column.row(align=True)
+        row.operator(VERDANT_OT_lock_plants.bl_idname, text="Lock", icon="LOCKED").lock = True
+        row.operator(VERDANT_OT_lock_plants.bl_idname, text="Unlock", icon="UNLOCKED").lock = False
+        row.operator(VERDANT_OT_swap_species.bl_idname, text="Swap", icon="ARROW_LEFTRIGHT")
+        column.operator(VERDANT_OT_apply_edits.bl_idname, icon="CHECKMARK")
         report = flow.recalled(context.scene, "layout")
         if report:
             objective = report["objective"]

@@ -25,7 +25,12 @@ ASSET_COLLECTION = "Verdant Plant Assets"
 PLANTS_OBJECT = "Verdant Plants"
 PLANTS_NODE_GROUP = "Verdant Instance Plants"
 KIND_ATTRIBUTE, SCALE_ATTRIBUTE, TURN_ATTRIBUTE = "verdant_asset", "verdant_scale", "verdant_turn"
+# Which layout plant a point is (-1: an existing tree of the site), its species (an index into
+# the object's SPECIES_KEY list) and whether the designer locked it.
+PLANT_ATTRIBUTE, SPECIES_ATTRIBUTE, LOCKED_ATTRIBUTE = ("verdant_plant", "verdant_species",
+                                                        "verdant_locked")
 LAYOUT_KEY = "verdant_layout"
+SPECIES_KEY = "verdant_species_names"
 
 COLOURS = {"bark": (0.23, 0.15, 0.09, 1), "leaf": (0.16, 0.36, 0.12, 1),
            "needle": (0.10, 0.26, 0.13, 1), "frond": (0.22, 0.42, 0.15, 1),
@@ -186,6 +191,12 @@ def instance_layout(scene: bpy.types.Scene, layout_path: str | os.PathLike[str])
                      for p in everything], dtype=np.float32)
     turn = np.array([math.radians(p.get("rotation_deg", 0.0)) for p in everything],
                     dtype=np.float32)
+    species_names = sorted({p["species"] for p in plants})
+    index = np.concatenate([np.arange(len(plants)), np.full(len(existing), -1)]).astype(np.int32)
+    species = np.array([species_names.index(p["species"]) for p in plants] + [-1] * len(existing),
+                       dtype=np.int32)
+    locked = np.array([int(bool(p.get("locked"))) for p in plants] + [0] * len(existing),
+                      dtype=np.int32)
 
     old = bpy.data.objects.get(PLANTS_OBJECT)
     if old is not None:
@@ -196,7 +207,8 @@ def instance_layout(scene: bpy.types.Scene, layout_path: str | os.PathLike[str])
     mesh.vertices.add(len(everything))
     mesh.vertices.foreach_set("co", xyz.astype(np.float32).ravel())
     for name, kind, values in ((KIND_ATTRIBUTE, "INT", kinds), (SCALE_ATTRIBUTE, "FLOAT_VECTOR", size),
-                               (TURN_ATTRIBUTE, "FLOAT", turn)):
+                               (TURN_ATTRIBUTE, "FLOAT", turn), (PLANT_ATTRIBUTE, "INT", index),
+                               (SPECIES_ATTRIBUTE, "INT", species), (LOCKED_ATTRIBUTE, "INT", locked)):
         attribute = mesh.attributes.new(name, kind, "POINT")
         attribute.data.foreach_set("vector" if kind == "FLOAT_VECTOR" else "value", values.ravel())
     mesh.update()
@@ -204,10 +216,65 @@ def instance_layout(scene: bpy.types.Scene, layout_path: str | os.PathLike[str])
     # The layout's origin relative to the site origin: float64 differences, then float32.
     obj.location = tuple(float(v) for v in (origin - site))
     obj[LAYOUT_KEY] = str(Path(layout_path).resolve())
+    obj[SPECIES_KEY] = species_names
     scene.collection.objects.link(obj)
     modifier = obj.modifiers.new("Verdant Plants", "NODES")
     modifier.node_group = _node_group(asset_collection(scene))
     return obj
+
+
+def read_points(obj: bpy.types.Object) -> dict[str, np.ndarray]:
+    """The plants object's points as the designer left them: world positions (float64), and
+    the plant, species and lock of each. Reads Edit Mode changes too."""
+    if obj.mode == "EDIT":
+        obj.update_from_editmode()
+    mesh = obj.data
+    n = len(mesh.vertices)
+    co = np.empty(n * 3, dtype=np.float32)
+    mesh.vertices.foreach_get("co", co)
+    matrix = np.array(obj.matrix_world, dtype=np.float64)
+    world = co.reshape(-1, 3).astype(np.float64) @ matrix[:3, :3].T + matrix[:3, 3]
+    out = {"world": world}
+    for key, name in (("plant", PLANT_ATTRIBUTE), ("species", SPECIES_ATTRIBUTE),
+                      ("locked", LOCKED_ATTRIBUTE)):
+        values = np.zeros(n, dtype=np.int32)
+        attribute = mesh.attributes.get(name)
+        if attribute is None:
+            raise ValueError(f"{obj.name} lacks its {name} attribute: generate the planting again")
+        attribute.data.foreach_get("value", values)
+        out[key] = values
+    return out
+
+
+def set_selected(obj: bpy.types.Object, name: str, value: int) -> int:
+    """Sets an integer attribute on the selected points (Edit Mode or not); returns how many
+    layout plants it changed (existing trees are the site's, not the designer's)."""
+    import bmesh
+
+    mesh = obj.data
+    if obj.mode == "EDIT":
+        bm = bmesh.from_edit_mesh(mesh)
+        layer = bm.verts.layers.int.get(name)
+        plant = bm.verts.layers.int.get(PLANT_ATTRIBUTE)
+        changed = 0
+        for v in bm.verts:
+            if v.select and v[plant] >= 0:
+                v[layer] = value
+                changed += 1
+        bmesh.update_edit_mesh(mesh)
+        return changed
+    n = len(mesh.vertices)
+    selected = np.zeros(n, dtype=bool)
+    mesh.vertices.foreach_get("select", selected)
+    plant = np.zeros(n, dtype=np.int32)
+    mesh.attributes[PLANT_ATTRIBUTE].data.foreach_get("value", plant)
+    values = np.zeros(n, dtype=np.int32)
+    mesh.attributes[name].data.foreach_get("value", values)
+    chosen = selected & (plant >= 0)
+    values[chosen] = value
+    mesh.attributes[name].data.foreach_set("value", values)
+    mesh.update()
+    return int(chosen.sum())
 
 
 def instance_count(obj: bpy.types.Object) -> int:

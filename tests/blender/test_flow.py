@@ -369,3 +369,73 @@ def test_esc_stops_the_optimisation_in_its_native_loop(tmp_path):
     assert isinstance(job.error, Cancelled)
     assert not (tmp_path / "work" / "layout" / "layout.json").exists()
     assert planting.PLANTS_OBJECT not in bpy.data.objects
+
+
+def _select_only(obj, indices):
+    import bmesh
+
+    bm = bmesh.from_edit_mesh(obj.data)
+    bm.verts.ensure_lookup_table()
+    for v in bm.verts:
+        v.select = v.index in indices
+    bmesh.update_edit_mesh(obj.data)
+
+
+def test_designer_edits_go_into_the_layout_and_survive_reseed_and_export(tmp_path):
+    import bmesh
+
+    settings = plan_ready(tmp_path)
+    work = tmp_path / "work"
+    assert bpy.ops.verdant.generate_planting() == {"FINISHED"}
+    doc = json.loads((work / "layout" / "layout.json").read_text())
+    assert len(doc["plants"]) >= 6
+    obj = bpy.data.objects[planting.PLANTS_OBJECT]
+    bpy.context.view_layer.objects.active = obj
+    obj.select_set(True)
+    names = list(obj[planting.SPECIES_KEY])
+    other = next(n for n in names if n != doc["plants"][1]["species"])
+
+    bpy.ops.object.mode_set(mode="EDIT")
+    _select_only(obj, {1})
+    assert bpy.ops.verdant.swap_species(species=other) == {"FINISHED"}
+    _select_only(obj, {2})
+    assert bpy.ops.verdant.lock_plants(lock=True) == {"FINISHED"}
+    bm = bmesh.from_edit_mesh(obj.data)
+    bm.verts.ensure_lookup_table()
+    bm.verts[0].co.x += 1.5  # moved by hand
+    bmesh.ops.delete(bm, geom=[bm.verts[3]], context="VERTS")  # deleted
+    bmesh.update_edit_mesh(obj.data)
+    bpy.ops.object.mode_set(mode="OBJECT")
+
+    assert bpy.ops.verdant.apply_edits() == {"FINISHED"}
+    edited = json.loads((work / "layout" / "layout.json").read_text())
+    e = edited["metrics"]["edits"]
+    assert (e["moved"], e["swapped"], e["deleted"]) == (1, 1, 1)
+    assert len(edited["plants"]) == len(doc["plants"]) - 1
+    kept = edited["plants"][:3]
+    assert kept[0]["x"] == pytest.approx(doc["plants"][0]["x"] + 1.5, abs=1e-3)
+    assert kept[1]["species"] == other
+    assert all(p.get("locked") for p in kept)
+    # Re-seed: a new layout around the three locked plants, which stay as they were.
+    assert bpy.ops.verdant.generate_planting(reseed=True) == {"FINISHED"}
+    again = json.loads((work / "layout" / "layout.json").read_text())
+    locked = [p for p in again["plants"] if p.get("locked")]
+    assert [(p["species"], p["x"], p["y"]) for p in locked] == \
+        [(p["species"], p["x"], p["y"]) for p in kept]
+    # The plan and schedule show them.
+    assert bpy.ops.verdant.export_plan() == {"FINISHED"}
+    with open(work / "cad" / "schedule.csv", newline="") as stream:
+        rows = {r["botanical_name"]: int(r["quantity"]) for r in csv.DictReader(stream)
+                if not r["spacing_m"]}
+    expected = {}
+    for p in again["plants"]:
+        expected[p["species"]] = expected.get(p["species"], 0) + 1
+    assert rows == expected and rows[other] >= 1
+
+
+def test_edit_operators_poll_for_the_plants_object(tmp_path):
+    use_work_folder(tmp_path)
+    add_scan("survey", site_cloud(n=2000))
+    assert not bpy.ops.verdant.lock_plants.poll()
+    assert not bpy.ops.verdant.swap_species.poll()
+    assert not bpy.ops.verdant.apply_edits.poll()

@@ -95,10 +95,14 @@ def _layer_shares(ranked: list[dict[str, Any]], forms: tuple[str, ...], by_name,
 
 def plan(db: plant_network.PlantDatabase, zones: dict[str, Any], site: selection.SiteConditions,
          rules: selection.Rules, options: dict[str, Any], terrain: str | os.PathLike[str] | None = None,
-         progress: Callable[[float], Any] | None = None) -> dict[str, Any]:
-    """The layout document (layout.json) for a site."""
+         progress: Callable[[float], Any] | None = None,
+         keep: list[dict[str, Any]] | None = None) -> dict[str, Any]:
+    """The layout document (layout.json) for a site. ``keep``: plants a designer locked (plant
+    records with survey coordinates ``x``, ``y``), which stay where they are, as they are; no
+    bed of the new layout covers their crowns."""
     started = time.perf_counter()
     options = {**default_options(), **options}
+    keep = list(keep or [])
     graph = plant_graph.from_database(db)  # built once, for the query and the mixes
     answer = selection.query(db, site, rules, graph)
     if not answer["species"]:
@@ -122,14 +126,16 @@ def plan(db: plant_network.PlantDatabase, zones: dict[str, Any], site: selection
             specs.append(_native.LayoutSpecies(name, layer, s.crown_m / 2.0, entry[name]["score"],
                                                share, member_of.get(name, [])))
             names.append(name)
-    raster = site_stage.raster(zones)
+    raster = site_stage.raster(_with_kept(zones, keep))
     native_options = _native_options(options, len(communities))
     native_options.max_species_share = rules.max_species_share
     result = _native.plan_layout(raster, specs, native_options, progress)
 
-    # Plants, on the terrain when there is one.
+    # Plants, on the terrain when there is one; the kept ones after the new.
     p = result["plants"]
     xy = np.asarray(p["xy"], dtype=np.float64)
+    if keep:
+        xy = np.vstack([xy, [[float(k["x"]), float(k["y"])] for k in keep]])
     # The existing trees stand on the terrain too, so that a scene shows the site as it will be.
     existing = zones.get("trees") or []
     existing_xy = np.array([[t["x"], t["y"]] for t in existing], dtype=np.float64).reshape(-1, 2)
@@ -152,7 +158,7 @@ def plan(db: plant_network.PlantDatabase, zones: dict[str, Any], site: selection
             "vertices": (np.asarray(poly["vertices"]) - origin[:2]).round(4).tolist(),
             "score": round(poly["score"], 6)})
     plants_out = []
-    for k in range(len(xy)):
+    for k in range(len(p["species"])):
         name = names[int(p["species"][k])]
         s = by_name[name]
         poly = result["polygons"][int(p["polygon"][k])]
@@ -165,9 +171,27 @@ def plan(db: plant_network.PlantDatabase, zones: dict[str, Any], site: selection
             "community": communities[poly["community"]]["key"] if poly["community"] >= 0 else None,
             "polygon": int(p["polygon"][k]), "native": entry[name]["native"],
             "score": round(float(p["q"][k]), 6)})
+    unsuited = []
+    for k, kept in enumerate(keep, start=len(p["species"])):
+        if kept["species"] not in by_name:
+            raise VerdantError(f"the locked {kept['species']} is not in the plant database; "
+                               "unlock it or add the species")
+        if kept["species"] not in entry:
+            unsuited.append(kept["species"])
+        plants_out.append({**{key: v for key, v in kept.items() if key not in ("x", "y", "z")},
+                           "x": round(float(xy[k, 0] - origin[0]), 4),
+                           "y": round(float(xy[k, 1] - origin[1]), 4),
+                           "z": round(float(z[k]), 4), "polygon": -1, "locked": True})
     plantings = _herbaceous(result["polygons"], communities, ranked, by_name, symbols, sizes)
-    metrics = _metrics(plants_out, plantings, result, zones, rules, entry, tree_mix, shrub_mix,
+    costs = {name: e["unit_cost"] for name, e in entry.items()}
+    for kept in keep:  # a locked species the conditions no longer pick still has its price
+        costs.setdefault(kept["species"],
+                         selection.plant_cost(by_name[kept["species"]], sizes_all(db))[1])
+    metrics = _metrics(plants_out, plantings, result, zones, rules, costs, tree_mix, shrub_mix,
                        polygons_out)
+    metrics["locked"] = len(keep)
+    if unsuited:
+        metrics["locked_unsuited"] = sorted(set(unsuited))
     if rules.budget is not None and metrics["estimated_cost"] > rules.budget:
         raise VerdantError(f"the layout costs {metrics['estimated_cost']:.1f} (relative units), "
                            f"over the budget of {rules.budget:g}; raise the budget, or plant less "
@@ -194,6 +218,110 @@ def plan(db: plant_network.PlantDatabase, zones: dict[str, Any], site: selection
     return doc
 
 
+def sizes_all(db: plant_network.PlantDatabase) -> dict[str, Any]:
+    return {s.form: s for s in db.sizes() if s.default}
+
+
+def _with_kept(zones: dict[str, Any], keep: list[dict[str, Any]]) -> dict[str, Any]:
+    """The zones with the crowns of the kept plants taken out of the lawn (as tree cells), so
+    that new beds, and so new crowns, keep clear of them."""
+    if not keep:
+        return zones
+    grid = zones["_grid"].copy()
+    cell = float(zones["cell_size"])
+    ox, oy = float(zones["origin"][0]), float(zones["origin"][1])
+    h, w = grid.shape
+    tree = site_stage.LABELS.index("tree")
+    for k in keep:
+        r = float(k["crown_diameter_m"]) / 2
+        c0, c1 = int(max(0, (k["x"] - r - ox) // cell)), int(min(w, (k["x"] + r - ox) // cell + 1))
+        r0, r1 = int(max(0, (k["y"] - r - oy) // cell)), int(min(h, (k["y"] + r - oy) // cell + 1))
+        if c0 >= c1 or r0 >= r1:
+            continue
+        cy, cx = np.mgrid[r0:r1, c0:c1]
+        # Every cell the crown touches: within the radius plus half a cell diagonal.
+        d = np.hypot(ox + (cx + 0.5) * cell - k["x"], oy + (cy + 0.5) * cell - k["y"])
+        block = grid[r0:r1, c0:c1]
+        block[(d <= r + 0.7072 * cell) & (block == site_stage.LAWN)] = tree
+    return {**zones, "_grid": grid}
+
+
+def locked_plants(doc: dict[str, Any]) -> list[dict[str, Any]]:
+    """The plants of a layout.json a designer locked, in survey coordinates (for ``plan``)."""
+    ox, oy = float(doc["origin"][0]), float(doc["origin"][1])
+    return [{**p, "x": ox + float(p["x"]), "y": oy + float(p["y"])}
+            for p in doc.get("plants", []) if p.get("locked")]
+
+
+def edit_layout(doc: dict[str, Any], plants: list[dict[str, Any]]) -> dict[str, Any]:
+    """A layout.json with a designer's edits: ``plants`` lists the plants still there, each
+    ``{"index": i, "x", "y", "z", "species", "locked"}`` (layout coordinates; ``species`` one
+    of the layout's own). A plant left out is deleted; one moved or given another species is
+    locked, so a new layout keeps it. The counts are recounted and crowns that now overlap
+    another are counted in ``metrics.edits.crown_overlaps`` (a designer may break the rule;
+    the plan says so)."""
+    old = doc["plants"]
+    records = {p["species"]: p for p in old}
+    species_keys = ("species", "common_name", "common_name_zh", "symbol", "form", "genus",
+                    "family", "crown_diameter_m", "height_m", "planting_size", "native")
+    out, moved, swapped, locked = [], 0, 0, 0
+    seen = set()
+    for edit in plants:
+        i = int(edit["index"])
+        if not 0 <= i < len(old) or i in seen:
+            raise UsageError(f"plant {i} is not in the layout (it has {len(old)} plants), or "
+                             "appears twice; generate the planting again")
+        seen.add(i)
+        plant = dict(old[i])
+        swap = bool(edit.get("species")) and edit["species"] != plant["species"]
+        if swap:
+            if edit["species"] not in records:
+                raise UsageError(f"{edit['species']} is not among the layout's species; choose "
+                                 "one of " + ", ".join(sorted(records)))
+            plant.update({k: records[edit["species"]][k] for k in species_keys
+                          if k in records[edit["species"]]})
+        move = math.hypot(float(edit["x"]) - plant["x"], float(edit["y"]) - plant["y"]) > 0.01
+        moved, swapped = moved + move, swapped + swap
+        plant["x"], plant["y"] = round(float(edit["x"]), 4), round(float(edit["y"]), 4)
+        if "z" in edit:
+            plant["z"] = round(float(edit["z"]), 4)
+        # Locked as the designer says; a plant moved or swapped now is locked either way.
+        plant.pop("locked", None)
+        if edit.get("locked", old[i].get("locked")) or move or swap:
+            plant["locked"] = True
+            locked += 1
+        out.append(plant)
+    xy = np.array([[p["x"], p["y"]] for p in out]).reshape(-1, 2)
+    r = np.array([p["crown_diameter_m"] / 2 for p in out])
+    overlaps = 0
+    for k in (k for k, p in enumerate(out) if p.get("locked")):
+        d = np.hypot(xy[:, 0] - xy[k, 0], xy[:, 1] - xy[k, 1])
+        d[k] = np.inf
+        overlaps += int((d < r + r[k] - 1e-6).sum())
+    edited = {**doc, "plants": out}
+    metrics = dict(doc["metrics"])
+    trees = [p for p in out if p["form"] in TREE_FORMS]
+    shrubs = [p for p in out if p["form"] in SHRUB_FORMS]
+
+    def counts(items, key):
+        c: dict[str, int] = {}
+        for x in items:
+            c[x[key]] = c.get(x[key], 0) + 1
+        return dict(sorted(c.items(), key=lambda kv: (-kv[1], kv[0])))
+
+    metrics.update({"trees": len(trees), "shrubs": len(shrubs),
+                    "trees_per_species": counts(trees, "species"),
+                    "trees_per_genus": counts(trees, "genus"),
+                    "trees_per_family": counts(trees, "family"),
+                    "shrubs_per_species": counts(shrubs, "species"),
+                    "locked": locked,
+                    "edits": {"moved": moved, "swapped": swapped,
+                              "deleted": len(old) - len(out),
+                              "crown_overlaps": overlaps // 2 if overlaps else 0}})
+    edited["metrics"] = metrics
+    return edited
+
+
 def _affinities(communities, ranked, graph) -> dict[str, list[int]]:
     """Communities each candidate belongs in: those whose template lists it, and those it shares
     a habitat and a native region with (a walk over the knowledge graph: species -grows-in-
@@ -212,6 +340,11 @@ def _affinities(communities, ranked, graph) -> dict[str, list[int]]:
             if grows & habitats and grows & regions:
                 out.setdefault(e["botanical_name"], set()).add(index)
     return {name: sorted(indices) for name, indices in out.items()}
+
+
+def heights(terrain: str | os.PathLike[str], xy: np.ndarray) -> np.ndarray:
+    """Terrain heights under survey-coordinate points (see _heights for points off the mesh)."""
+    return _heights(terrain, np.asarray(xy, dtype=np.float64).reshape(-1, 2))[0]
 
 
 def _heights(terrain: str | os.PathLike[str], xy: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
@@ -259,7 +392,7 @@ def _herbaceous(polygons, communities, ranked, by_name, symbols, sizes) -> list[
     return out
 
 
-def _metrics(plants, plantings, result, zones, rules, entry, tree_mix, shrub_mix,
+def _metrics(plants, plantings, result, zones, rules, costs, tree_mix, shrub_mix,
              polygons) -> dict[str, Any]:
     trees = [x for x in plants if x["form"] in TREE_FORMS]
     shrubs = [x for x in plants if x["form"] in SHRUB_FORMS]
@@ -286,8 +419,8 @@ def _metrics(plants, plantings, result, zones, rules, entry, tree_mix, shrub_mix
 
     lawn = site_stage.lawn_area_m2(zones)
     crown_area = sum(math.pi * (x["crown_diameter_m"] / 2) ** 2 for x in trees)
-    cost = sum(entry[x["species"]]["unit_cost"] for x in plants) + sum(
-        m["count"] * entry[m["species"]]["unit_cost"] for m in plantings if m["species"] in entry)
+    cost = sum(costs[x["species"]] for x in plants) + sum(
+        m["count"] * costs[m["species"]] for m in plantings if m["species"] in costs)
     native = sum(1 for x in trees if x["native"])
     violations = result["violations"]
     heuristic, final = result["heuristic"], result["final"]
@@ -301,7 +434,6 @@ def _metrics(plants, plantings, result, zones, rules, entry, tree_mix, shrub_mix
         "polygons": {"requested": result["polygons_requested"], "placed": len(polygons),
                      "no_room": result["polygons_dropped"],
                      "shrunk_to_fit": result["polygons_shrunk"],
-                     "added_to_fill": result["polygons_added"],
                      "added_to_fill": result["polygons_added"],
                      "by_type": counts(polygons, "type")},
         "trees": len(trees), "shrubs": len(shrubs),
@@ -429,15 +561,23 @@ def layout_file(site_path: str | os.PathLike[str], out: str | os.PathLike[str],
                 conditions: dict[str, Any], options: dict[str, Any],
                 terrain: str | os.PathLike[str] | None = None,
                 database: str | os.PathLike[str] | None = None,
-                progress: Callable[[float], Any] | None = None) -> dict[str, Any]:
-    """``bin/verdant layout``: zones.json + conditions -> layout.json (+ plan.png beside it)."""
+                progress: Callable[[float], Any] | None = None,
+                keep: list[dict[str, Any]] | None = None) -> dict[str, Any]:
+    """``bin/verdant layout``: zones.json + conditions -> layout.json (+ plan.png beside it).
+    ``keep``: locked plants that stay (see :func:`plan`)."""
     zones = site_stage.read_zones(site_path)
     site, rules = plant_network.conditions_from(conditions)
     with plant_network.open_database(database) as db:
-        doc = plan(db, zones, site, rules, options, terrain, progress)
+        doc = plan(db, zones, site, rules, options, terrain, progress, keep)
+    write_layout(doc, zones, out, {**default_options(), **options}.get("plan_png"))
+    return doc
+
+
+def write_layout(doc: dict[str, Any], zones: dict[str, Any], out: str | os.PathLike[str],
+                 png: bool = True) -> None:
+    """layout.json (and its plan PNG beside it), each written whole or not at all."""
     out = Path(out)
-    if {**default_options(), **options}.get("plan_png"):
+    if png:
         doc["plan_png"] = render_plan(doc, zones, out.with_suffix(".png"))
     # Timings stay out of the file, so that the same seed writes the same bytes.
     write_json(out, {k: v for k, v in doc.items() if k != "timings_ms"})
-    return doc

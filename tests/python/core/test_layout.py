@@ -228,3 +228,72 @@ def test_command_line(tmp_path):
     bad = subprocess.run([str(VERDANT), "layout", "--site", str(tmp_path / "missing.json"),
                           "--out", str(tmp_path / "x.json")], capture_output=True, text=True)
     assert bad.returncode == 1 and "Traceback" not in bad.stderr
+
+
+def test_locked_plants_stay_put_through_a_new_layout(tmp_path):
+    zones = park_zones(tmp_path)
+    out, doc = run_layout(tmp_path, zones, seed=1)
+    doc = json.loads(out.read_text())
+    chosen = [0, len(doc["plants"]) // 2, len(doc["plants"]) - 1]
+    for i in chosen:
+        doc["plants"][i]["locked"] = True
+    kept = layout.locked_plants(doc)
+    assert len(kept) == 3
+    new_out = tmp_path / "again.json"
+    new = layout.layout_file(zones, new_out, CONDITIONS, {"seed": 2},
+                             database=tmp_path / "plants.sqlite", keep=kept)
+    locked = [p for p in new["plants"] if p.get("locked")]
+    assert len(locked) == 3 and new["metrics"]["locked"] == 3
+    for p, i in zip(locked, chosen):
+        was = doc["plants"][i]
+        assert (p["species"], p["x"], p["y"]) == (was["species"], was["x"], was["y"])
+        assert p["polygon"] == -1
+    # No crown of the new layout touches a kept one, and no new bed covers one.
+    xy = np.array([[p["x"], p["y"]] for p in new["plants"]])
+    r = np.array([p["crown_diameter_m"] / 2 for p in new["plants"]])
+    d = np.hypot(xy[:, None, 0] - xy[None, :, 0], xy[:, None, 1] - xy[None, :, 1])
+    np.fill_diagonal(d, np.inf)
+    assert (d >= r[:, None] + r[None, :] - 1e-6).all()
+    for poly in new["polygons"]:
+        assert not inside_ring(np.asarray(poly["vertices"]), xy[[new["plants"].index(p)
+                                                                   for p in locked]]).any()
+    assert new["metrics"]["trees"] + new["metrics"]["shrubs"] == len(new["plants"])
+
+
+def test_designer_edits_move_swap_delete_and_lock(tmp_path):
+    zones = park_zones(tmp_path)
+    out, _ = run_layout(tmp_path, zones, seed=3)
+    doc = json.loads(out.read_text())
+    plants = doc["plants"]
+    other = next(p["species"] for p in plants if p["species"] != plants[1]["species"]
+                 and p["form"] == plants[1]["form"])
+    edits = [{"index": i, "x": p["x"], "y": p["y"], "species": p["species"]}
+             for i, p in enumerate(plants)]
+    edits[0]["x"] += 0.5                              # moved
+    edits[1]["species"] = other                       # swapped
+    edits[2]["locked"] = True                         # locked where it stands
+    del edits[3]                                      # deleted
+    edited = layout.edit_layout(doc, edits)
+    e = edited["metrics"]["edits"]
+    assert (e["moved"], e["swapped"], e["deleted"]) == (1, 1, 1)
+    assert [p.get("locked", False) for p in edited["plants"][:3]] == [True, True, True]
+    assert edited["plants"][1]["species"] == other
+    swapped_from = next(p for p in plants if p["species"] == other)
+    assert edited["plants"][1]["symbol"] == swapped_from["symbol"]
+    assert edited["plants"][1]["crown_diameter_m"] == swapped_from["crown_diameter_m"]
+    assert len(edited["plants"]) == len(plants) - 1
+    assert edited["metrics"]["locked"] == 3
+    assert sum(edited["metrics"]["trees_per_species"].values()) == edited["metrics"]["trees"]
+    # Moving a plant onto another breaks the canopy rule: the count says so.
+    onto = [dict(x) for x in edits]
+    onto[0]["x"], onto[0]["y"] = plants[4]["x"] + 0.1, plants[4]["y"]
+    assert layout.edit_layout(doc, onto)["metrics"]["edits"]["crown_overlaps"] >= 1
+    # Unlocking takes the lock off again.
+    unlocked = layout.edit_layout(edited, [{"index": i, "x": p["x"], "y": p["y"],
+                                            "species": p["species"], "locked": False}
+                                           for i, p in enumerate(edited["plants"])])
+    assert unlocked["metrics"]["locked"] == 0
+    with pytest.raises(VerdantError, match="not among the layout's species"):
+        layout.edit_layout(doc, [{**edits[0], "species": "Nonexistent planta"}])
+    with pytest.raises(VerdantError, match="not in the layout"):
+        layout.edit_layout(doc, [{**edits[0], "index": 10 ** 6}])
