@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 ROOT = Path(__file__).resolve().parents[1]
-SUITES = ("ingest", "registration", "surface", "layout", "dxf")
+SUITES = ("ingest", "registration", "surface", "layout", "dxf", "blender")
 
 
 def data_dir() -> Path:

@@ -334,18 +334,21 @@ def sync_edits(scene: bpy.types.Scene) -> dict[str, Any] | None:
     origin = np.asarray(doc["origin"], dtype=np.float64)
     local = points["world"] + site - origin
     mine = points["plant"] >= 0
-    terrain = work_folder(scene) / "mesh" / "terrain.ply"
     z = local[mine, 2]
-    if terrain.is_file() and mine.any():  # moved plants stand on the ground where they now are
-        z = core_layout.heights(terrain, local[mine, :2] + origin[:2])
+    terrain = scan_objects.terrain_objects(scene)
+    if terrain and mine.any():  # moved plants stand on the ground where they now are
+        xy = local[mine, :2]
+        under = planting.terrain_heights(terrain[0], xy + origin[:2] - site[:2])
+        z = core_layout.fill_missing_heights(xy, under) + site[2]
     edits = [{"index": int(i), "x": float(x), "y": float(y), "z": float(h),
               "species": names[int(k)], "locked": bool(lock)}
              for i, (x, y), h, k, lock in zip(points["plant"][mine], local[mine, :2], z,
                                                points["species"][mine], points["locked"][mine])]
     edited = core_layout.edit_layout(doc, edits)
     zones = folder_zones(scene)
-    core_layout.write_layout(edited, core_site.read_zones(zones), path, png=zones.is_file())
-    planting.instance_layout(scene, path)
+    core_layout.write_layout(edited, core_site.read_zones(zones) if zones.is_file() else None,
+                             path)
+    planting.instance_layout(scene, path, edited)
     return edited["metrics"]["edits"] | {"locked": edited["metrics"]["locked"]}
 
 
@@ -380,7 +383,7 @@ def plant(scene: bpy.types.Scene, optimise: bool, seed: int | None = None) -> St
                                        terrain=terrain if terrain.is_file() else None,
                                        database=database, progress=progress, keep=keep)
 
-    return Step(compute, lambda doc: (planting.instance_layout(scene, out), doc))
+    return Step(compute, lambda doc: (planting.instance_layout(scene, out, doc), doc))
 
 
 # --- Output --------------------------------------------------------------------------------

@@ -29,11 +29,12 @@ from verdant.core.native import _native  # noqa: E402
 from verdant.core.errors import EXPECTED_ERRORS  # noqa: E402
 from verdant.core import report as report_md  # noqa: E402
 from verdant.core.files import write_json  # noqa: E402
-from verdant.core.scene import load_scene  # noqa: E402
+from verdant.core.scene import Scene, load_scene  # noqa: E402
 
 
-def render_scene(scene_path: str | Path, out_dir: str | Path | None = None) -> dict:
-    scene_file = load_scene(scene_path)
+def render_scene(scene_path: str | Path | Scene, out_dir: str | Path | None = None) -> dict:
+    """Run a scene (a file, or a Scene made by verdant.batch.scene) and render it."""
+    scene_file = scene_path if isinstance(scene_path, Scene) else load_scene(scene_path)
     out = Path(out_dir) if out_dir is not None else scene_file.output_dir
     report = pipeline.run(scene_file, out, log=print)
     options = scene_file.section("render") if scene_file.has("render") else pipeline.render_defaults()
@@ -63,7 +64,7 @@ def render_scene(scene_path: str | Path, out_dir: str | Path | None = None) -> d
     plants = planting.instance_layout(scene, layout_json) if layout_json else None
     objects = scan_objects.terrain_objects(scene) or scan_objects.scan_objects(scene)
     if not objects:
-        raise ValueError(f"{scene_path}: the scene produced nothing to render")
+        raise ValueError(f"{scene_file.path or scene_file.name}: the scene produced nothing to render")
     low, high = render.world_bounds(objects)
     render.add_birdseye_camera(scene, low, high)
     render.add_sun(scene)

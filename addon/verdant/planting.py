@@ -10,7 +10,6 @@ replaces the points in place.
 from __future__ import annotations
 
 import json
-import math
 import os
 from pathlib import Path
 from typing import Any
@@ -168,59 +167,108 @@ def _node_group(collection: bpy.types.Collection) -> bpy.types.NodeTree:
     return group
 
 
-def instance_layout(scene: bpy.types.Scene, layout_path: str | os.PathLike[str]) -> bpy.types.Object:
-    """Put the plants of a layout.json and the site's existing trees on the scene as instances;
-    replaces earlier ones."""
-    doc = json.loads(Path(layout_path).read_text(encoding="utf-8"))
+def plant_arrays(doc: dict[str, Any]) -> dict[str, Any]:
+    """The plants of a layout document (and its existing trees) as the columns the plants
+    object holds: one pass per field, the asset kind looked up once per species."""
     plants = doc.get("plants") or []
-    if not plants:
-        raise ValueError(f"{layout_path} holds no plants to instance")
-    origin = np.asarray(doc["origin"], dtype=np.float64)
-    site = scan_objects.ensure_site_origin(scene, origin)
     # The existing trees the survey found, with the sizes it measured, as round-crowned trees
     # where their species is unknown.
     existing = [{"species": t.get("species") or "", "form": "tree", "rotation_deg": 0.0, **t}
                 for t in doc.get("existing_trees") or []
                 if t.get("crown_diameter_m", 0) > 0 and t.get("height_m", 0) > 0]
     everything = plants + existing
-    xyz = np.array([[p["x"], p["y"], p["z"]] for p in everything], dtype=np.float64)
-    kinds = np.array([assets.KINDS.index(assets.asset_kind(p["species"], p["form"],
-                                                            p.get("genus", "")))
-                      for p in everything], dtype=np.int32)
-    size = np.array([[p["crown_diameter_m"], p["crown_diameter_m"], p["height_m"]]
-                     for p in everything], dtype=np.float32)
-    turn = np.array([math.radians(p.get("rotation_deg", 0.0)) for p in everything],
-                    dtype=np.float32)
+    n = len(everything)
     species_names = sorted({p["species"] for p in plants})
-    index = np.concatenate([np.arange(len(plants)), np.full(len(existing), -1)]).astype(np.int32)
-    species = np.array([species_names.index(p["species"]) for p in plants] + [-1] * len(existing),
-                       dtype=np.int32)
-    locked = np.array([int(bool(p.get("locked"))) for p in plants] + [0] * len(existing),
-                      dtype=np.int32)
+    lookup = {name: k for k, name in enumerate(species_names)}
+    kind_of: dict[tuple[str, str, str], int] = {}
 
+    def kind(p: dict[str, Any]) -> int:
+        key = (p["species"], p["form"], p.get("genus", ""))
+        if key not in kind_of:
+            kind_of[key] = assets.KINDS.index(assets.asset_kind(*key))
+        return kind_of[key]
+
+    crown = np.fromiter((p["crown_diameter_m"] for p in everything), np.float32, n)
+    return {
+        "xyz": np.array([(p["x"], p["y"], p["z"]) for p in everything],
+                        dtype=np.float64).reshape(-1, 3),
+        "kind": np.fromiter((kind(p) for p in everything), np.int32, n),
+        "size": np.column_stack([crown, crown, np.fromiter((p["height_m"] for p in everything),
+                                                           np.float32, n)]),
+        "turn": np.radians(np.fromiter((p.get("rotation_deg", 0.0) for p in everything),
+                                       np.float64, n)).astype(np.float32),
+        "plant": np.concatenate([np.arange(len(plants)), np.full(len(existing), -1)]).astype(np.int32),
+        "species": np.array([lookup[p["species"]] for p in plants] + [-1] * len(existing),
+                            dtype=np.int32),
+        "locked": np.array([int(bool(p.get("locked"))) for p in plants] + [0] * len(existing),
+                           dtype=np.int32),
+        "species_names": species_names,
+    }
+
+
+def instance_layout(scene: bpy.types.Scene, layout_path: str | os.PathLike[str],
+                    doc: dict[str, Any] | None = None) -> bpy.types.Object:
+    """Put the plants of a layout.json (``doc`` when already read) and the site's existing trees
+    on the scene as instances; replaces earlier ones."""
+    if doc is None:
+        doc = json.loads(Path(layout_path).read_text(encoding="utf-8"))
+    if not doc.get("plants"):
+        raise ValueError(f"{layout_path} holds no plants to instance")
+    return instance_plants(scene, np.asarray(doc["origin"], dtype=np.float64), plant_arrays(doc),
+                           layout_path)
+
+
+def instance_plants(scene: bpy.types.Scene, origin: np.ndarray, arrays: dict[str, Any],
+                    layout_path: str | os.PathLike[str] | None = None) -> bpy.types.Object:
+    """The plants object from columns (plant_arrays): a point per plant at ``xyz`` (relative
+    to ``origin``, float64) with its asset kind, size, turn, plant index, species and lock;
+    replaces an earlier one. Vectorised: a million plants cost no Python loop."""
+    site = scan_objects.ensure_site_origin(scene, origin)
+    n = len(arrays["xyz"])
     old = bpy.data.objects.get(PLANTS_OBJECT)
     if old is not None:
         mesh = old.data
         bpy.data.objects.remove(old)
         bpy.data.meshes.remove(mesh)
     mesh = bpy.data.meshes.new(PLANTS_OBJECT)
-    mesh.vertices.add(len(everything))
-    mesh.vertices.foreach_set("co", xyz.astype(np.float32).ravel())
-    for name, kind, values in ((KIND_ATTRIBUTE, "INT", kinds), (SCALE_ATTRIBUTE, "FLOAT_VECTOR", size),
-                               (TURN_ATTRIBUTE, "FLOAT", turn), (PLANT_ATTRIBUTE, "INT", index),
-                               (SPECIES_ATTRIBUTE, "INT", species), (LOCKED_ATTRIBUTE, "INT", locked)):
+    mesh.vertices.add(n)
+    mesh.vertices.foreach_set("co", np.ascontiguousarray(arrays["xyz"], dtype=np.float32).ravel())
+    for name, kind, key in ((KIND_ATTRIBUTE, "INT", "kind"), (SCALE_ATTRIBUTE, "FLOAT_VECTOR", "size"),
+                            (TURN_ATTRIBUTE, "FLOAT", "turn"), (PLANT_ATTRIBUTE, "INT", "plant"),
+                            (SPECIES_ATTRIBUTE, "INT", "species"), (LOCKED_ATTRIBUTE, "INT", "locked")):
         attribute = mesh.attributes.new(name, kind, "POINT")
+        values = np.ascontiguousarray(arrays[key], dtype=np.int32 if kind == "INT" else np.float32)
         attribute.data.foreach_set("vector" if kind == "FLOAT_VECTOR" else "value", values.ravel())
     mesh.update()
     obj = bpy.data.objects.new(PLANTS_OBJECT, mesh)
     # The layout's origin relative to the site origin: float64 differences, then float32.
     obj.location = tuple(float(v) for v in (origin - site))
-    obj[LAYOUT_KEY] = str(Path(layout_path).resolve())
-    obj[SPECIES_KEY] = species_names
+    if layout_path is not None:
+        obj[LAYOUT_KEY] = str(Path(layout_path).resolve())
+    obj[SPECIES_KEY] = list(arrays["species_names"])
     scene.collection.objects.link(obj)
     modifier = obj.modifiers.new("Verdant Plants", "NODES")
     modifier.node_group = _node_group(asset_collection(scene))
     return obj
+
+
+def terrain_heights(obj: bpy.types.Object, xy_site: np.ndarray) -> np.ndarray:
+    """Heights of a terrain object under points (survey coordinates less the site origin, as
+    the viewport has them), sampled by the native library on the object's own triangles; NaN
+    where the terrain does not reach."""
+    from .core.native import _native
+
+    mesh = obj.data
+    co = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
+    mesh.vertices.foreach_get("co", co)
+    mesh.calc_loop_triangles()
+    tris = np.empty(len(mesh.loop_triangles) * 3, dtype=np.int32)
+    mesh.loop_triangles.foreach_get("vertices", tris)
+    matrix = np.array(obj.matrix_world, dtype=np.float64)
+    world = co.reshape(-1, 3).astype(np.float64) @ matrix[:3, :3].T + matrix[:3, 3]
+    terrain = _native.TriangleMesh(world.astype(np.float32), tris.reshape(-1, 3))
+    return np.asarray(_native.sample_heights(terrain, np.ascontiguousarray(xy_site,
+                                                                          dtype=np.float64)))
 
 
 def read_points(obj: bpy.types.Object) -> dict[str, np.ndarray]:

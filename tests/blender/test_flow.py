@@ -414,6 +414,10 @@ def test_designer_edits_go_into_the_layout_and_survive_reseed_and_export(tmp_pat
     assert len(edited["plants"]) == len(doc["plants"]) - 1
     kept = edited["plants"][:3]
     assert kept[0]["x"] == pytest.approx(doc["plants"][0]["x"] + 1.5, abs=1e-3)
+    # The moved plant stands on the terrain at its new place (the site's relief, +- the mesh).
+    x, y = kept[0]["x"], kept[0]["y"]
+    ground = ORIGIN[2] + 0.4 * math.sin(x / 6.0) + 0.3 * math.cos(y / 5.0)
+    assert kept[0]["z"] == pytest.approx(ground, abs=0.05)
     assert kept[1]["species"] == other
     assert all(p.get("locked") for p in kept)
     # Re-seed: a new layout around the three locked plants, which stay as they were.

@@ -27,7 +27,7 @@ from . import surface as surface_stage
 from .errors import EXPECTED_ERRORS, UsageError, VerdantError
 from .files import write_json
 from .native import _native
-from .scene import load_scene
+from .scene import load_scene, scene_files, shard
 
 PROG = "verdant"
 
@@ -277,20 +277,46 @@ def _blender() -> str:
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
-    load_scene(args.scene)  # a bad scene fails here, before Blender starts
+    batch = Path(args.scene).is_dir()
+    files = shard(scene_files(args.scene), args.shard)
+    scenes = [load_scene(path) for path in files]  # a bad scene fails here, before Blender starts
+    if batch and args.out:
+        names = [scene.name for scene in scenes]
+        clash = sorted({n for n in names if names.count(n) > 1})
+        if clash:
+            raise VerdantError(f"scenes of {args.scene} share the name(s) {', '.join(clash)}: "
+                               "their outputs would overwrite each other in --out; name them "
+                               "apart ([scene] name)")
     entry = Path(__file__).resolve().parents[1] / "headless.py"
-    command = [_blender(), "-b", "--factory-startup", "--python-exit-code", "1",
-               "--python", str(entry), "--", str(args.scene)]
-    if args.out:
-        command += ["--out", str(args.out)]
-    if args.json:
-        command += ["--json", str(args.json)]
-    if args.debug:
-        command.append("--debug")
-    status = subprocess.run(command, check=False).returncode
-    if status != 0:
-        raise VerdantError(f"headless Blender failed (exit status {status}); its output above "
-                           "says why")
+    results = []
+    for number, (path, scene) in enumerate(zip(files, scenes), start=1):
+        if batch:
+            print(f"=== scene {number}/{len(files)}: {path.name}", flush=True)
+        out = (Path(args.out) / scene.name if batch else Path(args.out)) if args.out else None
+        command = [_blender(), "-b", "--factory-startup", "--python-exit-code", "1",
+                   "--python", str(entry), "--", str(path)]
+        if out is not None:
+            command += ["--out", str(out)]
+        if args.json and not batch:
+            command += ["--json", str(args.json)]
+        if args.debug:
+            command.append("--debug")
+        # Each scene in its own Blender: one that fails leaves the others' state untouched.
+        status = subprocess.run(command, check=False).returncode
+        results.append({"scene": str(path), "name": scene.name, "status": status,
+                        "output_dir": str(out if out is not None else scene.output_dir)})
+        if not batch and status != 0:
+            raise VerdantError(f"headless Blender failed (exit status {status}); its output "
+                               "above says why")
+    if batch:
+        failed = [r for r in results if r["status"] != 0]
+        _write_report(args, {"batch": str(args.scene), "shard": args.shard, "scenes": results,
+                             "failed": len(failed)})
+        print(f"batch: {len(results) - len(failed)} of {len(results)} scenes rendered"
+              + (f"; failed: {', '.join(Path(r['scene']).name for r in failed)}" if failed else ""))
+        if failed:
+            raise VerdantError(f"{len(failed)} of {len(results)} scenes failed; their output "
+                               "above says why")
     return 0
 
 
@@ -581,8 +607,12 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run the scene's stages, build the Blender scene, render with Cycles on the "
         "CPU and save the .blend.",
     )
-    render.add_argument("scene", help="scene file (.toml)")
-    render.add_argument("--out", metavar="DIR", help="output folder (default: the scene's output_dir)")
+    render.add_argument("scene", help="scene file (.toml), or a folder of them: a batch, each "
+                        "scene in its own Blender")
+    render.add_argument("--out", metavar="DIR", help="output folder (default: the scene's "
+                        "output_dir); for a batch, each scene's outputs go to DIR/<scene name>")
+    render.add_argument("--shard", metavar="i/N", help="of a batch, run only the i-th of every "
+                        "N scenes (in name order), so that N machines share it")
     render.set_defaults(command_parser=render, handler=_cmd_render)
 
     demo = commands.add_parser(
@@ -604,7 +634,8 @@ def build_parser() -> argparse.ArgumentParser:
         "bench", parents=[common], help="benchmark Verdant side by side with its peers",
         description="Run a benchmark suite: Verdant and its peers on the same data in one run.",
     )
-    bench.add_argument("suite", choices=("ingest", "registration", "surface", "layout", "dxf"),
+    bench.add_argument("suite", choices=("ingest", "registration", "surface", "layout", "dxf",
+                                         "blender"),
                        help="which benchmark to run")
     bench.add_argument("--repeat", type=int, default=7, metavar="N",
                        help="timed repetitions per case (default: %(default)s)")

@@ -347,6 +347,58 @@ def heights(terrain: str | os.PathLike[str], xy: np.ndarray) -> np.ndarray:
     return _heights(terrain, np.asarray(xy, dtype=np.float64).reshape(-1, 2))[0]
 
 
+def fill_missing_heights(xy: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Points the terrain does not reach (NaN, just beyond its edge) take the height of the
+    nearest sampled point, found through a bucket grid of the sampled points searched in rings
+    outward (the misses are few and near the edge; a search of every point would be
+    misses x points)."""
+    z = np.array(z, dtype=np.float64)
+    xy = np.asarray(xy, dtype=np.float64)
+    good = np.flatnonzero(~np.isnan(z))
+    bad = np.flatnonzero(np.isnan(z))
+    if not len(good) or not len(bad):
+        return z
+    ref = xy[good]
+    low = ref.min(axis=0)
+    span = np.maximum(ref.max(axis=0) - low, 1e-9)
+    cell = max(float(np.sqrt(span[0] * span[1] * 4.0 / len(ref))), float(span.max()) / 4096, 1e-9)
+    shape = (np.floor(span / cell).astype(np.int64) + 1)
+    cells = np.minimum(np.floor((ref - low) / cell).astype(np.int64), shape - 1)
+    keys = cells[:, 1] * shape[0] + cells[:, 0]
+    order = np.argsort(keys, kind="stable")
+    sorted_keys = keys[order]
+
+    def members(cx0, cx1, cy0, cy1):
+        found = []
+        for cy in range(max(cy0, 0), min(cy1, shape[1] - 1) + 1):
+            lo_key = cy * shape[0] + max(cx0, 0)
+            hi_key = cy * shape[0] + min(cx1, shape[0] - 1)
+            if lo_key > hi_key:
+                continue
+            a, b = np.searchsorted(sorted_keys, [lo_key, hi_key + 1])
+            if b > a:
+                found.append(order[a:b])
+        return np.concatenate(found) if found else np.empty(0, dtype=np.int64)
+
+    for k in bad:
+        c = np.clip(np.floor((xy[k] - low) / cell).astype(np.int64), 0, shape - 1)
+        ring = 0
+        while True:
+            near = members(c[0] - ring, c[0] + ring, c[1] - ring, c[1] + ring)
+            if len(near):
+                # The nearest lies within the distance of the best found so far: search every
+                # cell that close (distances to a point beyond the grid only grow, so the
+                # clipped cell is as good a centre).
+                d = float(np.sqrt(((ref[near] - xy[k]) ** 2).sum(axis=1).min()))
+                reach = int(np.ceil(d / cell)) + 1
+                near = members(c[0] - reach, c[0] + reach, c[1] - reach, c[1] + reach)
+                best = near[np.argmin(((ref[near] - xy[k]) ** 2).sum(axis=1))]
+                z[k] = z[good[best]]
+                break
+            ring += 1
+    return z
+
+
 def _heights(terrain: str | os.PathLike[str], xy: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
     from .surface import read_mesh
 
@@ -358,12 +410,7 @@ def _heights(terrain: str | os.PathLike[str], xy: np.ndarray) -> tuple[np.ndarra
         raise VerdantError(f"the terrain {terrain} lies under none of the plants: is it the "
                            "same site, in the same coordinates, as the zones?")
     if missing:
-        # Plants just beyond the mesh edge stand at the height of the nearest sampled plant.
-        good = ~np.isnan(z)
-        idx = np.flatnonzero(good)
-        for k in np.flatnonzero(~good):
-            nearest = idx[np.argmin(((xy[idx] - xy[k]) ** 2).sum(axis=1))]
-            z[k] = z[nearest]
+        z = fill_missing_heights(xy, z)
     return z, {"file": str(terrain), "plants_beyond_the_mesh": missing}
 
 
@@ -573,11 +620,12 @@ def layout_file(site_path: str | os.PathLike[str], out: str | os.PathLike[str],
     return doc
 
 
-def write_layout(doc: dict[str, Any], zones: dict[str, Any], out: str | os.PathLike[str],
+def write_layout(doc: dict[str, Any], zones: dict[str, Any] | None, out: str | os.PathLike[str],
                  png: bool = True) -> None:
-    """layout.json (and its plan PNG beside it), each written whole or not at all."""
+    """layout.json (and its plan PNG beside it, when the zones are given), each written whole
+    or not at all."""
     out = Path(out)
-    if png:
+    if png and zones is not None:
         doc["plan_png"] = render_plan(doc, zones, out.with_suffix(".png"))
     # Timings stay out of the file, so that the same seed writes the same bytes.
     write_json(out, {k: v for k, v in doc.items() if k != "timings_ms"})

@@ -246,7 +246,15 @@ def parse_scene(text: str, base_dir: Path, source: str = "<scene>",
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise SceneError(f"{source}: not valid TOML: {error}") from None
+    return scene_from_data(data, base_dir, source, default_name)
 
+
+def scene_from_data(data: dict[str, Any], base_dir: Path, source: str = "<scene>",
+                    default_name: str = "scene") -> Scene:
+    """Validate a scene given as data (the tables a TOML file would hold: a scripted scene)
+    against the schema. Relative paths are taken from ``base_dir``."""
+    if not isinstance(data, dict):
+        raise SceneError(f"{source}: a scene is a table of sections, not {_type_name(data)}")
     problems: list[str] = []
     values: dict[str, dict[str, Any]] = {}
     known_sections = sorted(SCHEMA)
@@ -276,6 +284,35 @@ def parse_scene(text: str, base_dir: Path, source: str = "<scene>",
     if scene_values.get("output_dir") is None:
         scene_values["output_dir"] = base_dir / "out" / scene_values["name"]
     return Scene(path=None, base_dir=base_dir, values=values)
+
+
+def scene_files(path: str | os.PathLike[str]) -> list[Path]:
+    """The scene files a path names: the file itself, or the .toml files in a folder (not its
+    subfolders), sorted by name so that every machine of a batch sees the same order."""
+    path = Path(path)
+    if path.is_dir():
+        files = sorted(p for p in path.iterdir() if p.suffix == ".toml" and p.is_file())
+        if not files:
+            raise SceneError(f"{path}: the folder holds no scene file (.toml)")
+        return files
+    if not path.exists():
+        raise SceneError(f"{path}: no such scene file or folder")
+    return [path]
+
+
+def shard(items: list[Any], spec: str | None) -> list[Any]:
+    """The share of a batch one machine of N takes: ``"i/N"`` (1 <= i <= N) takes items i,
+    i + N, i + 2N, ... (1-based), so N machines given 1/N .. N/N run each item once."""
+    if spec is None:
+        return list(items)
+    parts = str(spec).split("/")
+    if len(parts) != 2 or not all(p.strip().isdigit() for p in parts):
+        raise SceneError(f"--shard {spec}: give it as i/N, e.g. 2/4 for the second of four "
+                         "machines")
+    i, n = int(parts[0]), int(parts[1])
+    if not 1 <= i <= n:
+        raise SceneError(f"--shard {spec}: i must be from 1 to N ({n})")
+    return list(items)[i - 1::n]
 
 
 def load_scene(path: str | os.PathLike[str]) -> Scene:

@@ -297,3 +297,25 @@ def test_designer_edits_move_swap_delete_and_lock(tmp_path):
         layout.edit_layout(doc, [{**edits[0], "species": "Nonexistent planta"}])
     with pytest.raises(VerdantError, match="not in the layout"):
         layout.edit_layout(doc, [{**edits[0], "index": 10 ** 6}])
+
+
+def test_points_beyond_the_terrain_take_the_nearest_sampled_height():
+    xy = np.array([[0, 0], [10, 0], [0, 10], [11, 0.5], [-1, 10]], dtype=float)
+    z = np.array([1.0, 2.0, 3.0, np.nan, np.nan])
+    assert layout.fill_missing_heights(xy, z).tolist() == [1.0, 2.0, 3.0, 2.0, 3.0]
+    # Many misses among many points: the same answer as a search point by point.
+    rng = np.random.default_rng(4)
+    xy = rng.uniform(0, 100, (5000, 2))
+    z = rng.uniform(0, 5, 5000)
+    z[rng.choice(5000, 700, replace=False)] = np.nan
+    filled = layout.fill_missing_heights(xy, z)
+    good = np.flatnonzero(~np.isnan(z))
+    for k in np.flatnonzero(np.isnan(z)):
+        assert filled[k] == z[good[np.argmin(((xy[good] - xy[k]) ** 2).sum(axis=1))]]
+    assert not np.isnan(filled).any()
+    # Misses far beyond the sampled points (a terrain that covers only part of the site).
+    far = np.vstack([xy, [[-50.0, 40.0], [300.0, -20.0]]])
+    filled = layout.fill_missing_heights(far, np.append(z, [np.nan, np.nan]))
+    for k in (5000, 5001):
+        assert filled[k] == z[good[np.argmin(((xy[good] - far[k]) ** 2).sum(axis=1))]]
+    assert np.isnan(layout.fill_missing_heights(xy[:2], np.array([np.nan, np.nan]))).all()

@@ -88,3 +88,44 @@ def test_parse_scene_without_a_file(tmp_path):
     coloured_ply(tmp_path / "scan.ply")
     scene = parse_scene('[ingest]\ninputs = "scan.ply"\n', tmp_path, default_name="inline")
     assert scene.name == "inline" and scene.section("ingest")["inputs"] == [tmp_path / "scan.ply"]
+
+
+def test_a_batch_is_the_folder_s_scene_files_in_name_order(tmp_path):
+    from verdant.core.scene import scene_files
+
+    for name in ("b.toml", "a.toml", "notes.txt"):
+        (tmp_path / name).write_text("")
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "c.toml").write_text("")
+    assert [p.name for p in scene_files(tmp_path)] == ["a.toml", "b.toml"]
+    assert scene_files(tmp_path / "b.toml") == [tmp_path / "b.toml"]
+    with pytest.raises(SceneError, match="no such scene file or folder"):
+        scene_files(tmp_path / "missing")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(SceneError, match="holds no scene file"):
+        scene_files(tmp_path / "empty")
+
+
+def test_shards_split_a_batch_once_and_only_once():
+    from verdant.core.scene import shard
+
+    items = list(range(11))
+    parts = [shard(items, f"{i}/4") for i in range(1, 5)]
+    assert sorted(x for part in parts for x in part) == items
+    assert parts[0] == [0, 4, 8] and parts[3] == [3, 7]
+    assert shard(items, None) == items
+    for bad in ("0/4", "5/4", "2", "a/b", "1/0", "-1/3"):
+        with pytest.raises(SceneError, match="--shard"):
+            shard(items, bad)
+
+
+def test_a_scene_from_data_is_checked_like_a_file(tmp_path):
+    from verdant.core.scene import scene_from_data
+
+    scene = scene_from_data({"layout": {"fill_fraction": 0.4}}, tmp_path, "scripted", "park")
+    assert scene.name == "park" and scene.section("layout")["fill_fraction"] == 0.4
+    assert scene.output_dir == tmp_path / "out" / "park"
+    with pytest.raises(SceneError, match="unknown key 'fill'"):
+        scene_from_data({"layout": {"fill": 0.4}}, tmp_path)
+    with pytest.raises(SceneError, match="a table of sections"):
+        scene_from_data(["layout"], tmp_path)
