@@ -129,7 +129,6 @@ class VIEW3D_PT_verdant_site(_VerdantPanel, bpy.types.Panel):
 
 class VIEW3D_PT_verdant_planting(_VerdantPanel, bpy.types.Panel):
     bl_label = "Planting"
-    bl_options = {"DEFAULT_CLOSED"}
 
     def draw(self, context):
         layout = self.layout

@@ -339,8 +339,12 @@ struct Pool {
   std::vector<int> drawn;
   int total = 0;
   bool empty() const { return species.empty(); }
-  // Draws an entry whose crown is at most `crown_limit`; species.size() when none is.
-  std::size_t draw(std::mt19937_64& rng, double crown_limit = kInf) const {
+  // Draws an entry whose crown is at most `crown_limit`; species.size() when none is. With
+  // `behind_only`, only entries still behind their share qualify: in a bed too narrow for the
+  // broad crowns, the narrow ones would otherwise take every room and break the mix (and with
+  // it the 10-20-30 rule); a room no such entry can take is left to the other layers.
+  std::size_t draw(std::mt19937_64& rng, double crown_limit = kInf,
+                   bool behind_only = false) const {
     std::uniform_real_distribution<double> u(0.0, 1.0);
     double sum = 0;
     thread_local std::vector<double> weight;
@@ -351,7 +355,8 @@ struct Pool {
       // mix stays close to Q without always drawing the one broad crown that fits nowhere.
       const double expected = share[e] * (total + 1);
       const double behind = std::clamp((expected - drawn[e]) / (expected + 1.0), -0.45, 1.0);
-      weight[e] = crown[e] <= crown_limit ? share[e] * (1.0 + 2.0 * behind) : 0.0;
+      const bool eligible = crown[e] <= crown_limit && (!behind_only || drawn[e] < expected);
+      weight[e] = eligible ? share[e] * (1.0 + 2.0 * behind) : 0.0;
       if (weight[e] > 0) last = e;
       sum += weight[e];
     }
@@ -508,11 +513,12 @@ void fill_layer(const Ring& ring, double r_out, Pool& pool, Layer layer, double 
   }
   double widest = 0;
   for (const Site& st : sites) widest = std::max(widest, st.room);
+  const bool narrow = widest < pool.max_crown;
   std::vector<std::size_t> roomy;
   // Seeds anywhere in the polygon, again and again, so pockets cut off by blockers fill too.
   for (int round = 0; round < 6; ++round) {
     for (int attempt = 0; attempt < 40; ++attempt) {
-      const std::size_t e = pool.draw(rng, widest);
+      const std::size_t e = pool.draw(rng, widest, narrow);
       if (e >= pool.species.size()) break;  // no crown of this layer fits the polygon
       roomy.clear();
       for (std::size_t k = 0; k < sites.size(); ++k) {
@@ -533,7 +539,8 @@ void fill_layer(const Ring& ring, double r_out, Pool& pool, Layer layer, double 
       const Slot a = mine[static_cast<std::size_t>(active[pick])];
       bool grew = false;
       for (int t = 0; t < tries && !grew; ++t) {
-        const std::size_t e = pool.draw(rng);
+        const std::size_t e = pool.draw(rng, widest, narrow);
+        if (e >= pool.species.size()) break;
         const double gap = (a.radius + pool.crown[e]) * spacing;
         const double d = gap * (1.0 + 0.5 * u(rng));
         const double angle = 2 * kPi * u(rng);
@@ -1348,11 +1355,18 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
   // Sequential, so the deficit drawing sees every plant before it (same seed, same plants).
   for (std::size_t i = 0; i < kept; ++i) {
     std::mt19937_64 local(opt.seed ^ (0x9e3779b97f4a7c15ULL * (i + 1)));
-    const Shape& shape = problem.shapes[i];
+    Shape& shape = problem.shapes[i];
     std::vector<Slot>& out = problem.slots[i];
     switch (shape.type) {
       case PolygonType::Tree:
         fill_layer(shape.local, shape.r_out, trees, Layer::Tree, opt.tree_spacing, {}, out, local);
+        if (out.empty()) {
+          // No tree the mix still wants fits this bed: it becomes a shrub bed rather than an
+          // empty one.
+          shape.type = PolygonType::Shrub;
+          fill_layer(shape.local, shape.r_out, shrubs, Layer::Shrub, opt.shrub_spacing, {}, out,
+                     local);
+        }
         break;
       case PolygonType::Shrub:
         fill_layer(shape.local, shape.r_out, shrubs, Layer::Shrub, opt.shrub_spacing, {}, out,
@@ -1363,6 +1377,7 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
         fill_layer(shape.local, shape.r_out, trees, Layer::Tree, opt.tree_spacing * 1.8, {}, out,
                    local);
         const std::vector<Slot> canopy = out;
+        if (canopy.empty()) shape.type = PolygonType::Shrub;  // what it holds: shrubs alone
         fill_layer(shape.local, shape.r_out, shrubs, Layer::Shrub, opt.shrub_spacing, canopy, out,
                    local);
         break;

@@ -168,13 +168,13 @@ TEST(Layout, SiteWithoutLawnOrRoomIsAnError) {
 // Lawn strips 12 m wide between 3 m paths: beds drawn at 300 m2 (about 10 m across) cannot lie
 // in them whole, so the heuristic shrinks them to the room there is instead of leaving the
 // strips bare.
-ZoneRaster strips() {
+ZoneRaster strips(double lawn_m = 12.0) {
   ZoneRaster z = park();
   for (int r = 0; r < z.height; ++r) {
     for (int c = 0; c < z.width; ++c) {
       const double y = (r + 0.5) * 0.5;
       auto& cell = z.cells[static_cast<std::size_t>(r * z.width + c)];
-      cell = static_cast<std::uint8_t>(std::fmod(y, 15.0) < 3.0 ? Zone::Path : Zone::Lawn);
+      cell = static_cast<std::uint8_t>(std::fmod(y, lawn_m + 3.0) < 3.0 ? Zone::Path : Zone::Lawn);
     }
   }
   return z;
@@ -196,6 +196,40 @@ TEST(Layout, PolygonsTooBroadForTheLawnAreShrunkToFit) {
   // On an open lawn most beds keep the size they were drawn with.
   const LayoutResult open = plan_layout(park(), palette(), o);
   EXPECT_LT(open.polygons_shrunk, open.polygons_requested / 2);
+}
+
+TEST(Layout, NarrowBedsDoNotGiveTheMixUpToTheNarrowCrowns) {
+  // Strips 7 m wide: beds there hold the narrowest of the six tree species at most.
+  LayoutOptions o = options(5, false);
+  o.mean_polygon_area_m2 = 120.0;
+  const auto species = palette();
+  const LayoutResult r = plan_layout(strips(7.0), species, o);
+  EXPECT_EQ(check_layout(strips(7.0), r.polygons, r.plants, species).total(), 0);
+  // They still take no more than their share of the trees (the mix, and with it the 10-20-30
+  // rule, is not given up to the room); a tree bed with no tree for the mix holds shrubs.
+  std::map<int, int> trees;
+  int total = 0, shrubs = 0;
+  for (const auto& p : r.plants) {
+    if (species[static_cast<std::size_t>(p.species)].layer == Layer::Tree) {
+      ++trees[p.species];
+      ++total;
+    } else {
+      ++shrubs;
+    }
+  }
+  ASSERT_GT(total, 0);
+  for (const auto& [kind, count] : trees) {
+    EXPECT_LE(count, total / 6 + 1) << "tree species " << kind << " of " << total << " trees";
+  }
+  EXPECT_GT(shrubs, 10 * total);
+  for (const auto& poly : r.polygons) {
+    bool has_tree = false;
+    for (const auto& p : r.plants) {
+      has_tree |=
+          p.polygon == poly.id && species[static_cast<std::size_t>(p.species)].layer == Layer::Tree;
+    }
+    if (poly.type == PolygonType::Tree) EXPECT_TRUE(has_tree) << "tree bed " << poly.id;
+  }
 }
 
 TEST(Layout, BadOptionsAndSpeciesAreRefused) {
