@@ -41,6 +41,11 @@ def plant():
         bpy.ops.verdant.generate_planting()
         area.spaces.active.show_region_ui = True
         area.spaces.active.shading.type = "MATERIAL"
+        for obj in bpy.context.view_layer.objects:
+            obj.select_set(obj.name == "terrain")
+        bpy.context.view_layer.objects.active = bpy.data.objects.get("terrain")
+        bpy.ops.view3d.view_selected()
+        bpy.ops.object.select_all(action="DESELECT")
     sidebar = next(r for r in area.regions if r.type == "UI")
     # The tabs run down the sidebar's right edge: Item, Tool, View, then Verdant.
     state["tab"] = (sidebar.x + sidebar.width - 10, sidebar.y + sidebar.height - 172)

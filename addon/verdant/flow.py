@@ -322,11 +322,16 @@ def _overlay_material(image: bpy.types.Image) -> bpy.types.Material:
 def sync_edits(scene: bpy.types.Scene) -> dict[str, Any] | None:
     """The designer's edits of the plants object (moved, deleted, swapped, locked points) written
     back into layout/layout.json, and the plants instanced again from it. None when there is no
-    planting to edit."""
+    planting to edit; UsageError when the file has changed since the plants were made from it
+    (another run wrote it), for then the points no longer map onto its plants."""
     obj = bpy.data.objects.get(planting.PLANTS_OBJECT)
     path = work_folder(scene) / "layout" / "layout.json"
     if obj is None or not path.is_file() or obj.get(planting.LAYOUT_KEY) != str(path.resolve()):
         return None
+    if obj.get(planting.STAMP_KEY) != planting.layout_stamp(path):
+        raise UsageError(f"{path} has changed since these plants were made from it; the edits "
+                         "cannot be matched to it: generate the planting again (or undo to "
+                         "before the other run)")
     doc = json.loads(path.read_text(encoding="utf-8"))
     points = planting.read_points(obj)
     names = list(obj[planting.SPECIES_KEY])
@@ -364,8 +369,12 @@ def plant(scene: bpy.types.Scene, optimise: bool, seed: int | None = None) -> St
     zones = folder / "site" / "zones.json"
     if not zones.is_file():
         raise UsageError("find the site zones first (Site panel)")
-    # The designer's edits first: the plants they locked (or moved, or swapped) stay.
-    sync_edits(scene)
+    # The designer's edits first: the plants they locked (or moved, or swapped) stay. Plants
+    # made from an older layout file have no edits that could still apply: they are replaced.
+    try:
+        sync_edits(scene)
+    except UsageError:
+        pass
     previous = folder / "layout" / "layout.json"
     keep = (core_layout.locked_plants(json.loads(previous.read_text(encoding="utf-8")))
             if previous.is_file() else [])

@@ -29,7 +29,16 @@ KIND_ATTRIBUTE, SCALE_ATTRIBUTE, TURN_ATTRIBUTE = "verdant_asset", "verdant_scal
 PLANT_ATTRIBUTE, SPECIES_ATTRIBUTE, LOCKED_ATTRIBUTE = ("verdant_plant", "verdant_species",
                                                         "verdant_locked")
 LAYOUT_KEY = "verdant_layout"
+STAMP_KEY = "verdant_layout_stamp"  # the layout file's digest when its plants were instanced
 SPECIES_KEY = "verdant_species_names"
+
+
+def layout_stamp(path: str | os.PathLike[str]) -> str:
+    """A digest of a layout.json's bytes: the plants object's points map onto the file's plants
+    only while the file is the one they were made from."""
+    import hashlib
+
+    return hashlib.sha1(Path(path).read_bytes()).hexdigest()
 
 COLOURS = {"bark": (0.23, 0.15, 0.09, 1), "leaf": (0.16, 0.36, 0.12, 1),
            "needle": (0.10, 0.26, 0.13, 1), "frond": (0.22, 0.42, 0.15, 1),
@@ -214,8 +223,10 @@ def instance_layout(scene: bpy.types.Scene, layout_path: str | os.PathLike[str],
         doc = json.loads(Path(layout_path).read_text(encoding="utf-8"))
     if not doc.get("plants"):
         raise ValueError(f"{layout_path} holds no plants to instance")
-    return instance_plants(scene, np.asarray(doc["origin"], dtype=np.float64), plant_arrays(doc),
-                           layout_path)
+    obj = instance_plants(scene, np.asarray(doc["origin"], dtype=np.float64), plant_arrays(doc),
+                          layout_path)
+    obj[STAMP_KEY] = layout_stamp(layout_path)
+    return obj
 
 
 def instance_plants(scene: bpy.types.Scene, origin: np.ndarray, arrays: dict[str, Any],

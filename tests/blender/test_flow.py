@@ -443,3 +443,23 @@ def test_edit_operators_poll_for_the_plants_object(tmp_path):
     assert not bpy.ops.verdant.lock_plants.poll()
     assert not bpy.ops.verdant.swap_species.poll()
     assert not bpy.ops.verdant.apply_edits.poll()
+
+
+def test_plants_of_an_older_layout_file_are_not_matched_to_a_new_one(tmp_path):
+    settings = plan_ready(tmp_path)
+    work = tmp_path / "work"
+    assert bpy.ops.verdant.generate_planting() == {"FINISHED"}
+    # Another run (a script, bin/verdant) writes the work folder's layout anew.
+    path = work / "layout" / "layout.json"
+    doc = json.loads(path.read_text())
+    doc["plants"] = doc["plants"][:-2]
+    path.write_text(json.dumps(doc))
+    with pytest.raises(RuntimeError, match="has changed since these plants were made"):
+        bpy.ops.verdant.apply_edits()
+    with pytest.raises(RuntimeError, match="has changed since these plants were made"):
+        bpy.ops.verdant.export_plan()
+    assert not (work / "cad" / "plan.dxf").exists()
+    # Generate makes new plants from the file it writes; they match it again.
+    assert bpy.ops.verdant.generate_planting() == {"FINISHED"}
+    assert bpy.ops.verdant.apply_edits() == {"FINISHED"}
+    assert settings.seed == 0
