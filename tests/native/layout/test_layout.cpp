@@ -228,7 +228,9 @@ TEST(Layout, NarrowBedsDoNotGiveTheMixUpToTheNarrowCrowns) {
       has_tree |=
           p.polygon == poly.id && species[static_cast<std::size_t>(p.species)].layer == Layer::Tree;
     }
-    if (poly.type == PolygonType::Tree) EXPECT_TRUE(has_tree) << "tree bed " << poly.id;
+    if (poly.type == PolygonType::Tree) {
+      EXPECT_TRUE(has_tree) << "tree bed " << poly.id;
+    }
   }
 }
 
