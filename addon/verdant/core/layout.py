@@ -302,13 +302,7 @@ def edit_layout(doc: dict[str, Any], plants: list[dict[str, Any]]) -> dict[str, 
     metrics = dict(doc["metrics"])
     trees = [p for p in out if p["form"] in TREE_FORMS]
     shrubs = [p for p in out if p["form"] in SHRUB_FORMS]
-
-    def counts(items, key):
-        c: dict[str, int] = {}
-        for x in items:
-            c[x[key]] = c.get(x[key], 0) + 1
-        return dict(sorted(c.items(), key=lambda kv: (-kv[1], kv[0])))
-
+    counts = _counts
     metrics.update({"trees": len(trees), "shrubs": len(shrubs),
                     "trees_per_species": counts(trees, "species"),
                     "trees_per_genus": counts(trees, "genus"),
@@ -439,16 +433,19 @@ def _herbaceous(polygons, communities, ranked, by_name, symbols, sizes) -> list[
     return out
 
 
+def _counts(items: list[dict[str, Any]], key: str) -> dict[str, int]:
+    """How many items have each value of ``key``, most first (then by name)."""
+    out: dict[str, int] = {}
+    for x in items:
+        out[x[key]] = out.get(x[key], 0) + 1
+    return dict(sorted(out.items(), key=lambda kv: (-kv[1], kv[0])))
+
+
 def _metrics(plants, plantings, result, zones, rules, costs, tree_mix, shrub_mix,
              polygons) -> dict[str, Any]:
     trees = [x for x in plants if x["form"] in TREE_FORMS]
     shrubs = [x for x in plants if x["form"] in SHRUB_FORMS]
-
-    def counts(items, key):
-        out: dict[str, int] = {}
-        for x in items:
-            out[x[key]] = out.get(x[key], 0) + 1
-        return dict(sorted(out.items(), key=lambda kv: (-kv[1], kv[0])))
+    counts = _counts
 
     def diversity(items):
         n = len(items)
