@@ -426,25 +426,8 @@ def render_views(scene: bpy.types.Scene) -> dict[str, str]:
     if not objects:
         raise UsageError("there is nothing to render: import a scan or make the terrain first")
     values = properties.section_values(scene.verdant, "render")
-    low, high = render.world_bounds(objects)
-    for name in ("Verdant Bird's-eye", "Verdant Eye level"):
-        old = bpy.data.objects.get(name)
-        if old is not None:
-            data = old.data
-            bpy.data.objects.remove(old)
-            bpy.data.cameras.remove(data)
-    birdseye = render.add_birdseye_camera(scene, low, high)
-    if bpy.data.objects.get("Verdant Sun") is None:
-        render.add_sun(scene)
-    render.set_sky(scene)
-    render.configure_cycles(scene, values["samples"], values["resolution_x"],
-                            values["resolution_y"])
-    folder = work_folder(scene) / "render"
-    scene.camera = birdseye
-    images = {"birdseye": str(render.render_still(scene, folder / "birdseye.png"))}
-    if bpy.data.objects.get(planting.PLANTS_OBJECT) is not None:
-        scene.camera = render.add_eye_level_camera(scene, low, high)
-        images["eye_level"] = str(render.render_still(scene, folder / "eye_level.png"))
-    scene.camera = birdseye
-    return images
+    _, bounds = render.stage_views(scene, objects, values["samples"], values["resolution_x"],
+                                   values["resolution_y"])
+    return render.shoot_views(scene, bounds, work_folder(scene) / "render",
+                              planted=bpy.data.objects.get(planting.PLANTS_OBJECT) is not None)
 

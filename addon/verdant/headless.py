@@ -65,20 +65,12 @@ def render_scene(scene_path: str | Path | Scene, out_dir: str | Path | None = No
     objects = scan_objects.terrain_objects(scene) or scan_objects.scan_objects(scene)
     if not objects:
         raise ValueError(f"{scene_file.path or scene_file.name}: the scene produced nothing to render")
-    low, high = render.world_bounds(objects)
-    render.add_birdseye_camera(scene, low, high)
-    render.add_sun(scene)
-    render.set_sky(scene)
-    settings = render.configure_cycles(scene, options["samples"], options["resolution_x"],
-                                       options["resolution_y"])
+    settings, bounds = render.stage_views(scene, objects, options["samples"],
+                                          options["resolution_x"], options["resolution_y"])
     built = time.perf_counter()
     print(f"[render] Cycles CPU, {options['samples']} samples, "
           f"{options['resolution_x']}x{options['resolution_y']}")
-    png = render.render_still(scene, out / "render" / "birdseye.png")
-    images = {"birdseye": str(png)}
-    if plants is not None:  # a planted site: the view a visitor has, too
-        scene.camera = render.add_eye_level_camera(scene, low, high)
-        images["eye_level"] = str(render.render_still(scene, out / "render" / "eye_level.png"))
+    images = render.shoot_views(scene, bounds, out / "render", planted=plants is not None)
     rendered = time.perf_counter()
     blend = render.save_blend(out / f"{scene_file.name}.blend")
     report["render"] = {

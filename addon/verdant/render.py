@@ -120,6 +120,40 @@ def configure_cycles(scene: bpy.types.Scene, samples: int, width: int, height: i
             "resolution": [width, height]}
 
 
+BIRDSEYE, EYE_LEVEL, SUN = "Verdant Bird's-eye", "Verdant Eye level", "Verdant Sun"
+
+
+def stage_views(scene: bpy.types.Scene, objects: list[bpy.types.Object], samples: int,
+                width: int, height: int) -> tuple[dict, tuple[np.ndarray, np.ndarray]]:
+    """The bird's-eye camera framing ``objects`` (an earlier Verdant camera replaced), the sun
+    (once), the sky and Cycles; returns the render settings and the objects' bounds."""
+    low, high = world_bounds(objects)
+    for name in (BIRDSEYE, EYE_LEVEL):
+        old = bpy.data.objects.get(name)
+        if old is not None:
+            data = old.data
+            bpy.data.objects.remove(old)
+            bpy.data.cameras.remove(data)
+    scene.camera = add_birdseye_camera(scene, low, high, BIRDSEYE)
+    if bpy.data.objects.get(SUN) is None:
+        add_sun(scene, SUN)
+    set_sky(scene)
+    return configure_cycles(scene, samples, width, height), (low, high)
+
+
+def shoot_views(scene: bpy.types.Scene, bounds: tuple[np.ndarray, np.ndarray],
+                folder: str | os.PathLike[str], planted: bool) -> dict[str, str]:
+    """Renders the bird's-eye view, and for a planted site the view a visitor has too, into
+    ``folder``; the bird's-eye camera stays the scene's."""
+    birdseye = scene.camera
+    images = {"birdseye": str(render_still(scene, Path(folder) / "birdseye.png"))}
+    if planted:
+        scene.camera = add_eye_level_camera(scene, *bounds, EYE_LEVEL)
+        images["eye_level"] = str(render_still(scene, Path(folder) / "eye_level.png"))
+        scene.camera = birdseye
+    return images
+
+
 def render_still(scene: bpy.types.Scene, path: str | os.PathLike[str]) -> Path:
     """Render the active camera to a PNG; written beside the target, then renamed into place."""
     # Blender reads relative paths against the open .blend ('//'), not the working folder.
