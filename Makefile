@@ -9,7 +9,7 @@ PYTHON := /usr/bin/python3
 BLENDER ?= blender
 
 .PHONY: all deps configure build test test-native test-python test-blender demo extension \
-        bench format clean
+        assets check-assets bench format clean
 
 all: build
 
@@ -40,6 +40,15 @@ test-blender: build
 demo: build
 	bin/verdant demo-site --out out/demo/site
 	bin/verdant render examples/demo_park.toml --out out/demo
+
+# The plant asset library is committed; these make it again from its seed, or check that the
+# committed file holds what its seed makes.
+assets: deps
+	$(BLENDER) -b --factory-startup --python-exit-code 1 --python assets/plants/generate.py
+
+check-assets: deps
+	$(BLENDER) -b --factory-startup --python-exit-code 1 --python assets/plants/generate.py \
+		-- --check assets/plants/plants.blend
 
 extension: build
 	$(PYTHON) scripts/build_extension.py --out dist

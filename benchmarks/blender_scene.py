@@ -76,9 +76,12 @@ def layout_doc(count: int, side: float, seed: int = 1) -> dict:
     for (x, y), k, turn in zip(xy, kinds, rng.uniform(0, 360, count)):
         form, name = FORMS[int(k)]
         tree = form in ("tree", "palm")
+        crown, height = (8.0, 12.0) if tree else (2.0, 1.5)
         plants.append({"species": name, "form": form, "genus": name.split()[0], "x": float(x),
-                       "y": float(y), "z": 0.0, "crown_diameter_m": 8.0 if tree else 2.0,
-                       "height_m": 12.0 if tree else 1.5, "rotation_deg": float(turn)})
+                       "y": float(y), "z": 0.0, "crown_diameter_m": crown, "height_m": height,
+                       "rotation_deg": float(turn), "foliage": "deciduous",
+                       "asset": assets.asset_kind(name, form, name.split()[0], "deciduous",
+                                                  height, crown)})
     return {"origin": list(ORIGIN), "plants": plants, "existing_trees": []}
 
 
@@ -97,7 +100,7 @@ def evaluate(obj: bpy.types.Object | None) -> None:
 def columns(doc: dict) -> dict:
     """The layout as the native layout engine returns it: columns, species by index."""
     plants = doc["plants"]
-    names = [name for _, name in FORMS]
+    names = doc["_names"]
     return {"xy": np.array([[p["x"], p["y"]] for p in plants]),
             "species": np.array([names.index(p["species"]) for p in plants], dtype=np.int32),
             "turn": np.radians([p["rotation_deg"] for p in plants]).astype(np.float32)}
@@ -112,15 +115,8 @@ def run_verdant(doc: dict, terrain_path: Path, tmp: Path) -> tuple[float, int]:
     site = scan_objects.site_origin(bpy.context.scene)
     z = planting.terrain_heights(ground, cols["xy"] + (np.array(ORIGIN[:2]) - site[:2]))
     z = core_layout.fill_missing_heights(cols["xy"], z) + site[2]
-    kinds = np.array([assets.KINDS.index(assets.asset_kind(name, form, name.split()[0]))
-                      for form, name in FORMS], dtype=np.int32)
-    tree = np.array([form in ("tree", "palm") for form, _ in FORMS])
-    size = np.where(tree[:, None], [8.0, 8.0, 12.0], [2.0, 2.0, 1.5]).astype(np.float32)
-    n = len(z)
-    arrays = {"xyz": np.column_stack([cols["xy"], z]), "kind": kinds[cols["species"]],
-              "size": size[cols["species"]], "turn": cols["turn"],
-              "plant": np.arange(n, dtype=np.int32), "species": cols["species"],
-              "locked": np.zeros(n, dtype=np.int32), "species_names": [n_ for _, n_ in FORMS]}
+    arrays = planting.point_arrays(np.column_stack([cols["xy"], z]), cols["species"],
+                                   cols["turn"], doc["_looks"], doc["_names"])
     obj = planting.instance_plants(bpy.context.scene, np.array(ORIGIN), arrays)
     evaluate(obj)
     ms = (time.perf_counter() - started) * 1e3
@@ -150,14 +146,14 @@ def run_objects(doc: dict, terrain_path: Path, tmp: Path) -> tuple[float, int]:
     started = time.perf_counter()
     xy = np.array([[p["x"], p["y"]] for p in doc["plants"]]) + np.array(ORIGIN[:2])
     z = core_layout.heights(terrain_path, xy)
-    collection = planting.asset_collection(bpy.context.scene)
-    meshes = {obj.name.split("_", 1)[1]: obj.data for obj in collection.objects}
+    proxies = planting._version(planting.asset_collection(bpy.context.scene),
+                                planting.PROXY_COLLECTION)
+    meshes = {obj["verdant_asset"]: obj.data for obj in proxies.objects if not obj["verdant_bare"]}
     site = scan_objects.site_origin(bpy.context.scene)
     target = bpy.data.collections.new("Plants")
     bpy.context.scene.collection.children.link(target)
     for p, h in zip(doc["plants"], z):
-        kind = assets.asset_kind(p["species"], p["form"], p["genus"])
-        obj = bpy.data.objects.new(p["species"], meshes[kind])
+        obj = bpy.data.objects.new(p["species"], meshes[p["asset"]])
         obj.location = (p["x"], p["y"], float(h) - site[2])
         obj.rotation_euler = (0.0, 0.0, math.radians(p["rotation_deg"]))
         obj.scale = (p["crown_diameter_m"], p["crown_diameter_m"], p["height_m"])
@@ -170,8 +166,8 @@ def run_objects(doc: dict, terrain_path: Path, tmp: Path) -> tuple[float, int]:
 def run_scatter(doc: dict, terrain_path: Path, tmp: Path) -> tuple[float, int]:
     ground = reset(terrain_path)
     started = time.perf_counter()
-    collection = planting.asset_collection(bpy.context.scene)
-    asset = collection.objects[0]
+    asset = sorted(planting._version(planting.asset_collection(bpy.context.scene),
+                                     planting.PROXY_COLLECTION).objects, key=lambda o: o.name)[0]
     group = bpy.data.node_groups.new("Scatter", "GeometryNodeTree")
     scan_objects._new_group_socket(group, "INPUT", "NodeSocketGeometry", "Geometry")
     scan_objects._new_group_socket(group, "OUTPUT", "NodeSocketGeometry", "Geometry")
@@ -226,6 +222,9 @@ def main(argv: list[str]) -> int:
         tmp = Path(folder)
         terrain_path = terrain(tmp, side)
         doc = layout_doc(args.plants, side)
+        # The species' looks as the layout stage gives them (once per species, untimed).
+        table = assets.layout_looks(doc)
+        doc["_looks"], doc["_names"] = table["looks"], table["species_names"]
         doc["_columns"] = columns(doc)
         base = rss_mb()
         samples, count, peak = [], 0, 0.0

@@ -32,6 +32,9 @@ def build(out_dir: Path) -> Path:
     modules = sorted(PACKAGE.glob("_native*.so"))
     if not modules:
         raise SystemExit("build_extension: addon/verdant/_native*.so is missing; run 'make build'")
+    library = ROOT / "assets" / "plants" / "plants.blend"
+    if not library.is_file():
+        raise SystemExit(f"build_extension: {library} is missing; run 'make assets'")
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / f"verdant-{version()}-linux-x64.zip"
     fd, temp = tempfile.mkstemp(prefix=".verdant-", suffix=".zip", dir=out_dir)
@@ -45,6 +48,8 @@ def build(out_dir: Path) -> Path:
                 if path.suffix in EXCLUDED_SUFFIXES or relative.name.startswith("."):
                     continue
                 archive.write(path, f"verdant/{relative.as_posix()}")
+            # The plant asset library, where verdant.planting looks inside the package.
+            archive.write(library, "verdant/assets/plants.blend")
             archive.write(ROOT / "blender_manifest.toml", "verdant/blender_manifest.toml")
             archive.write(ROOT / "LICENSE", "verdant/LICENSE")
         # mkstemp's file is private (0600); a package to hand on gets the usual permissions.

@@ -17,13 +17,14 @@ from typing import Any, Callable
 import bpy
 import numpy as np
 
-from . import planting, properties, render, scan_objects
+from . import planting, properties, render, scan_objects, site_objects
 from .core import cad as core_cad
 from .core import layout as core_layout
 from .core import plants as core_plants
 from .core import registration as core_registration
 from .core import site as core_site
 from .core import surface as core_surface
+from .core.files import write_json
 from .core.errors import Cancelled, UsageError
 from .core.native import _native
 
@@ -223,10 +224,20 @@ def make_terrain(context: bpy.types.Context, options: dict[str, Any]) -> Step:
 # --- Site ----------------------------------------------------------------------------------
 
 def find_zones(scene: bpy.types.Scene, source: str, plan: str, options: dict[str, Any]) -> Step:
-    """`site/zones.json` from the visible scans or a site plan, and the zones overlay."""
+    """`site/zones.json` from the visible scans, a site plan, or the objects the designer drew
+    and tagged (written as the site plan `site/drawn_zones.geojson`), and the zones overlay."""
     folder = work_folder(scene) / "site"
     folder.mkdir(parents=True, exist_ok=True)
-    if source == "PLAN":
+    if source == "OBJECTS":
+        try:
+            drawn = site_objects.drawn_plan(scene)
+        except ValueError as error:
+            raise UsageError(str(error)) from None
+        path = folder / "drawn_zones.geojson"
+        write_json(path, drawn)
+        # Drawn in the scene's metres, each shape named by its tag.
+        options = {**options, "units": "m", "label_property": "zone"}
+    elif source == "PLAN":
         if not plan:
             raise UsageError("choose the site plan file (GeoJSON) first")
         path = Path(bpy.path.abspath(plan))

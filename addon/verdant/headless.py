@@ -61,7 +61,9 @@ def render_scene(scene_path: str | Path | Scene, out_dir: str | Path | None = No
         buildings = site_stage.buildings(site_stage.read_zones(zones_json), clouds)
         site_objects.add_buildings(scene, buildings)
     layout_json = report["stages"].get("layout", {}).get("layout")
-    plants = planting.instance_layout(scene, layout_json) if layout_json else None
+    appearance = {key: options[key] for key in planting.DEFAULT_APPEARANCE}
+    plants = planting.instance_layout(scene, layout_json, appearance=appearance) \
+        if layout_json else None
     objects = scan_objects.terrain_objects(scene) or scan_objects.scan_objects(scene)
     if not objects:
         raise ValueError(f"{scene_file.path or scene_file.name}: the scene produced nothing to render")
@@ -79,6 +81,8 @@ def render_scene(scene_path: str | Path | Scene, out_dir: str | Path | None = No
         "blend": str(blend),
         "objects": [obj.name for obj in objects],
         "plant_instances": planting.instance_count(plants) if plants else 0,
+        "appearance": appearance,
+        "unknown_colours": list(plants.get("verdant_unknown_colours", [])) if plants else [],
         "buildings": len(buildings),
         "timings_ms": {
             "build": round((built - started) * 1e3, 3),

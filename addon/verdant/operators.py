@@ -8,8 +8,10 @@ from pathlib import Path
 import bpy
 from bpy_extras.io_utils import ImportHelper
 
-from . import flow, planting, properties, scan_objects
+from . import flow, planting, properties, scan_objects, site_objects
 from .core import ingest as core_ingest
+from .core import layout as core_layout
+from .core import site as core_site
 from .core import surface as core_surface
 from .core.errors import EXPECTED_ERRORS, Cancelled
 
@@ -287,6 +289,9 @@ class VERDANT_OT_find_zones(_Step, bpy.types.Operator):
         if settings.site_source == "SCANS" and not scan_objects.scan_objects(context.scene):
             cls.poll_message_set("Import a scan first, or take the zones from a site plan")
             return False
+        if settings.site_source == "OBJECTS" and not site_objects.tagged_objects(context.scene):
+            cls.poll_message_set("Draw the zones and tag them (Tag Zone) first")
+            return False
         return True
 
     def prepare(self, context):
@@ -301,6 +306,59 @@ class VERDANT_OT_find_zones(_Step, bpy.types.Operator):
         area = report["area_m2"]
         self.report({"INFO"}, f"Zones {report['width']} x {report['height']} cells: lawn "
                     f"{area.get('lawn', 0):,.0f} m², {report['trees']} existing trees")
+        return {"FINISHED"}
+
+
+ZONE_NONE = "NONE"
+_ZONE_ITEMS = [(ZONE_NONE, "No Zone", "Remove the zone tag")] + [
+    (name, name.title(), f"The shape is {name}" if name != "tree" else
+     "An existing tree: its place, crown (its width) and height (its height)")
+    for name in core_site.LABELS if name != "outside"]
+
+
+class VERDANT_OT_tag_zone(bpy.types.Operator):
+    """Tag the selected objects as a zone of the site (Site panel, Zones From: Drawn): shapes
+    for areas seen from above, any object for an existing tree"""
+
+    bl_idname = "verdant.tag_zone"
+    bl_label = "Tag Zone"
+    bl_options = {"REGISTER", "UNDO"}
+    bl_property = "zone"
+
+    zone: bpy.props.EnumProperty(name="Zone", items=_ZONE_ITEMS)
+
+    @classmethod
+    def poll(cls, context):
+        if not context.selected_objects:
+            cls.poll_message_set("Select the shapes you drew first")
+            return False
+        return True
+
+    def invoke(self, context, event):
+        context.window_manager.invoke_search_popup(self)
+        return {"RUNNING_MODAL"}
+
+    def execute(self, context):
+        tagged = 0
+        for obj in context.selected_objects:
+            if self.zone == ZONE_NONE:
+                if site_objects.ZONE_KEY in obj:
+                    del obj[site_objects.ZONE_KEY]
+                    tagged += 1
+                continue
+            if self.zone != "tree" and obj.type not in ("MESH", "CURVE", "FONT", "SURFACE"):
+                self.report({"WARNING"}, f"{obj.name} is a {obj.type.lower()}, not a shape: "
+                            "left untagged")
+                continue
+            obj[site_objects.ZONE_KEY] = self.zone
+            # Solid view in Object colour shows the zones as the plan colours them.
+            obj.color = (*(c / 255.0 for c in core_layout.ZONE_COLOURS[self.zone]), 1.0)
+            tagged += 1
+        if not tagged:
+            self.report({"WARNING"}, "No object was tagged")
+            return {"CANCELLED"}
+        what = "untagged" if self.zone == ZONE_NONE else f"tagged {self.zone}"
+        self.report({"INFO"}, f"{tagged} objects {what}")
         return {"FINISHED"}
 
 
@@ -429,8 +487,8 @@ class VERDANT_OT_swap_species(bpy.types.Operator):
             self.report({"WARNING"}, "No plant is selected")
             return {"CANCELLED"}
         planting.set_selected(obj, planting.LOCKED_ATTRIBUTE, 1)
-        self.report({"INFO"}, f"{changed} plants are now {self.species} (and locked); Apply "
-                    "Edits or Generate shows them")
+        planting.refresh(obj, planting.scene_appearance(context.scene))
+        self.report({"INFO"}, f"{changed} plants are now {self.species} (and locked)")
         return {"FINISHED"}
 
 
@@ -517,6 +575,7 @@ def menu_import(self, context):
 
 
 CLASSES = (VERDANT_OT_import_scan, VERDANT_OT_import_terrain, VERDANT_OT_register_scans,
-           VERDANT_OT_make_terrain, VERDANT_OT_find_zones, VERDANT_OT_generate_planting,
+           VERDANT_OT_make_terrain, VERDANT_OT_find_zones, VERDANT_OT_tag_zone,
+           VERDANT_OT_generate_planting,
            VERDANT_OT_lock_plants, VERDANT_OT_swap_species, VERDANT_OT_apply_edits,
            VERDANT_OT_export_plan, VERDANT_OT_render_views)

@@ -6,9 +6,9 @@ from __future__ import annotations
 
 import bpy
 
-from . import flow, scan_objects
+from . import flow, scan_objects, site_objects
 from .operators import (VERDANT_OT_apply_edits, VERDANT_OT_export_plan,
-                        VERDANT_OT_find_zones, VERDANT_OT_generate_planting,
+                        VERDANT_OT_find_zones, VERDANT_OT_generate_planting, VERDANT_OT_tag_zone,
                         VERDANT_OT_import_scan, VERDANT_OT_import_terrain,
                         VERDANT_OT_lock_plants, VERDANT_OT_make_terrain,
                         VERDANT_OT_register_scans, VERDANT_OT_render_views,
@@ -112,6 +112,10 @@ class VIEW3D_PT_verdant_site(_VerdantPanel, bpy.types.Panel):
         layout.prop(settings, "site_source", expand=True)
         if settings.site_source == "PLAN":
             layout.prop(settings, "site_plan")
+        elif settings.site_source == "OBJECTS":
+            row = layout.row(align=True)
+            row.operator(VERDANT_OT_tag_zone.bl_idname, icon="OUTLINER_DATA_GP_LAYER")
+            row.label(text=f"{len(site_objects.tagged_objects(context.scene))} tagged")
         column = layout.column(align=True)
         for name in ("cell_size_m", "label_property", "units", "background"):
             if name in ("label_property", "units") and settings.site_source != "PLAN":
@@ -184,6 +188,10 @@ class VIEW3D_PT_verdant_output(_VerdantPanel, bpy.types.Panel):
         for name in ("project", "scale", "per_area"):
             column.prop(settings.cad, name)
         layout.operator(VERDANT_OT_export_plan.bl_idname, icon="EXPORT")
+        # How the plants look (changing these updates them in the viewport at once).
+        column = layout.column(align=True)
+        for name in ("season", "plant_size"):
+            column.prop(settings.render, name)
         column = layout.column(align=True)
         for name in ("samples", "resolution_x", "resolution_y"):
             column.prop(settings.render, name)

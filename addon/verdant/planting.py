@@ -2,9 +2,11 @@
 """Plants of a layout as instances on the terrain (geometry nodes, one point per plant).
 
 The layout's plants become the vertices of one point mesh, with the asset each shows, its size
-(crown diameter across, mature height up) and its turn as attributes; a geometry-nodes modifier
-instances the asset collection on them. So 100,000 plants are one object, and a new layout
-replaces the points in place.
+(crown diameter across, height up; mature or as planted), its turn and its colours for the
+season as attributes; a geometry-nodes modifier instances the asset library on them (the light
+proxies in the viewport, the full assets in renders), and the library's materials read the
+colours from each instance. So 100,000 plants are one object, and a new layout replaces the
+points in place.
 """
 
 from __future__ import annotations
@@ -40,119 +42,112 @@ def layout_stamp(path: str | os.PathLike[str]) -> str:
 
     return hashlib.sha1(Path(path).read_bytes()).hexdigest()
 
-COLOURS = {"bark": (0.23, 0.15, 0.09, 1), "leaf": (0.16, 0.36, 0.12, 1),
-           "needle": (0.10, 0.26, 0.13, 1), "frond": (0.22, 0.42, 0.15, 1),
-           "shrub": (0.24, 0.45, 0.17, 1), "grass": (0.45, 0.55, 0.25, 1),
-           "perennial": (0.55, 0.35, 0.55, 1)}
+# The asset library: assets/plants/plants.blend in a checkout, assets/plants.blend inside the
+# installed package (scripts/build_extension.py puts it there).
+LIBRARY = "plants.blend"
+PROXY_COLLECTION, RENDER_COLLECTION = "Verdant Assets Proxy", "Verdant Assets Render"
+LEAF_ATTRIBUTE, LEAF_OFF_ATTRIBUTE, FLOWER_ATTRIBUTE = ("verdant_leaf", "verdant_leaf_off",
+                                                        "verdant_flower")
+LOOK_ATTRIBUTE = "verdant_look"  # index into the object's LOOKS_KEY table
+LOOKS_KEY = "verdant_looks"      # JSON: per species of the layout, then per existing tree
+APPEARANCE_KEY = "verdant_appearance"
+DEFAULT_APPEARANCE = {"season": "summer", "plant_size": "mature"}
 
 
-def _material(name: str) -> bpy.types.Material:
-    key = f"Verdant {name}"
-    material = bpy.data.materials.get(key)
-    if material is None:
-        material = bpy.data.materials.new(key)
-        material.use_nodes = True
-        shader = material.node_tree.nodes.get("Principled BSDF")
-        shader.inputs["Base Color"].default_value = COLOURS[name]
-        shader.inputs["Roughness"].default_value = 0.8
-        material.diffuse_color = COLOURS[name]
-    return material
+def library_path() -> Path:
+    here = Path(__file__).resolve().parent
+    candidates = (here / "assets" / LIBRARY, here.parents[1] / "assets" / "plants" / LIBRARY)
+    for candidate in candidates:
+        if candidate.is_file():
+            return candidate
+    raise FileNotFoundError(
+        f"the plant asset library {LIBRARY} is missing (looked for "
+        f"{' and '.join(str(c) for c in candidates)}); reinstall the add-on, or in a checkout "
+        "make it again with 'make assets'")
 
 
-def _mesh_object(name: str, parts: list[tuple[bpy.types.Mesh, str]]) -> bpy.types.Object:
-    """One object from (mesh, material) parts, joined without operators (works headless)."""
-    vertices, faces, materials, offset = [], [], [], 0
-    for mesh, material in parts:
-        vertices += [tuple(v.co) for v in mesh.vertices]
-        for polygon in mesh.polygons:
-            faces.append([i + offset for i in polygon.vertices])
-            materials.append(material)
-        offset += len(mesh.vertices)
-        bpy.data.meshes.remove(mesh)
-    mesh = bpy.data.meshes.new(name)
-    mesh.from_pydata(vertices, [], faces)
-    names = sorted(set(materials))
-    for material in names:
-        mesh.materials.append(_material(material))
-    mesh.polygons.foreach_set("material_index", [names.index(m) for m in materials])
-    for polygon in mesh.polygons:
-        polygon.use_smooth = True
-    mesh.update()
-    return bpy.data.objects.new(name, mesh)
-
-
-def _primitive(kind: str, **shape: Any) -> bpy.types.Mesh:
-    import bmesh
-
-    bm = bmesh.new()
-    if kind == "sphere":
-        bmesh.ops.create_icosphere(bm, subdivisions=2, radius=0.5)
-    elif kind == "cone":
-        bmesh.ops.create_cone(bm, cap_ends=True, segments=12, radius1=0.5, radius2=0.0, depth=1.0)
-    else:
-        bmesh.ops.create_cone(bm, cap_ends=True, segments=8, radius1=0.5, radius2=0.5, depth=1.0)
-    sx, sy, sz = shape.get("scale", (1, 1, 1))
-    tx, ty, tz = shape.get("at", (0, 0, 0))
-    for v in bm.verts:
-        v.co.x, v.co.y, v.co.z = v.co.x * sx + tx, v.co.y * sy + ty, v.co.z * sz + tz
-    mesh = bpy.data.meshes.new(f"verdant_part_{kind}")
-    bm.to_mesh(mesh)
-    bm.free()
-    return mesh
-
-
-def _build(kind: str) -> bpy.types.Object:
-    """A unit asset: 1 m across its crown, 1 m tall, standing on its origin."""
-    if kind == "tree_round":
-        parts = [(_primitive("cylinder", scale=(0.06, 0.06, 0.45), at=(0, 0, 0.225)), "bark"),
-                 (_primitive("sphere", scale=(1.0, 1.0, 0.7), at=(0, 0, 0.62)), "leaf")]
-    elif kind == "tree_conical":
-        parts = [(_primitive("cylinder", scale=(0.05, 0.05, 0.2), at=(0, 0, 0.1)), "bark"),
-                 (_primitive("cone", scale=(1.0, 1.0, 0.85), at=(0, 0, 0.575)), "needle")]
-    elif kind == "tree_columnar":
-        parts = [(_primitive("cylinder", scale=(0.08, 0.08, 0.1), at=(0, 0, 0.05)), "bark"),
-                 (_primitive("sphere", scale=(1.0, 1.0, 0.92), at=(0, 0, 0.54)), "needle")]
-    elif kind == "palm":
-        parts = [(_primitive("cylinder", scale=(0.05, 0.05, 0.85), at=(0, 0, 0.425)), "bark"),
-                 (_primitive("sphere", scale=(1.0, 1.0, 0.25), at=(0, 0, 0.88)), "frond")]
-    elif kind == "shrub_mound":
-        parts = [(_primitive("sphere", scale=(1.0, 1.0, 1.0), at=(0, 0, 0.45)), "shrub")]
-    elif kind == "grass_clump":
-        parts = [(_primitive("cone", scale=(1.0, 1.0, 1.0), at=(0, 0, 0.5)), "grass")]
-    else:
-        parts = [(_primitive("sphere", scale=(1.0, 1.0, 0.8), at=(0, 0, 0.4)), "perennial")]
-    return _mesh_object(f"{assets.KINDS.index(kind):02d}_{kind}", parts)
+def _check_library(collection: bpy.types.Collection, path: Path | str) -> None:
+    # The instancing picks child 2 * kind + leaf-off: each kind, then its leaf-off version.
+    held = [(obj.get("verdant_asset"), bool(obj.get("verdant_bare")))
+            for obj in sorted(collection.objects, key=lambda o: o.name)]
+    if held != [(kind, bare) for kind in assets.KINDS for bare in (False, True)]:
+        raise ValueError(f"the plant asset library {path} holds {[k for k, _ in held[::2]]}, not "
+                         f"this add-on's {list(assets.KINDS)}, each with its leaf-off version: "
+                         "make it again with 'make assets'")
 
 
 def asset_collection(scene: bpy.types.Scene) -> bpy.types.Collection:
-    """The asset collection (built once per file): kept out of the view layer, instanced only."""
-    collection = bpy.data.collections.get(ASSET_COLLECTION)
-    if collection is None:
-        collection = bpy.data.collections.new(ASSET_COLLECTION)
-        # Numbered names: Collection Info lists children by name, and the index picks them.
-        for kind in assets.KINDS:
-            collection.objects.link(_build(kind))
-    if collection.name not in scene.collection.children:
-        scene.collection.children.link(collection)
-    layer = bpy.context.view_layer.layer_collection.children.get(collection.name)
+    """The asset collections (appended once per file from the library): the proxies the
+    viewport shows and the versions renders show, under one collection kept out of the view
+    layer (instanced only)."""
+    parent = bpy.data.collections.get(ASSET_COLLECTION)
+    if parent is None or not all(n in parent.children for n in (PROXY_COLLECTION,
+                                                                  RENDER_COLLECTION)):
+        path = library_path()
+        with bpy.data.libraries.load(str(path), link=False) as (source, target):
+            missing = [n for n in (PROXY_COLLECTION, RENDER_COLLECTION)
+                       if n not in source.collections]
+            if missing:
+                raise ValueError(f"{path} is not a Verdant plant library (it lacks "
+                                 f"{', '.join(missing)}): make it again with 'make assets'")
+            target.collections = [PROXY_COLLECTION, RENDER_COLLECTION]
+        parent = parent or bpy.data.collections.new(ASSET_COLLECTION)
+        for collection in target.collections:
+            _check_library(collection, path)
+            # The library shows its assets side by side; instances stand at their origin.
+            for obj in collection.objects:
+                obj.location = (0.0, 0.0, 0.0)
+            parent.children.link(collection)
+    if parent.name not in scene.collection.children:
+        scene.collection.children.link(parent)
+    layer = bpy.context.view_layer.layer_collection.children.get(parent.name)
     if layer is not None:
         layer.exclude = True
-    return collection
+    return parent
+
+
+def _version(parent: bpy.types.Collection, name: str) -> bpy.types.Collection:
+    # Appending beside an older copy renames it "... .001": find it by its name's stem.
+    return next(c for c in parent.children if c.name.split(".")[0] == name)
+
+
+NODE_GROUP_VERSION = 3  # bump when the node tree changes, so older files get the new one
+
+
+def _socket(sockets, name: str, kind: str | None = None):
+    """A node's socket by name (and type), among those in use: Blender 3.x keeps one hidden
+    socket per data type on the Switch node, 4.x only the active ones."""
+    return next(s for s in sockets if s.name == name and s.enabled
+                and (kind is None or s.type == kind))
 
 
 def _node_group(collection: bpy.types.Collection) -> bpy.types.NodeTree:
     group = bpy.data.node_groups.get(PLANTS_NODE_GROUP)
-    if group is not None:
+    if group is not None and group.get("verdant_version") == NODE_GROUP_VERSION:
         return group
+    if group is not None:
+        bpy.data.node_groups.remove(group)
     group = bpy.data.node_groups.new(PLANTS_NODE_GROUP, "GeometryNodeTree")
+    group["verdant_version"] = NODE_GROUP_VERSION
     scan_objects._new_group_socket(group, "INPUT", "NodeSocketGeometry", "Geometry")
     scan_objects._new_group_socket(group, "OUTPUT", "NodeSocketGeometry", "Geometry")
     nodes, links = group.nodes, group.links
     group_in, group_out = nodes.new("NodeGroupInput"), nodes.new("NodeGroupOutput")
-    info = nodes.new("GeometryNodeCollectionInfo")
-    info.inputs["Collection"].default_value = collection
-    info.inputs["Separate Children"].default_value = True
-    info.inputs["Reset Children"].default_value = True
+    infos = []
+    for name in (PROXY_COLLECTION, RENDER_COLLECTION):
+        info = nodes.new("GeometryNodeCollectionInfo")
+        info.name = name
+        info.inputs["Collection"].default_value = _version(collection, name)
+        info.inputs["Separate Children"].default_value = True
+        info.inputs["Reset Children"].default_value = True
+        infos.append(info)
+    # The viewport draws the light proxies, a render the full assets.
+    switch = nodes.new("GeometryNodeSwitch")
+    switch.input_type = "GEOMETRY"
+    viewport = nodes.new("GeometryNodeIsViewport")
+    links.new(viewport.outputs[0], _socket(switch.inputs, "Switch"))
+    links.new(infos[1].outputs[0], _socket(switch.inputs, "False", "GEOMETRY"))
+    links.new(infos[0].outputs[0], _socket(switch.inputs, "True", "GEOMETRY"))
     instance = nodes.new("GeometryNodeInstanceOnPoints")
     instance.inputs["Pick Instance"].default_value = True
 
@@ -166,74 +161,99 @@ def _node_group(collection: bpy.types.Collection) -> bpy.types.NodeTree:
     turn = nodes.new("ShaderNodeCombineXYZ")
     links.new(attribute(TURN_ATTRIBUTE, "FLOAT", "Attribute_Float"), turn.inputs["Z"])
     links.new(group_in.outputs["Geometry"], instance.inputs["Points"])
-    links.new(info.outputs[0], instance.inputs["Instance"])  # "Geometry" in 3.x, "Instances" in 4.x
-    links.new(attribute(KIND_ATTRIBUTE, "INT", "Attribute_Int"), instance.inputs["Instance Index"])
+    links.new(_socket(switch.outputs, "Output", "GEOMETRY"), instance.inputs["Instance"])
+    # Child 2 * kind + leaf-off of the library: the plant's asset, bare when its leaves fell.
+    pick = nodes.new("ShaderNodeMath")
+    pick.operation = "MULTIPLY_ADD"
+    pick.inputs[1].default_value = 2.0
+    links.new(attribute(KIND_ATTRIBUTE, "INT", "Attribute_Int"), pick.inputs[0])
+    links.new(attribute(LEAF_OFF_ATTRIBUTE, "FLOAT", "Attribute_Float"), pick.inputs[2])
+    links.new(pick.outputs[0], instance.inputs["Instance Index"])
     links.new(turn.outputs["Vector"], instance.inputs["Rotation"])
     links.new(attribute(SCALE_ATTRIBUTE, "FLOAT_VECTOR", "Attribute_Vector"), instance.inputs["Scale"])
     links.new(instance.outputs["Instances"], group_out.inputs["Geometry"])
-    group_in.location, info.location = (-500, 0), (-500, -200)
+    group_in.location, viewport.location, switch.location = (-500, 0), (-700, -150), (-250, -200)
+    infos[0].location, infos[1].location = (-700, -300), (-700, -550)
     instance.location, group_out.location = (0, 0), (300, 0)
     return group
 
 
-def plant_arrays(doc: dict[str, Any]) -> dict[str, Any]:
+def plant_arrays(doc: dict[str, Any], appearance: dict[str, str] | None = None) -> dict[str, Any]:
     """The plants of a layout document (and its existing trees) as the columns the plants
-    object holds: one pass per field, the asset kind looked up once per species."""
-    plants = doc.get("plants") or []
-    # The existing trees the survey found, with the sizes it measured, as round-crowned trees
-    # where their species is unknown.
-    existing = [{"species": t.get("species") or "", "form": "tree", "rotation_deg": 0.0, **t}
-                for t in doc.get("existing_trees") or []
-                if t.get("crown_diameter_m", 0) > 0 and t.get("height_m", 0) > 0]
+    object holds, shown in ``appearance`` (season and plant size; DEFAULT_APPEARANCE where not
+    given): one pass per field, each species' look worked out once."""
+    table = assets.layout_looks(doc)
+    plants, existing, names = table["plants"], table["existing"], table["species_names"]
     everything = plants + existing
     n = len(everything)
-    species_names = sorted({p["species"] for p in plants})
-    lookup = {name: k for k, name in enumerate(species_names)}
-    kind_of: dict[tuple[str, str, str], int] = {}
+    lookup = {name: k for k, name in enumerate(names)}
+    return point_arrays(
+        np.array([(p["x"], p["y"], p["z"]) for p in everything], dtype=np.float64).reshape(-1, 3),
+        np.array([lookup[p["species"]] for p in plants], dtype=np.int32),
+        np.radians(np.fromiter((p.get("rotation_deg", 0.0) for p in everything), np.float64, n)),
+        table["looks"], names, appearance,
+        locked=np.array([bool(p.get("locked")) for p in plants], dtype=bool))
 
-    def kind(p: dict[str, Any]) -> int:
-        key = (p["species"], p["form"], p.get("genus", ""))
-        if key not in kind_of:
-            kind_of[key] = assets.KINDS.index(assets.asset_kind(*key))
-        return kind_of[key]
 
-    crown = np.fromiter((p["crown_diameter_m"] for p in everything), np.float32, n)
+def point_arrays(xyz: np.ndarray, species: np.ndarray, turn: np.ndarray,
+                 looks: list[dict[str, Any]], names: list[str],
+                 appearance: dict[str, str] | None = None,
+                 locked: np.ndarray | None = None) -> dict[str, Any]:
+    """Columns of the plants object from the layout's own columns: ``xyz`` of the layout's
+    plants (``species`` indexes ``names``) followed by the existing trees (``looks`` after the
+    species' own); vectorised, so a million plants cost no Python loop."""
+    n, mine = len(xyz), len(species)
+    existing = n - mine
+    species_all = np.concatenate([species, np.full(existing, -1)]).astype(np.int32)
+    look = np.concatenate([species, len(names) + np.arange(existing)]).astype(np.int32)
+    shown = {**DEFAULT_APPEARANCE, **(appearance or {})}
+    locks = np.zeros(mine, dtype=bool) if locked is None else locked
     return {
-        "xyz": np.array([(p["x"], p["y"], p["z"]) for p in everything],
-                        dtype=np.float64).reshape(-1, 3),
-        "kind": np.fromiter((kind(p) for p in everything), np.int32, n),
-        "size": np.column_stack([crown, crown, np.fromiter((p["height_m"] for p in everything),
-                                                           np.float32, n)]),
-        "turn": np.radians(np.fromiter((p.get("rotation_deg", 0.0) for p in everything),
-                                       np.float64, n)).astype(np.float32),
-        "plant": np.concatenate([np.arange(len(plants)), np.full(len(existing), -1)]).astype(np.int32),
-        "species": np.array([lookup[p["species"]] for p in plants] + [-1] * len(existing),
-                            dtype=np.int32),
-        "locked": np.array([int(bool(p.get("locked"))) for p in plants] + [0] * len(existing),
-                           dtype=np.int32),
-        "species_names": species_names,
+        "xyz": xyz, "turn": np.asarray(turn, dtype=np.float32),
+        "plant": np.concatenate([np.arange(mine), np.full(existing, -1)]).astype(np.int32),
+        "species": species_all,
+        "locked": np.concatenate([locks, np.zeros(existing, dtype=bool)]).astype(np.int32),
+        "look": look, **assets.look_columns(looks, look, xyz[:, :2], **shown),
+        "species_names": list(names), "looks": looks, "appearance": shown,
     }
 
 
 def instance_layout(scene: bpy.types.Scene, layout_path: str | os.PathLike[str],
-                    doc: dict[str, Any] | None = None) -> bpy.types.Object:
+                    doc: dict[str, Any] | None = None,
+                    appearance: dict[str, str] | None = None) -> bpy.types.Object:
     """Put the plants of a layout.json (``doc`` when already read) and the site's existing trees
-    on the scene as instances; replaces earlier ones."""
+    on the scene as instances, shown as ``appearance`` says (else as the scene's render settings
+    say); replaces earlier ones."""
     if doc is None:
         doc = json.loads(Path(layout_path).read_text(encoding="utf-8"))
     if not doc.get("plants"):
         raise ValueError(f"{layout_path} holds no plants to instance")
-    obj = instance_plants(scene, np.asarray(doc["origin"], dtype=np.float64), plant_arrays(doc),
-                          layout_path)
+    arrays = plant_arrays(doc, appearance if appearance is not None else scene_appearance(scene))
+    obj = instance_plants(scene, np.asarray(doc["origin"], dtype=np.float64), arrays, layout_path)
     obj[STAMP_KEY] = layout_stamp(layout_path)
     return obj
+
+
+# Point attributes the plants object holds: name, type, column of plant_arrays.
+ATTRIBUTES = ((KIND_ATTRIBUTE, "INT", "kind"), (SCALE_ATTRIBUTE, "FLOAT_VECTOR", "size"),
+              (TURN_ATTRIBUTE, "FLOAT", "turn"), (PLANT_ATTRIBUTE, "INT", "plant"),
+              (SPECIES_ATTRIBUTE, "INT", "species"), (LOCKED_ATTRIBUTE, "INT", "locked"),
+              (LOOK_ATTRIBUTE, "INT", "look"), (LEAF_ATTRIBUTE, "FLOAT_COLOR", "leaf"),
+              (LEAF_OFF_ATTRIBUTE, "FLOAT", "leaf_off"), (FLOWER_ATTRIBUTE, "FLOAT_COLOR", "flower"))
+_FIELD = {"INT": "value", "FLOAT": "value", "FLOAT_VECTOR": "vector", "FLOAT_COLOR": "color"}
+
+
+def _write(mesh: bpy.types.Mesh, name: str, kind: str, values: np.ndarray) -> None:
+    attribute = mesh.attributes.get(name) or mesh.attributes.new(name, kind, "POINT")
+    values = np.ascontiguousarray(values, dtype=np.int32 if kind == "INT" else np.float32)
+    attribute.data.foreach_set(_FIELD[kind], values.ravel())
 
 
 def instance_plants(scene: bpy.types.Scene, origin: np.ndarray, arrays: dict[str, Any],
                     layout_path: str | os.PathLike[str] | None = None) -> bpy.types.Object:
     """The plants object from columns (plant_arrays): a point per plant at ``xyz`` (relative
-    to ``origin``, float64) with its asset kind, size, turn, plant index, species and lock;
-    replaces an earlier one. Vectorised: a million plants cost no Python loop."""
+    to ``origin``, float64) with its asset kind, size, turn, plant index, species, lock and
+    look; replaces an earlier one. Vectorised: a million plants cost no Python loop."""
     site = scan_objects.ensure_site_origin(scene, origin)
     n = len(arrays["xyz"])
     old = bpy.data.objects.get(PLANTS_OBJECT)
@@ -244,12 +264,8 @@ def instance_plants(scene: bpy.types.Scene, origin: np.ndarray, arrays: dict[str
     mesh = bpy.data.meshes.new(PLANTS_OBJECT)
     mesh.vertices.add(n)
     mesh.vertices.foreach_set("co", np.ascontiguousarray(arrays["xyz"], dtype=np.float32).ravel())
-    for name, kind, key in ((KIND_ATTRIBUTE, "INT", "kind"), (SCALE_ATTRIBUTE, "FLOAT_VECTOR", "size"),
-                            (TURN_ATTRIBUTE, "FLOAT", "turn"), (PLANT_ATTRIBUTE, "INT", "plant"),
-                            (SPECIES_ATTRIBUTE, "INT", "species"), (LOCKED_ATTRIBUTE, "INT", "locked")):
-        attribute = mesh.attributes.new(name, kind, "POINT")
-        values = np.ascontiguousarray(arrays[key], dtype=np.int32 if kind == "INT" else np.float32)
-        attribute.data.foreach_set("vector" if kind == "FLOAT_VECTOR" else "value", values.ravel())
+    for name, kind, key in ATTRIBUTES:
+        _write(mesh, name, kind, arrays[key])
     mesh.update()
     obj = bpy.data.objects.new(PLANTS_OBJECT, mesh)
     # The layout's origin relative to the site origin: float64 differences, then float32.
@@ -257,10 +273,62 @@ def instance_plants(scene: bpy.types.Scene, origin: np.ndarray, arrays: dict[str
     if layout_path is not None:
         obj[LAYOUT_KEY] = str(Path(layout_path).resolve())
     obj[SPECIES_KEY] = list(arrays["species_names"])
+    obj[LOOKS_KEY] = json.dumps(arrays["looks"])
+    obj[APPEARANCE_KEY] = json.dumps(arrays["appearance"])
+    obj["verdant_unknown_colours"] = list(arrays["unknown_colours"])
     scene.collection.objects.link(obj)
     modifier = obj.modifiers.new("Verdant Plants", "NODES")
     modifier.node_group = _node_group(asset_collection(scene))
     return obj
+
+
+def scene_appearance(scene: bpy.types.Scene) -> dict[str, str]:
+    """Season and plant size as the scene's render settings have them."""
+    settings = getattr(scene, "verdant", None)
+    if settings is None:
+        return dict(DEFAULT_APPEARANCE)
+    return {key: getattr(settings.render, key) for key in DEFAULT_APPEARANCE}
+
+
+def refresh(obj: bpy.types.Object, appearance: dict[str, str]) -> None:
+    """Show the plants object's plants as they are now (a swapped species takes its asset and
+    colours) in ``appearance``, in place: the points, and what the designer did to them, stay."""
+    if LOOKS_KEY not in obj:
+        raise ValueError(f"{obj.name} has no looks table: generate the planting again")
+    editing = obj.mode == "EDIT"
+    if editing:  # the edit mesh holds the points until Edit Mode is left
+        bpy.ops.object.mode_set(mode="OBJECT")
+    try:
+        looks = json.loads(obj[LOOKS_KEY])
+        mesh = obj.data
+        n = len(mesh.vertices)
+        co = np.empty(n * 3, dtype=np.float32)
+        mesh.vertices.foreach_get("co", co)
+        columns = {}
+        for name in (PLANT_ATTRIBUTE, SPECIES_ATTRIBUTE, LOOK_ATTRIBUTE):
+            values = np.zeros(n, dtype=np.int32)
+            mesh.attributes[name].data.foreach_get("value", values)
+            columns[name] = values
+        # A layout plant looks like its species (perhaps swapped); an existing tree like itself.
+        index = np.where(columns[PLANT_ATTRIBUTE] >= 0, columns[SPECIES_ATTRIBUTE],
+                         columns[LOOK_ATTRIBUTE])
+        shown = {**DEFAULT_APPEARANCE, **appearance}
+        out = {"look": index, **assets.look_columns(looks, index, co.reshape(-1, 3)[:, :2], **shown)}
+        for name, kind, key in ATTRIBUTES:
+            if key in out:
+                _write(mesh, name, kind, out[key])
+        mesh.update()
+        obj[APPEARANCE_KEY] = json.dumps(shown)
+        obj["verdant_unknown_colours"] = list(out["unknown_colours"])
+    finally:
+        if editing:
+            bpy.ops.object.mode_set(mode="EDIT")
+
+
+def refresh_scene(scene: bpy.types.Scene) -> None:
+    obj = bpy.data.objects.get(PLANTS_OBJECT)
+    if obj is not None and LOOKS_KEY in obj:
+        refresh(obj, scene_appearance(scene))
 
 
 def terrain_heights(obj: bpy.types.Object, xy_site: np.ndarray) -> np.ndarray:

@@ -45,8 +45,19 @@ SECTION_KEYS: dict[str, tuple[str, ...]] = {
     "layout": ("fill_fraction", "mean_polygon_area_m2", "gap_m", "rotations", "max_iterations",
                "particles"),
     "cad": ("project", "scale", "per_area"),
-    "render": ("samples", "resolution_x", "resolution_y"),
+    "render": ("samples", "resolution_x", "resolution_y", "season", "plant_size"),
 }
+
+
+def _show_plants(self, context) -> None:
+    """Season and plant size change how the plants look: show it at once."""
+    from . import planting
+
+    planting.refresh_scene(context.scene)
+
+
+# Settings whose change updates the scene, by (section, key).
+UPDATES = {("render", key): _show_plants for key in ("season", "plant_size")}
 
 
 def _label(name: str) -> str:
@@ -59,38 +70,40 @@ def _choice_label(value: str) -> str:
         else value
 
 
-def _prop(key: core_scene.Key) -> Any:
+def _prop(key: core_scene.Key, update: Any = None) -> Any:
     """A bpy property for a schema key: same default, bounds, choices and description."""
     name, doc = _label(key.name), key.doc[:1].upper() + key.doc[1:]
+    extra = {"update": update} if update is not None else {}
     default = None if key.default is core_scene.REQUIRED else key.default
     if key.kind == core_scene.BOOL:
-        return bpy.props.BoolProperty(name=name, description=doc, default=bool(default))
+        return bpy.props.BoolProperty(name=name, description=doc, **extra, default=bool(default))
     if key.kind == core_scene.INT:
         return bpy.props.IntProperty(
-            name=name, description=doc, default=int(default or 0),
+            name=name, description=doc, **extra, default=int(default or 0),
             min=int(key.minimum) if key.minimum is not None else -2**31,
             max=int(min(key.maximum, 2**31 - 1)) if key.maximum is not None else 2**31 - 1)
     if key.kind == core_scene.FLOAT:
         return bpy.props.FloatProperty(
-            name=name, description=doc, default=float(default or 0.0),
+            name=name, description=doc, **extra, default=float(default or 0.0),
             min=key.minimum if key.minimum is not None else -3.4e38,
             max=key.maximum if key.maximum is not None else 3.4e38,
             subtype="DISTANCE" if key.name.endswith("_m") else "NONE")
     if key.kind == core_scene.CHOICE:
         items = [(c or NOT_GIVEN, _choice_label(c), doc) for c in key.choices]
-        return bpy.props.EnumProperty(name=name, description=doc, items=items,
+        return bpy.props.EnumProperty(name=name, description=doc, **extra, items=items,
                                       default=default or NOT_GIVEN)
     if key.kind == core_scene.PATH:
-        return bpy.props.StringProperty(name=name, description=doc, default="",
+        return bpy.props.StringProperty(name=name, description=doc, **extra, default="",
                                         subtype="FILE_PATH")
     if key.kind == core_scene.STR:
-        return bpy.props.StringProperty(name=name, description=doc, default=default or "")
+        return bpy.props.StringProperty(name=name, description=doc, **extra, default=default or "")
     raise TypeError(f"no panel property for [{key.name}] of kind {key.kind}")
 
 
 def _section_group(section: str) -> type:
     keys = core_scene.SCHEMA[section].keys
-    annotations = {name: _prop(keys[name]) for name in SECTION_KEYS[section]}
+    annotations = {name: _prop(keys[name], UPDATES.get((section, name)))
+                   for name in SECTION_KEYS[section]}
     return type(f"VerdantSettings_{section}", (bpy.types.PropertyGroup,),
                 {"__annotations__": annotations, "__doc__": core_scene.SCHEMA[section].doc})
 
@@ -155,6 +168,8 @@ def registration_options(settings: Any) -> dict[str, Any]:
 _SITE_SOURCES = [
     ("SCANS", "Scans", "Classify the scene's scans: ground, buildings, water, paving, trees"),
     ("PLAN", "Site Plan", "Rasterise a GeoJSON site plan"),
+    ("OBJECTS", "Drawn", "Rasterise the shapes drawn in the scene and tagged with a zone "
+     "(Tag Zone); seen from above"),
 ]
 
 

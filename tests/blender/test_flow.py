@@ -16,7 +16,7 @@ import pytest
 from mathutils import Matrix
 
 from verdant import flow, planting, properties, scan_objects
-from verdant.core import registration
+from verdant.core import assets, registration
 from verdant.core import scene as core_scene
 from verdant.core.native import _native
 
@@ -406,6 +406,11 @@ def test_designer_edits_go_into_the_layout_and_survive_reseed_and_export(tmp_pat
     bmesh.ops.delete(bm, geom=[bm.verts[3]], context="VERTS")  # deleted
     bmesh.update_edit_mesh(obj.data)
     bpy.ops.object.mode_set(mode="OBJECT")
+    # The swapped plant shows its new species' asset at once.
+    kinds = np.zeros(len(obj.data.vertices), dtype=np.int32)
+    obj.data.attributes[planting.KIND_ATTRIBUTE].data.foreach_get("value", kinds)
+    asset = next(p["asset"] for p in doc["plants"] if p["species"] == other)
+    assert kinds[1] == assets.KINDS.index(asset)
 
     assert bpy.ops.verdant.apply_edits() == {"FINISHED"}
     edited = json.loads((work / "layout" / "layout.json").read_text())
@@ -463,3 +468,77 @@ def test_plants_of_an_older_layout_file_are_not_matched_to_a_new_one(tmp_path):
     assert bpy.ops.verdant.generate_planting() == {"FINISHED"}
     assert bpy.ops.verdant.apply_edits() == {"FINISHED"}
     assert settings.seed == 0
+
+
+def _plane(name, x0, y0, w, h, z=0.0):
+    mesh = bpy.data.meshes.new(name)
+    mesh.from_pydata([(x0, y0, z), (x0 + w, y0, z), (x0 + w, y0 + h, z), (x0, y0 + h, z)], [],
+                     [(0, 1, 2, 3)])
+    obj = bpy.data.objects.new(name, mesh)
+    bpy.context.scene.collection.objects.link(obj)
+    return obj
+
+
+def _select(*objects):
+    for obj in bpy.context.scene.objects:
+        obj.select_set(obj in objects)
+    bpy.context.view_layer.objects.active = objects[0]
+
+
+def test_zones_from_shapes_the_designer_draws_and_tags(tmp_path):
+    work = use_work_folder(tmp_path)
+    settings = bpy.context.scene.verdant
+    settings.site_source = "OBJECTS"
+    assert not bpy.ops.verdant.find_zones.poll()  # nothing tagged yet
+    lawn = _plane("Lawn", 0, 0, 40, 30)
+    path = _plane("Path", 0, 14, 40, 2, z=0.1)   # drawn over the lawn: it wins
+    pond = _plane("Pond", 25, 20, 10, 6, z=0.1)
+    bpy.ops.mesh.primitive_cube_add(size=1.0, location=(8.0, 5.0, 4.5))
+    tree = bpy.context.active_object
+    tree.dimensions = (6.0, 6.0, 9.0)
+    _select(lawn)
+    assert bpy.ops.verdant.tag_zone(zone="lawn") == {"FINISHED"}
+    _select(path)
+    assert bpy.ops.verdant.tag_zone(zone="path") == {"FINISHED"}
+    _select(pond)
+    assert bpy.ops.verdant.tag_zone(zone="water") == {"FINISHED"}
+    _select(tree)
+    assert bpy.ops.verdant.tag_zone(zone="tree") == {"FINISHED"}
+    assert tuple(round(c, 3) for c in pond.color[:3]) != (1.0, 1.0, 1.0)  # shown in its colour
+    settings.site.cell_size_m = 0.5
+    assert bpy.ops.verdant.find_zones() == {"FINISHED"}
+    zones = json.loads((work / "site" / "zones.json").read_text())
+    cells = np.array(zones["cells"]).reshape(zones["height"], zones["width"])
+    area = {name: (cells == i).sum() * 0.25 for i, name in enumerate(zones["labels"])}
+    assert area["path"] == pytest.approx(80, abs=2)
+    assert area["water"] == pytest.approx(60, abs=2)
+    # The lawn less what covers it, the tree's root zone included.
+    assert 1200 - 80 - 60 - 30 < area["lawn"] < 1200 - 80 - 60 + 1
+    (trunk,) = zones["trees"]
+    assert (trunk["x"], trunk["y"]) == pytest.approx((8.0, 5.0), abs=1e-4)
+    assert trunk["crown_diameter_m"] == pytest.approx(6.0) and trunk["height_m"] == pytest.approx(9.0)
+    assert bpy.data.objects.get(flow.ZONES_OBJECT) is not None  # shown in the viewport
+    # Untag: the shape no longer counts.
+    _select(pond)
+    assert bpy.ops.verdant.tag_zone(zone="NONE") == {"FINISHED"}
+    assert "verdant_zone" not in pond
+
+
+def test_a_tagged_shape_without_faces_is_refused(tmp_path):
+    use_work_folder(tmp_path)
+    settings = bpy.context.scene.verdant
+    settings.site_source = "OBJECTS"
+    mesh = bpy.data.meshes.new("Outline")
+    mesh.from_pydata([(0, 0, 0), (10, 0, 0), (10, 10, 0), (0, 10, 0)],
+                     [(0, 1), (1, 2), (2, 3), (3, 0)], [])
+    outline = bpy.data.objects.new("Outline", mesh)
+    bpy.context.scene.collection.objects.link(outline)
+    _select(outline)
+    assert bpy.ops.verdant.tag_zone(zone="lawn") == {"FINISHED"}
+    with pytest.raises(RuntimeError, match="Outline is tagged 'lawn' but has no faces"):
+        bpy.ops.verdant.find_zones()
+    bpy.ops.object.empty_add(location=(1, 1, 0))
+    empty = bpy.context.active_object
+    # An empty is no shape: left untagged, with a warning.
+    assert bpy.ops.verdant.tag_zone(zone="path") == {"CANCELLED"}
+    assert "verdant_zone" not in empty

@@ -39,14 +39,28 @@ def test_every_plant_is_one_instance_of_its_asset(tmp_path):
     assert planting.instance_count(obj) == len(doc["plants"])
     kinds = np.empty(len(doc["plants"]), dtype=np.int32)
     obj.data.attributes[planting.KIND_ATTRIBUTE].data.foreach_get("value", kinds)
-    expected = [assets.KINDS.index(assets.asset_kind(p["species"], p["form"], p["genus"]))
-                for p in doc["plants"]]
-    assert kinds.tolist() == expected
-    # Instances are scaled to the crown and height the layout gives.
+    # The asset the layout names for each plant's species, from the library's proxies.
+    assert kinds.tolist() == [assets.KINDS.index(p["asset"]) for p in doc["plants"]]
     depsgraph = bpy.context.evaluated_depsgraph_get()
-    scales = sorted(round(inst.matrix_world.to_scale()[2], 3) for inst in depsgraph.object_instances
-                    if inst.is_instance and inst.parent.original == obj)
-    assert scales == sorted(round(p["height_m"], 3) for p in doc["plants"])
+    # (An instance of the iteration lives only until the next: read it there.)
+    shown = [(inst.object.original.name, inst.object.original["verdant_asset"],
+              tuple(inst.matrix_world.to_scale())) for inst in depsgraph.object_instances
+             if inst.is_instance and inst.parent.original == obj]
+    assert all(name.endswith(".proxy") for name, _, _ in shown)
+    assert [asset for _, asset, _ in shown] == [p["asset"] for p in doc["plants"]]
+    # Instances are scaled to the crown and height the layout gives, each a little different
+    # (within 8 % across, 12 % up) and the same each time.
+    heights = np.array([scale[2] for _, _, scale in shown])
+    crowns = np.array([scale[0] for _, _, scale in shown])
+    mature = np.array([p["height_m"] for p in doc["plants"]])
+    across = np.array([p["crown_diameter_m"] for p in doc["plants"]])
+    assert np.all(np.abs(crowns / across - 1) <= 0.08 + 1e-6)
+    assert np.all(np.abs(heights / mature - 1) <= 0.125)
+    assert np.std(heights / mature) > 0.005  # not all alike
+    again = planting.instance_layout(bpy.context.scene, path)
+    repeat = np.empty(len(doc["plants"]) * 3, dtype=np.float32)
+    again.data.attributes[planting.SCALE_ATTRIBUTE].data.foreach_get("vector", repeat)
+    assert np.allclose(np.sort(repeat.reshape(-1, 3)[:, 2]), np.sort(heights), atol=1e-4)
     # One object for all the plants, not one per plant.
     assert sum(1 for o in bpy.data.objects if o.name.startswith("Verdant Plants")) == 1
 

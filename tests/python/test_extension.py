@@ -23,6 +23,11 @@ assert verdant.__file__.startswith(bpy.utils.user_resource("SCRIPTS")), verdant.
 bpy.ops.wm.read_homefile(use_empty=True)
 assert bpy.ops.verdant.import_scan(filepath=scan) == {"FINISHED"}
 print("IMPORTED", len(bpy.data.objects["scan"].data.vertices))
+from verdant import planting
+library = str(planting.library_path())
+assert library.startswith(bpy.utils.user_resource("SCRIPTS")), library
+planting.asset_collection(bpy.context.scene)  # the packaged library loads
+print("LIBRARY", library)
 addon_utils.disable("verdant")
 assert not hasattr(bpy.types.Scene, "verdant")
 """
@@ -49,4 +54,5 @@ def test_zip_installs_and_imports_a_scan(tmp_path):
     )
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     assert "IMPORTED 4" in result.stdout
+    assert "LIBRARY" in result.stdout  # the plant assets came with the package
     assert (tmp_path / "scripts" / "addons" / "verdant" / "blender_manifest.toml").exists()

@@ -18,6 +18,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from . import assets
 from . import plants as plant_network
 from . import site as site_stage
 from .errors import UsageError, VerdantError
@@ -158,6 +159,8 @@ def plan(db: plant_network.PlantDatabase, zones: dict[str, Any], site: selection
             "vertices": (np.asarray(poly["vertices"]) - origin[:2]).round(4).tolist(),
             "score": round(poly["score"], 6)})
     plants_out = []
+    looks = {name: assets.species_look(by_name[name], sizes[by_name[name].form].height_m)
+             for name in names}
     for k in range(len(p["species"])):
         name = names[int(p["species"][k])]
         s = by_name[name]
@@ -167,7 +170,8 @@ def plan(db: plant_network.PlantDatabase, zones: dict[str, Any], site: selection
             "symbol": symbols[name], "form": s.form, "genus": s.genus, "family": s.family,
             "x": round(float(xy[k, 0] - origin[0]), 4), "y": round(float(xy[k, 1] - origin[1]), 4),
             "z": round(float(z[k]), 4), "crown_diameter_m": s.crown_m, "height_m": s.height_m,
-            "planting_size": sizes[s.form].code, "rotation_deg": round(math.degrees(float(p["rotation_rad"][k])) % 360, 3),
+            "planting_size": sizes[s.form].code, **looks[name],
+            "rotation_deg": round(math.degrees(float(p["rotation_rad"][k])) % 360, 3),
             "community": communities[poly["community"]]["key"] if poly["community"] >= 0 else None,
             "polygon": int(p["polygon"][k]), "native": entry[name]["native"],
             "score": round(float(p["q"][k]), 6)})
@@ -263,7 +267,8 @@ def edit_layout(doc: dict[str, Any], plants: list[dict[str, Any]]) -> dict[str, 
     old = doc["plants"]
     records = {p["species"]: p for p in old}
     species_keys = ("species", "common_name", "common_name_zh", "symbol", "form", "genus",
-                    "family", "crown_diameter_m", "height_m", "planting_size", "native")
+                    "family", "crown_diameter_m", "height_m", "planting_size", "native",
+                    *assets.LOOK_KEYS)
     out, moved, swapped, locked = [], 0, 0, 0
     seen = set()
     for edit in plants:

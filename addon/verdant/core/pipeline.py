@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
+from . import assets
 from . import ingest as ingest_stage
 from .files import write_json
 from .native import _native
@@ -521,6 +522,12 @@ RENDER_SECTION = define_section(
         Key("samples", INT, 16, "Cycles samples per pixel", minimum=1, maximum=4096),
         Key("resolution_x", INT, 960, "image width in pixels", minimum=16, maximum=16384),
         Key("resolution_y", INT, 540, "image height in pixels", minimum=16, maximum=16384),
+        Key("season", CHOICE, "summer", "season the plants are shown in: fresh leaves, "
+            "flowers in their months, autumn colour, deciduous plants bare in winter",
+            choices=assets.SEASONS),
+        Key("plant_size", CHOICE, "mature", "plants at their mature size, or at their "
+            "planting size (the 'year one' view); existing trees stay as surveyed",
+            choices=assets.PLANT_SIZES),
     ],
 )
 
