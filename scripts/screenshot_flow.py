@@ -1,15 +1,16 @@
 #!/usr/bin/python3
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Screenshot of the Verdant sidebar on the planted demo park, for docs/images/.
+"""Screenshots of each panel of the Verdant sidebar on the planted demo park, for docs/images/.
 
     make demo
     xvfb-run -s "-screen 0 1600x1200x24" blender --factory-startup --enable-event-simulate \
-        out/demo/demo_park.blend --python scripts/screenshot_flow.py -- out/demo \
-        docs/images/panel-planting.png
+        out/demo/demo_park.blend --python scripts/screenshot_flow.py -- out/demo docs/images
 
-Takes the demo's output folder as the work folder, presses Generate (so the Planting panel shows
-its report), opens the sidebar on the Verdant tab (a simulated click: Blender 3.4 has no API to
-choose a tab) and saves a screenshot. Needs Debian's xvfb.
+Takes the demo's output folder as the work folder and presses the buttons whose reports the
+panels show (Find Zones from the demo's site plan, Generate, Export Plan), opens the sidebar on
+the Verdant tab (a simulated click: Blender 3.4 has no API to choose a tab), then shows one
+panel at a time (the others closed) and saves a screenshot of each as panel-<name>.png. Needs
+Debian's xvfb.
 """
 
 import sys
@@ -21,24 +22,35 @@ sys.path.insert(0, str(ROOT / "addon"))
 import bpy  # noqa: E402
 
 import verdant  # noqa: E402
+from verdant import panels  # noqa: E402
 
 WORK, OUTPUT = sys.argv[sys.argv.index("--") + 1:][:2]
 verdant.register()
 bpy.context.preferences.view.show_splash = False  # the splash would take the simulated click
-state = {}
+state = {"panels": list(panels.CLASSES)}
 
 
-def plant():
+def _view3d():
     window = bpy.context.window_manager.windows[0]
     area = max((a for a in window.screen.areas if a.type == "VIEW_3D"),
                key=lambda a: a.width * a.height)
-    region = next(r for r in area.regions if r.type == "WINDOW")
+    return window, area, next(r for r in area.regions if r.type == "WINDOW")
+
+
+def prepare():
+    window, area, region = _view3d()
     settings = bpy.context.scene.verdant
-    settings.work_dir = str(Path(WORK).resolve())
+    work = Path(WORK).resolve()
+    settings.work_dir = str(work)
+    settings.site_source = "PLAN"
+    settings.site_plan = str(work / "site" / "site_plan.geojson")
+    settings.site.units = "m"
     settings.plants.zone, settings.plants.light = "9a", "full-sun"
     settings.plants.region, settings.plants.habitat = "yangtze-delta", "park"
     with bpy.context.temp_override(window=window, area=area, region=region):
+        bpy.ops.verdant.find_zones()
         bpy.ops.verdant.generate_planting()
+        bpy.ops.verdant.export_plan()
         area.spaces.active.show_region_ui = True
         area.spaces.active.shading.type = "MATERIAL"
         for obj in bpy.context.view_layer.objects:
@@ -59,15 +71,34 @@ def click():
     window.event_simulate(type=kind, value=value, x=state["tab"][0], y=state["tab"][1])
     if state["events"]:
         return 0.5
-    bpy.app.timers.register(shoot, first_interval=3.0)
+    bpy.app.timers.register(show_next, first_interval=2.0)
+    return None
+
+
+def show_next():
+    """Registers the panels again with only the next one open: a panel type registered anew
+    starts in its default state, and Blender 3.4 has no API to open one."""
+    shown = state["panels"][0]
+    for cls in reversed(panels.CLASSES):
+        bpy.utils.unregister_class(cls)
+    for cls in panels.CLASSES:
+        cls.bl_options = set() if cls is shown else {"DEFAULT_CLOSED"}
+        bpy.utils.register_class(cls)
+    bpy.app.timers.register(shoot, first_interval=2.0)
     return None
 
 
 def shoot():
     window = bpy.context.window_manager.windows[0]
+    shown = state["panels"].pop(0)
+    name = shown.bl_label.lower().replace(" ", "-")
     with bpy.context.temp_override(window=window):
-        bpy.ops.screen.screenshot(filepath=str(Path(OUTPUT).resolve()))
-    bpy.ops.wm.quit_blender()
+        bpy.ops.screen.screenshot(filepath=str(Path(OUTPUT).resolve() / f"panel-{name}.png"))
+    if state["panels"]:
+        bpy.app.timers.register(show_next, first_interval=0.5)
+    else:
+        bpy.ops.wm.quit_blender()
+    return None
 
 
-bpy.app.timers.register(plant, first_interval=2.0)
+bpy.app.timers.register(prepare, first_interval=2.0)

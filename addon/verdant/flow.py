@@ -439,6 +439,7 @@ def render_views(scene: bpy.types.Scene) -> dict[str, str]:
     values = properties.section_values(scene.verdant, "render")
     _, bounds = render.stage_views(scene, objects, values["samples"], values["resolution_x"],
                                    values["resolution_y"])
-    return render.shoot_views(scene, bounds, work_folder(scene) / "render",
-                              planted=bpy.data.objects.get(planting.PLANTS_OBJECT) is not None)
+    images, _ = render.shoot_views(scene, bounds, work_folder(scene) / "render",
+                                   planted=bpy.data.objects.get(planting.PLANTS_OBJECT) is not None)
+    return images
 

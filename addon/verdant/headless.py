@@ -72,7 +72,7 @@ def render_scene(scene_path: str | Path | Scene, out_dir: str | Path | None = No
     built = time.perf_counter()
     print(f"[render] Cycles CPU, {options['samples']} samples, "
           f"{options['resolution_x']}x{options['resolution_y']}")
-    images = render.shoot_views(scene, bounds, out / "render", planted=plants is not None)
+    images, shares = render.shoot_views(scene, bounds, out / "render", planted=plants is not None)
     rendered = time.perf_counter()
     blend = render.save_blend(out / f"{scene_file.name}.blend")
     report["render"] = {
@@ -81,6 +81,7 @@ def render_scene(scene_path: str | Path | Scene, out_dir: str | Path | None = No
         "blend": str(blend),
         "objects": [obj.name for obj in objects],
         "plant_instances": planting.instance_count(plants) if plants else 0,
+        "plant_share": shares,
         "appearance": appearance,
         "unknown_colours": list(plants.get("verdant_unknown_colours", [])) if plants else [],
         "buildings": len(buildings),
@@ -92,8 +93,9 @@ def render_scene(scene_path: str | Path | Scene, out_dir: str | Path | None = No
     }
     write_json(out / "report.json", report)
     report_md.write(report, out / "report.md")
-    for image in images.values():
-        print(f"[render] {image}")
+    for name, image in images.items():
+        share = f" (plants on {shares[name] * 100:.1f} % of the pixels)" if name in shares else ""
+        print(f"[render] {image}{share}")
     print(f"[render] {blend}")
     return report
 

@@ -20,6 +20,7 @@ import bpy
 import numpy as np
 
 from . import scan_objects
+from .render import PLANT_PASS_INDEX
 from .core import assets
 
 ASSET_COLLECTION = "Verdant Plant Assets"
@@ -94,9 +95,11 @@ def asset_collection(scene: bpy.types.Scene) -> bpy.types.Collection:
         parent = parent or bpy.data.collections.new(ASSET_COLLECTION)
         for collection in target.collections:
             _check_library(collection, path)
-            # The library shows its assets side by side; instances stand at their origin.
+            # The library shows its assets side by side; instances stand at their origin. Their
+            # object index marks plants in a render's object-index pass (render.shoot_views).
             for obj in collection.objects:
                 obj.location = (0.0, 0.0, 0.0)
+                obj.pass_index = PLANT_PASS_INDEX
             parent.children.link(collection)
     if parent.name not in scene.collection.children:
         scene.collection.children.link(parent)

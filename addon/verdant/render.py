@@ -141,17 +141,84 @@ def stage_views(scene: bpy.types.Scene, objects: list[bpy.types.Object], samples
     return configure_cycles(scene, samples, width, height), (low, high)
 
 
+# Object index of the plant assets (verdant.planting sets it): the object-index pass tells which
+# pixels show plants.
+PLANT_PASS_INDEX = 1
+MASK_NODE, MASK_OUTPUT_NODE = "Verdant Plant Mask", "Verdant Plant Mask Output"
+
+
+def _plant_mask(scene: bpy.types.Scene, folder: Path) -> bpy.types.Node | None:
+    """A compositor branch writing the plants' object-index mask beside each render (the
+    scene's own compositing is left as it is); None when the scene does not composite."""
+    if not scene.render.use_compositing:
+        return None
+    bpy.context.view_layer.use_pass_object_index = True
+    scene.use_nodes = True
+    tree = scene.node_tree
+    layers = next((n for n in tree.nodes if n.bl_idname == "CompositorNodeRLayers"), None)
+    if layers is None:
+        layers = tree.nodes.new("CompositorNodeRLayers")
+        composite = tree.nodes.new("CompositorNodeComposite")
+        tree.links.new(layers.outputs["Image"], composite.inputs["Image"])
+    mask = tree.nodes.get(MASK_NODE) or tree.nodes.new("CompositorNodeIDMask")
+    mask.name, mask.index = MASK_NODE, PLANT_PASS_INDEX
+    output = tree.nodes.get(MASK_OUTPUT_NODE) or tree.nodes.new("CompositorNodeOutputFile")
+    output.name = MASK_OUTPUT_NODE
+    output.base_path = str(folder)
+    output.format.file_format, output.format.color_mode = "PNG", "BW"
+    tree.links.new(layers.outputs["IndexOB"], mask.inputs["ID value"])
+    tree.links.new(mask.outputs["Alpha"], output.inputs[0])
+    return output
+
+
+def _plant_share(output: bpy.types.Node | None, folder: Path, name: str,
+                 path: Path) -> float | None:
+    """The share of a render's pixels that show plants, from the mask the compositor wrote."""
+    if output is None:
+        return None
+    masks = sorted(folder.glob(f"{name}_plants_*.png"))
+    if not masks:
+        return None
+    image = bpy.data.images.load(str(masks[-1]))
+    try:
+        pixels = np.empty(image.size[0] * image.size[1] * image.channels, dtype=np.float32)
+        image.pixels.foreach_get(pixels)
+        share = float((pixels.reshape(-1, image.channels)[:, 0] > 0.5).mean())
+    finally:
+        bpy.data.images.remove(image)
+        for mask in masks:
+            mask.unlink()
+    return share
+
+
 def shoot_views(scene: bpy.types.Scene, bounds: tuple[np.ndarray, np.ndarray],
-                folder: str | os.PathLike[str], planted: bool) -> dict[str, str]:
+                folder: str | os.PathLike[str], planted: bool) -> tuple[dict[str, str],
+                                                                         dict[str, float]]:
     """Renders the bird's-eye view, and for a planted site the view a visitor has too, into
-    ``folder``; the bird's-eye camera stays the scene's."""
+    ``folder``; the bird's-eye camera stays the scene's. Returns the images and, for a planted
+    site, the share of each image's pixels that show plants (object-index pass)."""
+    folder = Path(folder)
+    masks = folder / ".plant-masks"
+    output = _plant_mask(scene, masks) if planted else None
+    images, shares = {}, {}
     birdseye = scene.camera
-    images = {"birdseye": str(render_still(scene, Path(folder) / "birdseye.png"))}
+    views = [("birdseye", birdseye)]
     if planted:
-        scene.camera = add_eye_level_camera(scene, *bounds, EYE_LEVEL)
-        images["eye_level"] = str(render_still(scene, Path(folder) / "eye_level.png"))
+        views.append(("eye_level", add_eye_level_camera(scene, *bounds, EYE_LEVEL)))
+    try:
+        for name, camera in views:
+            scene.camera = camera
+            if output is not None:
+                output.file_slots[0].path = f"{name}_plants_"
+            images[name] = str(render_still(scene, folder / f"{name}.png"))
+            share = _plant_share(output, masks, name, folder)
+            if share is not None:
+                shares[name] = round(share, 4)
+    finally:
         scene.camera = birdseye
-    return images
+        if masks.is_dir() and not any(masks.iterdir()):
+            masks.rmdir()
+    return images, shares
 
 
 def render_still(scene: bpy.types.Scene, path: str | os.PathLike[str]) -> Path:

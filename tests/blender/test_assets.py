@@ -190,3 +190,20 @@ def test_season_and_year_one_settings_update_the_plants_in_place(tmp_path):
     planted = values(planting.SCALE_ATTRIBUTE, 3)[0]
     assert planted[2] == pytest.approx(mature * 3.0 / 8.0, rel=1e-5)
     assert planted[0] == pytest.approx(values(planting.SCALE_ATTRIBUTE, 3)[0, 1])
+
+
+def test_the_object_index_pass_counts_the_plants_and_nothing_else(tmp_path):
+    from verdant import render
+
+    obj = one_plant(tmp_path)
+    bpy.ops.mesh.primitive_plane_add(size=30.0)
+    ground = bpy.context.active_object
+    _, bounds = render.stage_views(bpy.context.scene, [ground], 2, 48, 27)
+    images, shares = render.shoot_views(bpy.context.scene, bounds, tmp_path / "shots", True)
+    assert set(images) == set(shares) == {"birdseye", "eye_level"}
+    assert shares["birdseye"] > 0.01
+    obj.hide_render = True  # the same views without the plant: no plant pixel
+    _, hidden = render.shoot_views(bpy.context.scene, bounds, tmp_path / "shots", True)
+    assert hidden == {"birdseye": 0.0, "eye_level": 0.0}
+    assert sorted(p.name for p in (tmp_path / "shots").iterdir()) == ["birdseye.png",
+                                                                      "eye_level.png"]

@@ -124,3 +124,10 @@ def test_headless_render_of_a_planted_scene(tmp_path):
     assert (tmp_path / "out" / "render" / "eye_level.png").exists()
     text = (tmp_path / "out" / "report.md").read_text()
     assert "## Layout" in text and "plant instances" in text
+    # The object-index pass: plants on a real share of the bird's-eye pixels, more of the
+    # visitor's view (they stand in front of the lens), and the masks cleaned up.
+    share = report["render"]["plant_share"]
+    print("plant share", share)
+    assert 0.03 < share["birdseye"] < 0.6 and share["eye_level"] > share["birdseye"]
+    assert "object-index pass" in text
+    assert not (tmp_path / "out" / "render" / ".plant-masks").exists()

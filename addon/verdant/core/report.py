@@ -90,6 +90,15 @@ def markdown(report: dict[str, Any]) -> str:
                   f"instances (the existing trees among them), {render.get('buildings', 0)} "
                   f"building{'' if render.get('buildings', 0) == 1 else 's'}; build {_ms(render['timings_ms']['build'])}, render "
                   f"{_ms(render['timings_ms']['render'])}.", ""]
+        shares = render.get("plant_share") or {}
+        if shares:
+            lines += ["Plants on " + ", ".join(f"{v * 100:.1f} % of the {k.replace('_', '-')} view"
+                                               for k, v in shares.items())
+                      + f" (object-index pass); shown in {render['appearance']['season']}, "
+                      f"{render['appearance']['plant_size']} size.", ""]
+        if render.get("unknown_colours"):
+            lines += ["Colour names without a colour to show (left out): "
+                      + ", ".join(render["unknown_colours"]) + ".", ""]
     lines += [f"Total (stages without rendering): {_ms(timings.get('total'))}.", ""]
     return "\n".join(lines)
 
