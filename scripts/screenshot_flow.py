@@ -8,9 +8,9 @@
 
 Takes the demo's output folder as the work folder and presses the buttons whose reports the
 panels show (Find Zones from the demo's site plan, Generate, Export Plan), opens the sidebar on
-the Verdant tab (a simulated click: Blender 3.4 has no API to choose a tab), then shows one
-panel at a time (the others closed) and saves a screenshot of each as panel-<name>.png. Needs
-Debian's xvfb.
+the Verdant tab (a simulated click: Blender 3.4 has no API to choose a tab) and widens it (a
+simulated drag), then shows one panel at a time, open, and saves a screenshot of each as
+panel-<name>.png. Needs Debian's xvfb.
 """
 
 import sys
@@ -60,31 +60,47 @@ def prepare():
         bpy.ops.object.select_all(action="DESELECT")
     sidebar = next(r for r in area.regions if r.type == "UI")
     # The tabs run down the sidebar's right edge: Item, Tool, View, then Verdant.
-    state["tab"] = (sidebar.x + sidebar.width - 10, sidebar.y + sidebar.height - 172)
-    state["events"] = [("MOUSEMOVE", "NOTHING"), ("LEFTMOUSE", "PRESS"), ("LEFTMOUSE", "RELEASE")]
+    x, y = sidebar.x + sidebar.width - 10, sidebar.y + sidebar.height - 172
+    state["events"] = [("MOUSEMOVE", "NOTHING", x, y), ("LEFTMOUSE", "PRESS", x, y),
+                       ("LEFTMOUSE", "RELEASE", x, y)]
+    state["then"] = widen
     bpy.app.timers.register(click, first_interval=1.0)
 
 
 def click():
     window = bpy.context.window_manager.windows[0]
-    kind, value = state["events"].pop(0)
-    window.event_simulate(type=kind, value=value, x=state["tab"][0], y=state["tab"][1])
+    kind, value, x, y = state["events"].pop(0)
+    window.event_simulate(type=kind, value=value, x=x, y=y)
     if state["events"]:
-        return 0.5
-    bpy.app.timers.register(show_next, first_interval=2.0)
+        return 0.3
+    bpy.app.timers.register(state.pop("then", show_next), first_interval=1.5)
+    return None
+
+
+def widen():
+    """Drags the sidebar's left edge 180 pixels to the left, so labels are not cut short."""
+    window, area, _ = _view3d()
+    sidebar = next(r for r in area.regions if r.type == "UI")
+    x, y = sidebar.x + 1, sidebar.y + sidebar.height // 2
+    state["events"] = ([("MOUSEMOVE", "NOTHING", x, y), ("LEFTMOUSE", "PRESS", x, y)]
+                       + [("MOUSEMOVE", "NOTHING", x - d, y) for d in range(20, 181, 20)]
+                       + [("LEFTMOUSE", "RELEASE", x - 180, y)])
+    bpy.app.timers.register(click, first_interval=0.5)
     return None
 
 
 def show_next():
-    """Registers the panels again with only the next one open: a panel type registered anew
-    starts in its default state, and Blender 3.4 has no API to open one."""
-    shown = state["panels"][0]
-    for cls in reversed(panels.CLASSES):
+    """Shows the next panel alone, open: a panel type registered under a new name starts in
+    its default state (Blender 3.4 has no API to open or close a panel)."""
+    for cls in state.pop("registered", list(panels.CLASSES)):
         bpy.utils.unregister_class(cls)
-    for cls in panels.CLASSES:
-        cls.bl_options = set() if cls is shown else {"DEFAULT_CLOSED"}
-        bpy.utils.register_class(cls)
-    bpy.app.timers.register(shoot, first_interval=2.0)
+    shown = state["panels"][0]
+    alone = type(f"{shown.__name__}_alone", (shown,), {"bl_options": set()})
+    bpy.utils.register_class(alone)
+    state["registered"] = [alone]
+    for area in bpy.context.window_manager.windows[0].screen.areas:
+        area.tag_redraw()
+    bpy.app.timers.register(shoot, first_interval=1.5)
     return None
 
 
