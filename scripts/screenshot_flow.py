@@ -105,11 +105,11 @@ def show_next():
 
 
 def shoot():
-    window = bpy.context.window_manager.windows[0]
+    window, area, _ = _view3d()
     shown = state["panels"].pop(0)
     name = shown.bl_label.lower().replace(" ", "-")
-    with bpy.context.temp_override(window=window):
-        bpy.ops.screen.screenshot(filepath=str(Path(OUTPUT).resolve() / f"panel-{name}.png"))
+    with bpy.context.temp_override(window=window, area=area):  # the 3D View and its sidebar
+        bpy.ops.screen.screenshot_area(filepath=str(Path(OUTPUT).resolve() / f"panel-{name}.png"))
     if state["panels"]:
         bpy.app.timers.register(show_next, first_interval=0.5)
     else:
