@@ -35,6 +35,8 @@ find_package(nlohmann_json 3 REQUIRED CONFIG)
 find_package(GDAL 3.6 REQUIRED CONFIG)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(DXFLIB REQUIRED IMPORTED_TARGET dxflib)
+# Azure Kinect / Orbbec Femto recordings: FFmpeg's Matroska demuxer.
+pkg_check_modules(FFMPEG REQUIRED IMPORTED_TARGET libavformat libavcodec libavutil)
 
 add_subdirectory(native)
 

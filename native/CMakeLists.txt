@@ -9,6 +9,7 @@ add_library(verdant STATIC
   src/io/crs.cpp
   src/io/image.cpp
   src/io/las_reader.cpp
+  src/io/mkv_reader.cpp
   src/io/pcd_reader.cpp
   src/io/ply_header.cpp
   src/io/ply_reader.cpp
@@ -44,6 +45,6 @@ target_link_libraries(verdant
   PRIVATE ${PCL_IO_LIBRARIES} ${PCL_FEATURES_LIBRARIES} ${PCL_FILTERS_LIBRARIES} ${PCL_REGISTRATION_LIBRARIES}
     ${PCL_COMMON_LIBRARIES} ${PCL_SEARCH_LIBRARIES} ${PCL_SURFACE_LIBRARIES} CGAL::CGAL CGAL::Eigen3_support
     PROJ::proj PNG::PNG JPEG::JPEG TIFF::TIFF
-    tinyxml2::tinyxml2 nlohmann_json::nlohmann_json PkgConfig::DXFLIB GDAL::GDAL
+    tinyxml2::tinyxml2 nlohmann_json::nlohmann_json PkgConfig::DXFLIB GDAL::GDAL PkgConfig::FFMPEG
 )
 target_include_directories(verdant SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})

@@ -8,10 +8,11 @@ PACKAGES="
   cmake g++ make pkg-config
   libeigen3-dev libpcl-dev libcgal-dev pybind11-dev libgtest-dev libnanoflann-dev
   libproj-dev proj-data libpng-dev libjpeg-dev libtiff-dev libtinyxml2-dev nlohmann-json3-dev
-  libdxflib-dev libgdal-dev
+  libdxflib-dev libgdal-dev libavformat-dev libavcodec-dev libavutil-dev
   python3 python3-dev python3-numpy python3-pytest
   blender
   python3-open3d python3-ezdxf librecad poppler-utils
+  ffmpeg mkvtoolnix
 "
 
 missing=""

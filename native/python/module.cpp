@@ -18,6 +18,7 @@
 #include "verdant/io/cloud_io.hpp"
 #include "verdant/io/crs.hpp"
 #include "verdant/io/image.hpp"
+#include "verdant/io/mkv.hpp"
 #include "verdant/io/rgbd.hpp"
 #include "verdant/preprocess/filters.hpp"
 #include "verdant/preprocess/ground_filter.hpp"
@@ -179,6 +180,46 @@ std::string format_to_string(io::CloudFormat format) {
       return "text";
   }
   return "auto";
+}
+
+// An image as a numpy array (a copy: images are small beside clouds): uint8 or uint16,
+// (height, width) or (height, width, channels).
+py::array image_array(const io::Image& image) {
+  std::vector<py::ssize_t> shape{image.height, image.width};
+  if (image.channels > 1) shape.push_back(image.channels);
+  if (image.bits == 16) return py::array(py::array_t<std::uint16_t>(shape, image.data16.data()));
+  return py::array(py::array_t<std::uint8_t>(shape, image.data8.data()));
+}
+
+py::dict frame_report(const io::RgbdFrameResult& r) {
+  py::dict d;
+  d["pixels"] = r.pixels;
+  d["valid"] = r.valid;
+  d["no_depth"] = r.no_depth;
+  d["out_of_range"] = r.out_of_range;
+  d["edge_rejected"] = r.edge_rejected;
+  d["uncoloured"] = r.uncoloured;
+  return d;
+}
+
+py::dict track_dict(const io::MkvTrack& t) {
+  py::dict d;
+  d["name"] = t.name;
+  d["codec"] = t.codec;
+  d["width"] = t.width;
+  d["height"] = t.height;
+  return d;
+}
+
+py::dict mkv_frame_dict(const io::MkvFrame& f) {
+  py::dict d;
+  d["index"] = f.index;
+  d["timestamp_us"] = f.timestamp_us;
+  d["color_timestamp_us"] = f.color ? py::object(py::int_(f.color_timestamp_us)) : py::none();
+  d["depth_size"] = py::make_tuple(f.depth.width, f.depth.height);
+  d["color_size"] = f.color ? py::object(py::make_tuple(f.color->width, f.color->height))
+                            : py::object(py::none());
+  return d;
 }
 
 }  // namespace
@@ -739,18 +780,76 @@ PYBIND11_MODULE(_native, m) {
             throw std::invalid_argument(depth_path + ": " + e.what());
           }
         }
-        py::dict d;
-        d["pixels"] = r.pixels;
-        d["valid"] = r.valid;
-        d["no_depth"] = r.no_depth;
-        d["out_of_range"] = r.out_of_range;
-        d["edge_rejected"] = r.edge_rejected;
-        d["uncoloured"] = r.uncoloured;
+        py::dict d = frame_report(r);
         return py::make_tuple(std::move(r.cloud), d);
       },
       py::arg("depth_path"), py::arg("color_path"), py::arg("calibration"),
       py::arg("options") = io::RgbdOptions(),
       "Back-project a depth frame (16-bit PNG/TIFF) coloured by a colour frame; camera frame.");
+  py::class_<io::MkvReader>(m, "MkvReader",
+                            "An Azure Kinect / Orbbec Femto recording (.mkv), read a capture at "
+                            "a time: depth (b16g) with the colour frame nearest in time.")
+      .def(py::init<const std::string&>(), py::arg("path"))
+      .def_property_readonly("path", &io::MkvReader::path)
+      .def_property_readonly("tracks",
+                             [](const io::MkvReader& r) {
+                               py::list tracks;
+                               for (const io::MkvTrack& t : r.tracks()) tracks.append(track_dict(t));
+                               return tracks;
+                             })
+      .def_property_readonly("depth_track",
+                             [](const io::MkvReader& r) { return track_dict(r.depth_track()); })
+      .def_property_readonly("color_track",
+                             [](const io::MkvReader& r) -> py::object {
+                               if (r.color_track() == nullptr) return py::none();
+                               return track_dict(*r.color_track());
+                             })
+      .def_property_readonly("calibration_json", [](const io::MkvReader& r) {
+        return py::bytes(r.calibration_json());
+      })
+      .def_property_readonly("duration_s", &io::MkvReader::duration_s)
+      .def(
+          "next_frame",
+          [](io::MkvReader& r) -> py::object {
+            std::optional<io::MkvFrame> frame;
+            {
+              py::gil_scoped_release release;
+              frame = r.next();
+            }
+            if (!frame) return py::none();
+            py::dict d = mkv_frame_dict(*frame);
+            d["depth"] = image_array(frame->depth);
+            d["color"] = frame->color ? image_array(*frame->color) : py::object(py::none());
+            return d;
+          },
+          "The next capture as arrays (depth uint16, colour uint8 RGB or None), or None at the "
+          "end.")
+      .def(
+          "next_cloud",
+          [](io::MkvReader& r, const io::RgbdCalibration& calibration,
+             const io::RgbdOptions& options) -> py::object {
+            std::optional<io::MkvFrame> frame;
+            io::RgbdFrameResult result;
+            {
+              py::gil_scoped_release release;
+              frame = r.next();
+              if (frame) {
+                try {
+                  result = io::depth_to_cloud(frame->depth, frame->color ? &*frame->color : nullptr,
+                                              calibration, options);
+                } catch (const std::invalid_argument& e) {
+                  throw std::invalid_argument(r.path() + ": frame " + std::to_string(frame->index) +
+                                              ": " + e.what());
+                }
+              }
+            }
+            if (!frame) return py::none();
+            py::dict report = frame_report(result);
+            return py::make_tuple(mkv_frame_dict(*frame), std::move(result.cloud), report);
+          },
+          py::arg("calibration"), py::arg("options") = io::RgbdOptions(),
+          "The next capture back-projected: (frame info, cloud in the camera frame, report), or "
+          "None at the end.");
   m.def(
       "read_image",
       [](const std::string& path) {
@@ -759,11 +858,7 @@ PYBIND11_MODULE(_native, m) {
           py::gil_scoped_release release;
           image = io::read_image(path);
         }
-        std::vector<py::ssize_t> shape{image.height, image.width};
-        if (image.channels > 1) shape.push_back(image.channels);
-        if (image.bits == 16)
-          return py::array(py::array_t<std::uint16_t>(shape, image.data16.data()));
-        return py::array(py::array_t<std::uint8_t>(shape, image.data8.data()));
+        return image_array(image);
       },
       py::arg("path"), "Decode a PNG, JPEG or TIFF into a numpy array (uint8 or uint16).");
 

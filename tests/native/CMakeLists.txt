@@ -8,6 +8,7 @@ add_executable(verdant_tests
   io/test_cloud_io.cpp
   io/test_image.cpp
   io/test_las_reader.cpp
+  io/test_mkv_reader.cpp
   io/test_pcd_reader.cpp
   io/test_ply_reader.cpp
   io/test_ply_writer.cpp

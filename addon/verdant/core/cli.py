@@ -54,9 +54,12 @@ def _cmd_ingest(args: argparse.Namespace) -> int:
         "ground": args.ground,
         "encoding": args.encoding,
     }
-    if Path(args.input).is_dir():
+    from . import rgbd
+
+    if Path(args.input).is_dir() or rgbd.is_recording(args.input):
         if not args.out_dir or args.out:
-            raise UsageError(f"{args.input} is a folder of frames: give --out-dir DIR (not --out)")
+            what = "a recording" if rgbd.is_recording(args.input) else "a folder of frames"
+            raise UsageError(f"{args.input} is {what}: give --out-dir DIR (not --out)")
         sequence_options = {
             key: value for key, value in options.items()
             if key not in ("format", "columns", "units", "crs", "source_crs")
@@ -336,6 +339,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             "the benchmarks are not part of this installation; run bin/verdant bench from a "
             "source checkout of Verdant (they live in benchmarks/)"
         ) from None
+    if args.json:
+        # The results' folder is made before a run that may take many minutes, not after it.
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
     report = driver.run_suite(args.suite, repeat=args.repeat, quick=args.quick, log=print)
     if args.json:
         write_json(args.json, report)
@@ -385,11 +391,13 @@ def build_parser() -> argparse.ArgumentParser:
         description="Read one point cloud, drop non-finite points, convert known units to "
         "metres and write a PLY that keeps the float64 origin.",
     )
-    ingest.add_argument("input", help="PLY, PCD, LAS or text (XYZ/CSV/TXT/PTS) file, or a folder "
-                        "of RGB-D frames (TUM, depth/ + color/, PCL grabber)")
+    ingest.add_argument("input", help="PLY, PCD, LAS or text (XYZ/CSV/TXT/PTS) file, a folder "
+                        "of RGB-D frames (TUM, depth/ + color/, PCL grabber), or an Azure Kinect / "
+                        "Orbbec Femto recording (.mkv)")
     ingest.add_argument("--out", metavar="CLOUD.ply", help="output PLY (for a file)")
     ingest.add_argument("--out-dir", metavar="DIR",
-                        help="output folder of frame_NNNN.ply and frames.json (for a frame folder)")
+                        help="output folder of frame_NNNN.ply and frames.json (for a frame "
+                        "folder or a recording)")
     ingest.add_argument("--format", choices=("auto", "ply", "pcd", "las", "text"),
                         default=defaults["format"],
                         help="input format (default: %(default)s, decided by the content, then "

@@ -263,8 +263,9 @@ def ingest_sequence(
     progress: Progress | None = None,
     log: Callable[[str], Any] | None = None,
 ) -> dict[str, Any]:
-    """Turn every frame of an RGB-D folder into ``out_dir/frame_NNNN.ply`` and write
-    ``out_dir/frames.json`` (timestamps, ground-truth poses, per-frame reports)."""
+    """Turn every frame of an RGB-D folder, or every capture of an Azure Kinect / Orbbec Femto
+    recording (.mkv), into ``out_dir/frame_NNNN.ply`` and write ``out_dir/frames.json``
+    (timestamps, ground-truth poses, per-frame reports)."""
     from . import rgbd
     from .files import write_json
 
@@ -277,44 +278,67 @@ def ingest_sequence(
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise UsageError(f"{out}: exists and is not a folder; give --out-dir a folder")
-    sequence = rgbd.find_sequence(folder)
-    calibration, calibration_source = rgbd.calibration_for(sequence, effective["intrinsics"], overrides)
     rgbd_options = _native.RgbdOptions()
     for key in ("min_depth_m", "max_depth_m", "edge_jump_ratio", "stride", "drop_uncoloured"):
         setattr(rgbd_options, key, effective[key])
+    if rgbd.is_recording(folder):
+        reader, calibration, calibration_source = rgbd.open_recording(
+            folder, effective["intrinsics"], overrides)
+        sequence = rgbd.Sequence(folder=Path(folder), kind="mkv", frames=[])
+        tracks = {"depth": reader.depth_track, "color": reader.color_track}
+        # A capture at a time, decoded as the file is read: a long recording never sits in memory.
+        captures = ((info["index"], f"{Path(folder).name} DEPTH frame {info['index']}",
+                     f"{Path(folder).name} COLOR at {info['color_timestamp_us']} us"
+                     if info["color_timestamp_us"] is not None else None,
+                     info["timestamp_us"] / 1e6, None, cloud, report)
+                    for info, cloud, report in rgbd.recording_clouds(reader, calibration,
+                                                                     rgbd_options, progress))
+        total = None
+    else:
+        sequence = rgbd.find_sequence(folder)
+        calibration, calibration_source = rgbd.calibration_for(sequence, effective["intrinsics"],
+                                                               overrides)
+        tracks = None
+        captures = ((frame.index, str(frame.depth), str(frame.color) if frame.color else None,
+                     frame.timestamp, frame.T_world_frame, cloud, report)
+                    for frame, cloud, report in rgbd.frames_to_clouds(sequence, calibration,
+                                                                      rgbd_options, progress))
+        total = len(sequence.frames)
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     frames = []
-    for frame, cloud, report in rgbd.frames_to_clouds(sequence, calibration, rgbd_options, progress):
+    for index, depth, color, timestamp, pose, cloud, report in captures:
         if len(cloud) == 0:
-            raise EmptyInputError(f"{frame.depth}: no valid depth in the frame's range "
+            raise EmptyInputError(f"{depth}: no valid depth in the frame's range "
                                   f"({effective['min_depth_m']} to {effective['max_depth_m']} m); "
                                   "check the depth unit of the intrinsics")
         prepared = preprocess.run(cloud, effective)
         cloud = prepared["cloud"]
-        name = f"frame_{frame.index:04d}.ply"
+        name = f"frame_{index:04d}.ply"
         write_options = _native.PlyWriteOptions()
         write_options.encoding = effective["encoding"]
-        write_options.comment = f"RGB-D frame {frame.index} of {sequence.folder.name}"
+        write_options.comment = f"RGB-D frame {index} of {sequence.folder.name}"
         _native.write_ply(cloud, str(out / name), write_options)
-        entry = {
-            "index": frame.index,
+        frames.append({
+            "index": index,
             "file": name,
-            "depth": str(frame.depth),
-            "color": str(frame.color) if frame.color else None,
-            "timestamp": frame.timestamp,
+            "depth": depth,
+            "color": color,
+            "timestamp": timestamp,
             "points": len(cloud),
-            "T_world_frame_ground_truth": frame.T_world_frame.tolist()
-            if frame.T_world_frame is not None else None,
+            "T_world_frame_ground_truth": pose.tolist() if pose is not None else None,
             "frame": report,
             "preprocess": prepared["steps"],
-        }
-        frames.append(entry)
+        })
         if log:
-            log(f"  frame {frame.index + 1}/{len(sequence.frames)}: {len(cloud)} points -> {name}")
+            of = f"/{total}" if total else ""
+            log(f"  frame {index + 1}{of}: {len(cloud)} points -> {name}")
+    if not frames:
+        raise EmptyInputError(f"{folder}: the recording holds no depth frame")
     index = {
         "folder": str(sequence.folder),
         "kind": sequence.kind,
+        **({"tracks": tracks} if tracks else {}),
         "frames": frames,
         "calibration": {
             "source": calibration_source or calibration.source,

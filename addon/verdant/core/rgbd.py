@@ -218,9 +218,11 @@ def find_sequence(folder: str | os.PathLike[str]) -> Sequence:
     return sequence
 
 
-def calibration_for(sequence: Sequence, intrinsics: str = "", overrides: dict[str, float] | None = None):
-    """The calibration to use: an explicit file or preset, else the folder's file, else a TUM
-    preset the folder name identifies; ``overrides`` (fx, fy, cx, cy, depth_unit_m) win."""
+def calibration_for(sequence: Sequence, intrinsics: str = "", overrides: dict[str, float] | None = None,
+                    embedded: tuple[str, str] | None = None):
+    """The calibration to use: an explicit file or preset, else the folder's file (or the
+    ``embedded`` (text, name) a recording carries), else a TUM preset the folder name
+    identifies; ``overrides`` (fx, fy, cx, cy, depth_unit_m) win."""
     source = ""
     if intrinsics:
         if Path(intrinsics).exists():
@@ -228,6 +230,9 @@ def calibration_for(sequence: Sequence, intrinsics: str = "", overrides: dict[st
         else:
             calibration = _native.preset_calibration(intrinsics)
         source = intrinsics
+    elif embedded is not None:
+        calibration = _native.parse_calibration(*embedded)
+        source = embedded[1]
     elif sequence.calibration_file is not None:
         calibration = _native.read_calibration(str(sequence.calibration_file))
         source = str(sequence.calibration_file)
@@ -241,6 +246,10 @@ def calibration_for(sequence: Sequence, intrinsics: str = "", overrides: dict[st
     elif overrides and {"fx", "fy", "cx", "cy"} <= set(overrides):
         calibration = _native.RgbdCalibration()
         source = "flags"
+    elif sequence.kind == "mkv":
+        raise UsageError(f"{sequence.folder}: the recording carries no calibration.json: give "
+                         "--intrinsics FILE (the device's calibration.json, or any intrinsics "
+                         "file), or --fx --fy --cx --cy")
     else:
         raise UsageError(f"{sequence.folder}: no intrinsics: put intrinsics.xml / camera.json in "
                          "the folder, or give --intrinsics FILE|tum-fr1|tum-fr2|tum-fr3|kinect, "
@@ -266,3 +275,45 @@ def frames_to_clouds(
         if progress is not None:
             progress((number + 1) / len(sequence.frames))
         yield frame, cloud, report
+
+
+# --- Recordings ---------------------------------------------------------------------------------
+
+RECORDING_SUFFIXES = {".mkv"}
+
+
+def is_recording(path: str | os.PathLike[str]) -> bool:
+    """An Azure Kinect / Orbbec Femto recording (a Matroska file), not a folder of frames."""
+    return Path(path).is_file() and Path(path).suffix.lower() in RECORDING_SUFFIXES
+
+
+def open_recording(path: str | os.PathLike[str], intrinsics: str = "",
+                   overrides: dict[str, float] | None = None):
+    """(reader, calibration, source) for a recording: its calibration.json attachment unless
+    ``intrinsics`` or ``overrides`` say otherwise."""
+    reader = _native.MkvReader(str(path))
+    text = reader.calibration_json
+    embedded = None
+    if text:
+        try:
+            embedded = (text.decode("utf-8"), f"{Path(path).name}: calibration.json")
+        except UnicodeDecodeError:
+            raise FormatError(f"{path}: its calibration.json attachment is not UTF-8 text") from None
+    # A Sequence stands for the file so the calibration follows the same rules as folders.
+    stand_in = Sequence(folder=Path(path), kind="mkv", frames=[])
+    calibration, source = calibration_for(stand_in, intrinsics, overrides, embedded)
+    return reader, calibration, source
+
+
+def recording_clouds(reader: Any, calibration: Any, options: Any,
+                     progress: Callable[[float], Any] | None = None) -> Iterator[tuple[dict, Any, dict]]:
+    """Yield (frame info, cloud, report) one capture at a time, decoded as it is read."""
+    duration = reader.duration_s
+    while True:
+        item = reader.next_cloud(calibration, options)
+        if item is None:
+            return
+        info, cloud, report = item
+        if progress is not None and duration > 0:
+            progress(min(1.0, info["timestamp_us"] / 1e6 / duration))
+        yield info, cloud, report
