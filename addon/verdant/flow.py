@@ -22,6 +22,7 @@ from .core import cad as core_cad
 from .core import layout as core_layout
 from .core import plants as core_plants
 from .core import registration as core_registration
+from .core import rgbd as core_rgbd
 from .core import site as core_site
 from .core import surface as core_surface
 from .core.files import write_json
@@ -140,6 +141,61 @@ def write_scans(scene: bpy.types.Scene, objects: list[bpy.types.Object], path: P
 
 
 # --- Register ------------------------------------------------------------------------------
+
+def import_rgbd(scene: bpy.types.Scene, path: str, step: int, radius: float,
+                options: dict[str, Any]) -> Step:
+    """The frames of an RGB-D folder or an Azure Kinect / Orbbec Femto recording (every
+    ``step``-th), registered to each other (`register --sequence`) and merged into one scan
+    object: the walk, in its first frame's camera coordinates (move it near the survey and
+    register it there)."""
+    source = Path(bpy.path.abspath(path)) if path else None
+    if source is None:
+        raise UsageError("choose the recording (.mkv) or a file of the frame folder first")
+    if source.is_file() and not core_rgbd.is_recording(source):
+        source = source.parent  # a file of a frame folder: the folder
+    if not (source.is_dir() or core_rgbd.is_recording(source)):
+        raise UsageError(f"{source} is neither a recording (.mkv) nor a folder of RGB-D frames")
+    name = source.stem if source.is_file() else source.name
+
+    def compute(progress):
+        def reading(fraction):
+            return progress(0.6 * fraction) if progress else None
+
+        clouds, names, _ = core_registration.load_sequence([source], step=step,
+                                                           progress=reading)
+        if len(clouds) < 2:
+            raise UsageError(f"{source}: {len(clouds)} frame at a frame step of {step}; a walk "
+                             "needs two: use a smaller step")
+        walk = core_registration.register_sequence(clouds, names, options)
+        if progress is not None and progress(0.95) is False:
+            raise Cancelled("cancelled by the caller")
+        merged, _ = core_registration.merge_posed(
+            clouds, walk["poses"], walk["sequence_options"]["merged_voxel_size_m"])
+        return {"cloud": merged, "source": str(source), "frames": len(clouds),
+                "points": len(merged), "pose_graph": walk["pose_graph"],
+                "warnings": walk["warnings"]}
+
+    def finish(result):
+        cloud = result.pop("cloud")
+        obj = scan_objects.cloud_to_object(bpy.context, cloud, name, source,
+                                           radius or _display_radius(cloud))
+        result["object"] = obj.name
+        return result
+
+    return Step(compute, finish)
+
+
+def _display_radius(cloud) -> float:
+    """0.6 of the mean spacing of points spread over the cloud's bounding box, so neighbouring
+    points just overlap (a display guess)."""
+    import math
+
+    low, high = cloud.bounds()
+    extent = sorted(float(h - l) for l, h in zip(low, high))
+    # Scans are surfaces: spread the points over the two largest extents of the box.
+    area = max(extent[1] * extent[2], 1e-12)
+    return 0.6 * math.sqrt(area / max(len(cloud), 1))
+
 
 def register_objects(scene: bpy.types.Scene, target: bpy.types.Object,
                      sources: list[bpy.types.Object], options: dict[str, Any]) -> Step:

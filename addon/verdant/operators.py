@@ -2,7 +2,6 @@
 """Operators: read the settings, call verdant.core, report. No pipeline logic lives here."""
 
 
-import math
 from pathlib import Path
 
 import bpy
@@ -16,25 +15,17 @@ from .core import surface as core_surface
 from .core.errors import EXPECTED_ERRORS, Cancelled
 
 
-def _display_radius(cloud) -> float:
-    """0.6 of the mean spacing of points spread over the cloud's bounding box, so neighbouring
-    points just overlap (a display guess)."""
-    low, high = cloud.bounds()
-    extent = sorted(float(h - l) for l, h in zip(low, high))
-    # Scans are surfaces: spread the points over the two largest extents of the box.
-    area = max(extent[1] * extent[2], 1e-12)
-    return 0.6 * math.sqrt(area / max(len(cloud), 1))
-
-
 class VERDANT_OT_import_scan(bpy.types.Operator, ImportHelper):
-    """Import a point cloud (PLY or PCD) as a mesh of points with its colours"""
+    """Import a point cloud (PLY, PCD, LAS or XYZ/CSV/TXT/PTS text) as a mesh of points with
+    its colours"""
 
     bl_idname = "verdant.import_scan"
     bl_label = "Import Scan"
     bl_options = {"REGISTER", "UNDO"}
 
     filename_ext = ""
-    filter_glob: bpy.props.StringProperty(default="*.ply;*.pcd", options={"HIDDEN"})
+    filter_glob: bpy.props.StringProperty(default="*.ply;*.pcd;*.las;*.xyz;*.csv;*.txt;*.pts",
+                                          options={"HIDDEN"})
 
     @classmethod
     def poll(cls, context):
@@ -63,7 +54,7 @@ class VERDANT_OT_import_scan(bpy.types.Operator, ImportHelper):
         finally:
             window_manager.progress_end()
 
-        radius = settings.point_radius or _display_radius(cloud)
+        radius = settings.point_radius or flow._display_radius(cloud)
         obj = scan_objects.cloud_to_object(context, cloud, path.stem, path, radius)
         for other in context.selected_objects:
             other.select_set(False)
@@ -270,6 +261,38 @@ class VERDANT_OT_make_terrain(_Step, bpy.types.Operator):
             self.report({"WARNING"}, warning)
         self.report({"INFO"}, f"{obj.name}: {report['triangles']:,} triangles, mean distance to "
                     f"the scans {q['mean_distance_m'] * 1e3:.1f} mm")
+        return {"FINISHED"}
+
+
+class VERDANT_OT_import_rgbd(_Step, bpy.types.Operator):
+    """Register the frames of an RGB-D recording (.mkv) or frame folder to each other and
+    import the walk as one scan"""
+
+    bl_idname = "verdant.import_rgbd"
+    bl_label = "Import RGB-D"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        if not _object_mode(cls, context, "import RGB-D frames"):
+            return False
+        if not context.scene.verdant.rgbd_path:
+            cls.poll_message_set("Choose the recording (.mkv) or a file of the frame folder")
+            return False
+        return True
+
+    def prepare(self, context):
+        settings = context.scene.verdant
+        return flow.import_rgbd(context.scene, settings.rgbd_path, settings.rgbd_step,
+                                settings.point_radius, properties.registration_options(settings))
+
+    def conclude(self, context, report):
+        flow.remember(context.scene, "rgbd", report)
+        for warning in report.get("warnings", []):
+            self.report({"WARNING"}, warning)
+        graph = report["pose_graph"]
+        self.report({"INFO"}, f"{report['frames']} frames registered into {report['object']} "
+                    f"({report['points']:,} points); pose graph: {graph['stop_reason']}")
         return {"FINISHED"}
 
 
@@ -570,11 +593,13 @@ class VERDANT_OT_render_views(bpy.types.Operator):
 
 
 def menu_import(self, context):
-    self.layout.operator(VERDANT_OT_import_scan.bl_idname, text="Verdant Scan (.ply, .pcd)")
+    self.layout.operator(VERDANT_OT_import_scan.bl_idname,
+                         text="Verdant Scan (.ply, .pcd, .las, .xyz)")
     self.layout.operator(VERDANT_OT_import_terrain.bl_idname, text="Verdant Terrain (.ply)")
 
 
-CLASSES = (VERDANT_OT_import_scan, VERDANT_OT_import_terrain, VERDANT_OT_register_scans,
+CLASSES = (VERDANT_OT_import_scan, VERDANT_OT_import_rgbd, VERDANT_OT_import_terrain,
+           VERDANT_OT_register_scans,
            VERDANT_OT_make_terrain, VERDANT_OT_find_zones, VERDANT_OT_tag_zone,
            VERDANT_OT_generate_planting,
            VERDANT_OT_lock_plants, VERDANT_OT_swap_species, VERDANT_OT_apply_edits,

@@ -9,7 +9,8 @@ import bpy
 from . import flow, scan_objects, site_objects
 from .operators import (VERDANT_OT_apply_edits, VERDANT_OT_export_plan,
                         VERDANT_OT_find_zones, VERDANT_OT_generate_planting, VERDANT_OT_tag_zone,
-                        VERDANT_OT_import_scan, VERDANT_OT_import_terrain,
+                        VERDANT_OT_import_rgbd, VERDANT_OT_import_scan,
+                        VERDANT_OT_import_terrain,
                         VERDANT_OT_lock_plants, VERDANT_OT_make_terrain,
                         VERDANT_OT_register_scans, VERDANT_OT_render_views,
                         VERDANT_OT_swap_species)
@@ -39,6 +40,16 @@ class VIEW3D_PT_verdant_scan(_VerdantPanel, bpy.types.Panel):
         column.prop(settings, "drop_non_finite")
         column.prop(settings, "point_radius")
         layout.operator(VERDANT_OT_import_scan.bl_idname, icon="IMPORT")
+        column = layout.column(align=True)
+        column.prop(settings, "rgbd_path")
+        row = column.row(align=True)
+        row.prop(settings, "rgbd_step")
+        row.operator(VERDANT_OT_import_rgbd.bl_idname, icon="CAMERA_DATA")
+        report = flow.recalled(context.scene, "rgbd")
+        if report:
+            _report_lines(layout, [f"{report['object']}: {report['frames']} frames, "
+                                   f"{report['points']:,} points",
+                                   f"pose graph: {report['pose_graph']['stop_reason']}"])
         layout.operator(VERDANT_OT_import_terrain.bl_idname, icon="MESH_GRID")
         layout.prop(settings, "work_dir")
 

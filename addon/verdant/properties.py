@@ -193,6 +193,13 @@ class VerdantSettings(bpy.types.PropertyGroup):
         soft_max=1.0,
         subtype="DISTANCE",
     )
+    rgbd_path: bpy.props.StringProperty(
+        name="RGB-D", description="An Azure Kinect / Orbbec Femto recording (.mkv), or any "
+        "file of a folder of RGB-D frames (TUM, depth/ + color/, PCL grabber)", default="",
+        subtype="FILE_PATH")
+    rgbd_step: bpy.props.IntProperty(
+        name="Frame Step", description="Register every n-th frame (a walk at 30 fps moves "
+        "little between frames)", default=5, min=1)
     work_dir: bpy.props.StringProperty(
         name="Work Folder",
         description="Where the stages write their files (terrain, zones, layout, plan, renders); "

@@ -9,7 +9,7 @@ import pytest
 
 from datasets import shared_file
 from samples import COLOURED_POINTS, bad_files, coloured_ply
-from verdant import _native, scan_objects
+from verdant import _native, flow, scan_objects
 
 
 def imported(name: str) -> bpy.types.Object:
@@ -101,3 +101,45 @@ def test_poll_refuses_outside_object_mode(tmp_path):
     assert not bpy.ops.verdant.import_scan.poll()
     bpy.ops.object.mode_set(mode="OBJECT")
     assert bpy.ops.verdant.import_scan.poll()
+
+
+def test_real_las_survey_is_imported_in_metres():
+    path = shared_file("pdal-autzen/autzen_trim.las")
+    assert bpy.ops.verdant.import_scan(filepath=str(path)) == {"FINISHED"}
+    obj = imported("autzen_trim")
+    assert len(obj.data.vertices) == 110000
+    # International feet in the file's CRS (1,177.46 ft across), converted to metres.
+    extent = np.ptp(vertex_array(obj), axis=0)
+    assert extent[0] == pytest.approx(1177.46 * 0.3048, abs=0.01)
+
+
+def test_rgbd_frames_are_registered_into_one_walk(tmp_path):
+    from verdant.core import demo_kinect, demo_site
+
+    folder = tmp_path / "walk"
+    demo_kinect.generate_walk(folder, demo_site.DemoSite(), (0.0, 0.0, 0.0), frames=6, span=0.2)
+    settings = bpy.context.scene.verdant
+    settings.rgbd_path = str(folder / "rgb.txt")  # any file of the folder names the folder
+    settings.rgbd_step = 2
+    assert bpy.ops.verdant.import_rgbd() == {"FINISHED"}
+    obj = imported("walk")
+    assert obj[scan_objects.OBJECT_KIND_KEY] == "scan"
+    report = flow.recalled(bpy.context.scene, "rgbd")
+    assert report["frames"] == 3 and report["object"] == obj.name  # 6 frames, every 2nd
+    assert len(obj.data.vertices) == report["points"] > 10000
+    # A few metres of the park in front of the camera, in the first frame's coordinates.
+    extent = np.ptp(vertex_array(obj), axis=0)
+    assert extent.max() < 10.0 and report["pose_graph"]["converged"]
+
+
+def test_rgbd_import_refuses_what_is_not_frames(tmp_path):
+    settings = bpy.context.scene.verdant
+    assert not bpy.ops.verdant.import_rgbd.poll()  # nothing chosen
+    settings.rgbd_path = str(tmp_path / "nothing.mkv")
+    with pytest.raises(RuntimeError, match="neither a recording"):
+        bpy.ops.verdant.import_rgbd()
+    cloud = coloured_ply(tmp_path / "one.ply")
+    settings.rgbd_path = str(cloud)  # a folder holding a cloud, not frames
+    with pytest.raises(RuntimeError, match="no frames found"):
+        bpy.ops.verdant.import_rgbd()
+    assert not scan_objects.scan_objects(bpy.context.scene)

@@ -129,8 +129,9 @@ define_section(
     "frames come with true poses (TUM `groundtruth.txt`), the report gives the error of every "
     "pose against them.",
     [
-        Key("sequence", PATH, doc="a folder of RGB-D frames (TUM, numbered or grabber layout) "
-            "or of clouds written by `ingest SEQUENCE --out-dir`, relative to the scene file"),
+        Key("sequence", PATH, doc="a folder of RGB-D frames (TUM, numbered or grabber layout), "
+            "an Azure Kinect / Orbbec Femto recording (.mkv), or a folder of clouds written by "
+            "`ingest SEQUENCE --out-dir`, relative to the scene file"),
         Key("placement", PATH, doc="JSON with `T_world_frame`: the rough pose (4x4, survey "
             "coordinates) of the first frame, e.g. a GNSS fix and a compass heading"),
         Key("method", CHOICE, "ndt-trimmed-icp", "registration method of every pair and of the "
@@ -157,8 +158,11 @@ def _run_register(scene: Scene, out_dir: Path, log: Log) -> dict[str, Any]:
     if not scene.has("ingest"):
         raise SceneError(f"{where}: [register] fuses the walk with a survey: add an [ingest] section")
     folder, placement_file = section["sequence"], section["placement"]
-    if not folder.is_dir():
-        raise SceneError(f"{where}: [register] sequence {folder} is not a folder of frames")
+    from . import rgbd
+
+    if not (folder.is_dir() or rgbd.is_recording(folder)):
+        raise SceneError(f"{where}: [register] sequence {folder} is not a folder of frames or a "
+                         "recording (.mkv)")
     try:
         placement = np.array(json.loads(placement_file.read_text())["T_world_frame"], dtype=float)
         if placement.shape != (4, 4):
@@ -191,7 +195,7 @@ def _run_register(scene: Scene, out_dir: Path, log: Log) -> dict[str, Any]:
               if not k.startswith("_")}
     log(f"  fusion onto {survey_name}: fitness {fusion['fitness']:.3f}, RMSE "
         f"{fusion['inlier_rmse_m'] * 1e3:.1f} mm, {fusion['stop_reason']}")
-    name = folder.name
+    name = folder.stem if folder.is_file() else folder.name
     fused_path, placed_path = out_dir / f"{name}.ply", out_dir / f"{name}.placed.ply"
     for stale in (fused_path, placed_path):
         stale.unlink(missing_ok=True)
@@ -292,7 +296,9 @@ def _run_mesh(scene: Scene, out_dir: Path, log: Log) -> dict[str, Any]:
               for name in _unique_names(scene.section("ingest")["inputs"])]
     if scene.has("register"):
         # The walk, when the [register] stage could fuse it with the survey.
-        walk = out_dir.parent / "register" / f"{scene.section('register')['sequence'].name}.ply"
+        sequence = scene.section("register")["sequence"]
+        walk = out_dir.parent / "register" / \
+            f"{sequence.stem if sequence.is_file() else sequence.name}.ply"
         if walk.exists():
             clouds.append(walk)
     if len(clouds) == 1:

@@ -15,7 +15,7 @@ import time
 from typing import Any, Callable, Sequence
 
 from . import ingest
-from .errors import UsageError, VerdantError
+from .errors import Cancelled, UsageError, VerdantError
 from .native import _native
 from .options import with_defaults
 
@@ -498,14 +498,37 @@ def absolute_trajectory_error(estimated: Sequence[Any], truth: Sequence[Any]) ->
 
 
 def load_sequence(inputs: Sequence[str | os.PathLike[str]], units: str = "auto",
-                  log: Callable[[str], Any] | None = None
+                  log: Callable[[str], Any] | None = None, step: int = 1,
+                  progress: Callable[[float], Any] | None = None,
                   ) -> tuple[list[PointCloud], list[str], list[Any | None]]:
     """Clouds, names and ground-truth poses (None where unknown) of a sequence: N cloud files,
-    a folder written by ``ingest --out-dir`` (frames.json), or an RGB-D frame folder."""
+    a folder written by ``ingest --out-dir`` (frames.json), an RGB-D frame folder or an Azure
+    Kinect / Orbbec Femto recording; of the frames of the last two, every ``step``-th.
+    ``progress`` (fraction read) may return False to stop (Cancelled)."""
     import json
     from pathlib import Path
 
+    from . import rgbd
+
     np = _np()
+    if step < 1:
+        raise UsageError(f"frame step {step}: use every frame (1) or every n-th (n > 1)")
+
+    def report(fraction: float) -> None:
+        if progress is not None and progress(fraction) is False:
+            raise Cancelled("cancelled by the caller")
+
+    if len(inputs) == 1 and rgbd.is_recording(inputs[0]):
+        reader, calibration, _ = rgbd.open_recording(inputs[0])
+        clouds, names = [], []
+        for info, cloud, _report in rgbd.recording_clouds(reader, calibration,
+                                                          _native.RgbdOptions(), report):
+            if info["index"] % step == 0:
+                clouds.append(cloud)
+                names.append(f"{Path(inputs[0]).name} frame {info['index']}")
+        if log:
+            log(f"{inputs[0]}: {len(clouds)} captures of the recording")
+        return clouds, names, [None] * len(clouds)
     if len(inputs) == 1 and Path(inputs[0]).is_dir():
         folder = Path(inputs[0])
         index_file = folder / "frames.json"
@@ -523,13 +546,13 @@ def load_sequence(inputs: Sequence[str | os.PathLike[str]], units: str = "auto",
                 gt = frame.get("T_world_frame_ground_truth")
                 truth.append(np.array(gt) if gt is not None else None)
             return clouds, names, truth
-        from . import rgbd
-
         sequence = rgbd.find_sequence(folder)
+        sequence.frames = sequence.frames[::step]
         calibration, _ = rgbd.calibration_for(sequence)
         options = _native.RgbdOptions()
         clouds, names, truth = [], [], []
-        for frame, cloud, _report in rgbd.frames_to_clouds(sequence, calibration, options):
+        for frame, cloud, _report in rgbd.frames_to_clouds(sequence, calibration, options,
+                                                           report):
             clouds.append(cloud)
             names.append(frame.depth.name)
             truth.append(frame.T_world_frame)

@@ -138,3 +138,18 @@ def test_a_truncated_recording_says_so(tmp_path):
     # The frames before the cut came back whole.
     for k, frame in enumerate(frames):
         assert np.array_equal(frame["depth"], made["depth"][k])
+
+
+def test_a_recording_is_a_sequence_for_registration(tmp_path):
+    from verdant.core import registration
+
+    made = kinect_recording(tmp_path, frames=5, calibration=CALIBRATION)
+    clouds, names, truth = registration.load_sequence([made["path"]], step=2)
+    assert names == [f"recording.mkv frame {k}" for k in (0, 2, 4)]
+    assert len(clouds) == 3 and truth == [None] * 3
+    stops = []
+    with pytest.raises(_native.Cancelled):
+        registration.load_sequence([made["path"]], progress=lambda f: stops.append(f) or False)
+    assert len(stops) == 1
+    with pytest.raises(UsageError, match="frame step 0"):
+        registration.load_sequence([made["path"]], step=0)
