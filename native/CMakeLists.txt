@@ -33,6 +33,7 @@ add_library(verdant STATIC
   src/layout/outline.cpp
   src/layout/zones.cpp
   src/site/classify.cpp
+  src/site/dxf_plan.cpp
   src/cad/plan.cpp
 )
 add_library(verdant::verdant ALIAS verdant)

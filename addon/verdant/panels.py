@@ -128,8 +128,8 @@ class VIEW3D_PT_verdant_site(_VerdantPanel, bpy.types.Panel):
             row.operator(VERDANT_OT_tag_zone.bl_idname, icon="OUTLINER_DATA_GP_LAYER")
             row.label(text=f"{len(site_objects.tagged_objects(context.scene))} tagged")
         column = layout.column(align=True)
-        for name in ("cell_size_m", "label_property", "units", "background"):
-            if name in ("label_property", "units") and settings.site_source != "PLAN":
+        for name in ("cell_size_m", "label_property", "layer_map", "units", "background"):
+            if name in ("label_property", "layer_map", "units") and settings.site_source != "PLAN":
                 continue
             column.prop(settings.site, name)
         layout.operator(VERDANT_OT_find_zones.bl_idname, icon="MOD_MASK")

@@ -37,7 +37,7 @@ NOT_GIVEN = "NOT_GIVEN"
 # and outputs) are left out: in Blender the inputs are the scene's objects.
 SECTION_KEYS: dict[str, tuple[str, ...]] = {
     "mesh": ("method", "resolution_m", "ground", "max_gap_m", "smoothing", "colour_neighbours"),
-    "site": ("cell_size_m", "label_property", "units", "background"),
+    "site": ("cell_size_m", "label_property", "layer_map", "units", "background"),
     "plants": ("zone", "light", "region", "water", "soil", "ph", "drought", "flood", "salt",
                "habitat", "forms", "max_height_m", "plants", "mix_forms", "diversity",
                "native_share", "budget", "distribution", "database"),
@@ -167,7 +167,7 @@ def registration_options(settings: Any) -> dict[str, Any]:
 
 _SITE_SOURCES = [
     ("SCANS", "Scans", "Classify the scene's scans: ground, buildings, water, paving, trees"),
-    ("PLAN", "Site Plan", "Rasterise a GeoJSON site plan"),
+    ("PLAN", "Site Plan", "Rasterise a GeoJSON or DXF site plan"),
     ("OBJECTS", "Drawn", "Rasterise the shapes drawn in the scene and tagged with a zone "
      "(Tag Zone); seen from above"),
 ]
@@ -210,7 +210,8 @@ class VerdantSettings(bpy.types.PropertyGroup):
         "same planting", default=core_scene.SCHEMA["scene"].keys["seed"].default, min=0)
     site_source: bpy.props.EnumProperty(name="Zones From", items=_SITE_SOURCES, default="SCANS")
     site_plan: bpy.props.StringProperty(
-        name="Site Plan", description="GeoJSON site plan whose polygons name their zones",
+        name="Site Plan", description="GeoJSON or DXF site plan whose polygons (or layers) "
+        "name their zones",
         default="", subtype="FILE_PATH")
     register: bpy.props.PointerProperty(type=VerdantRegisterSettings)
     mesh: bpy.props.PointerProperty(type=SECTION_GROUPS["mesh"])

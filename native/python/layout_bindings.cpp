@@ -10,6 +10,7 @@
 #include "verdant/common/point_cloud.hpp"
 #include "verdant/layout/layout.hpp"
 #include "verdant/site/classify.hpp"
+#include "verdant/site/dxf_plan.hpp"
 
 namespace py = pybind11;
 
@@ -104,6 +105,37 @@ void bind_layout(py::module_& m) {
   m.def(
       "is_simple_polygon", [](py::handle ring) { return is_simple(ring_in(ring, "ring")); },
       py::arg("ring"), "True when the ring (N, 2) does not cross itself (CGAL).");
+  m.def(
+      "read_dxf_plan",
+      [](const std::string& path) {
+        site::DxfPlan plan;
+        {
+          py::gil_scoped_release release;
+          plan = site::read_dxf_plan(path);
+        }
+        py::list rings, circles, points;
+        for (const auto& r : plan.rings) {
+          py::array_t<double> xy({static_cast<py::ssize_t>(r.points.size()), py::ssize_t{2}});
+          auto a = xy.mutable_unchecked<2>();
+          for (std::size_t i = 0; i < r.points.size(); ++i) {
+            a(i, 0) = r.points[i][0];
+            a(i, 1) = r.points[i][1];
+          }
+          rings.append(py::make_tuple(r.layer, xy));
+        }
+        for (const auto& c : plan.circles) circles.append(py::make_tuple(c.layer, c.x, c.y, c.radius));
+        for (const auto& p : plan.points) points.append(py::make_tuple(p.layer, p.x, p.y));
+        py::dict d;
+        d["rings"] = rings;
+        d["circles"] = circles;
+        d["points"] = points;
+        d["layers"] = plan.layers;
+        d["insunits"] = plan.insunits;
+        d["open_polylines"] = plan.open_polylines;
+        return d;
+      },
+      py::arg("path"),
+      "The closed polylines (layer, (N, 2)), circles (layer, x, y, r) and points of a DXF plan.");
   m.def(
       "rasterize_zones",
       [](py::list polygons, double cell_size_m, int background) {

@@ -28,6 +28,7 @@ add_executable(verdant_tests
   layout/test_layout.cpp
   layout/test_zones.cpp
   site/test_classify.cpp
+  site/test_dxf_plan.cpp
   cad/test_plan.cpp
 )
 target_include_directories(verdant_tests PRIVATE

@@ -50,7 +50,7 @@ def test_zip_installs_and_imports_a_scan(tmp_path):
     result = subprocess.run(
         ["blender", "-b", "--factory-startup", "--python-exit-code", "1", "--python", str(script),
          "--", str(zip_path), str(scan)],
-        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300,
+        capture_output=True, text=True, encoding="utf-8", env=env, cwd=tmp_path, timeout=300,
     )
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     assert "IMPORTED 4" in result.stdout

@@ -209,7 +209,8 @@ def _cmd_mesh(args: argparse.Namespace) -> int:
 def _cmd_site(args: argparse.Namespace) -> int:
     options = {"cell_size_m": args.cell_size or site_stage.default_options()["cell_size_m"],
                "scan_cell_m": args.cell_size or 0.0, "label_property": args.label_property or "",
-               "units": args.units, "background": args.background}
+               "layer_map": args.layer_map or "", "units": args.units,
+               "background": args.background}
     report = site_stage.site_file(args.input, args.out, options)
     _write_report(args, report)
     for warning in report["warnings"]:
@@ -554,7 +555,8 @@ def build_parser() -> argparse.ArgumentParser:
         "road, path, paving, steep, outside; existing trees as points), or classify a scan, "
         "into zones.json.")
     site.add_argument("input", metavar="INPUT",
-                      help="GeoJSON site plan, a scan (PLY, PCD, LAS, XYZ) or a zones.json")
+                      help="GeoJSON or DXF site plan, a scan (PLY, PCD, LAS, XYZ) or a "
+                      "zones.json")
     site.add_argument("--out", required=True, metavar="ZONES.json")
     site.add_argument("--cell-size", type=float, metavar="M",
                       help=f"zone cell size in metres (default: {site_defaults['cell_size_m']} "
@@ -562,9 +564,12 @@ def build_parser() -> argparse.ArgumentParser:
     site.add_argument("--label-property", metavar="NAME",
                       help="the feature property naming the zone (default: the first of "
                       + ", ".join(site_stage.LABEL_PROPERTIES) + ")")
+    site.add_argument("--layer-map", metavar="LAYER=ZONE,...",
+                      help="DXF plans: the zone of layers whose names do not say it (names with "
+                      "a zone word or a CAD-standard code such as L-SITE-LAWN are mapped alone)")
     site.add_argument("--units", choices=("auto", "m", "ft", "us-ft"), default="auto",
-                      help="units of the plan (default: from its CRS; longitude/latitude is "
-                      "projected to UTM)")
+                      help="units of the plan (default: from its CRS, or $INSUNITS of a DXF; "
+                      "longitude/latitude is projected to UTM)")
     site.add_argument("--background", choices=site_stage.LABELS, default=site_defaults["background"],
                       help="zone of cells no polygon covers (default: %(default)s)")
     site.set_defaults(command_parser=site, handler=_cmd_site)

@@ -404,18 +404,23 @@ def _run_plants(scene: Scene, out_dir: Path, log: Log) -> dict[str, Any]:
 _site_defaults = site_stage.default_options()
 define_section(
     "site",
-    "The site zones (the scene matrix M): a GeoJSON site plan rasterised to `site/zones.json` "
+    "The site zones (the scene matrix M): a GeoJSON or DXF site plan rasterised to "
+    "`site/zones.json` "
     "(lawn, building, water, road, path, paving, steep, outside; existing trees as points with "
     "their root protection zones).",
     [
-        Key("plan", INPUT_FILES, doc="GeoJSON site plan or a scan to classify (PLY, PCD, LAS), "
-            "relative to the scene file (one file)"),
+        Key("plan", INPUT_FILES, doc="GeoJSON or DXF site plan, or a scan to classify (PLY, "
+            "PCD, LAS), relative to the scene file (one file)"),
         Key("cell_size_m", FLOAT, _site_defaults["cell_size_m"], "zone cell size", minimum=0.05,
             maximum=100),
         Key("label_property", STR, _site_defaults["label_property"],
             "feature property naming the zone; empty: the first of "
             + ", ".join(site_stage.LABEL_PROPERTIES)),
-        Key("units", CHOICE, _site_defaults["units"], "units of the plan; auto: from its CRS",
+        Key("layer_map", STR, _site_defaults["layer_map"],
+            "DXF plans: LAYER=zone,... for layers whose names do not say their zone (names "
+            "with a zone word or a CAD-standard code, L-SITE-LAWN, C-ROAD, are mapped alone)"),
+        Key("units", CHOICE, _site_defaults["units"], "units of the plan; auto: from its CRS "
+            "(GeoJSON) or $INSUNITS (DXF)",
             choices=("auto", "m", "ft", "us-ft")),
         Key("background", CHOICE, _site_defaults["background"],
             "zone of cells no polygon covers", choices=site_stage.LABELS),
@@ -430,7 +435,8 @@ def _run_site(scene: Scene, out_dir: Path, log: Log) -> dict[str, Any]:
         raise SceneError(f"{scene.path or 'scene'}: [site] plan takes one file, not {len(plans)}")
     out_dir.mkdir(parents=True, exist_ok=True)
     write_json(out_dir / "options.json", scene.effective()["site"])
-    options = {k: section[k] for k in ("cell_size_m", "label_property", "units", "background")}
+    options = {k: section[k] for k in ("cell_size_m", "label_property", "layer_map", "units",
+                                       "background")}
     report = site_stage.site_file(plans[0], out_dir / "zones.json", options)
     log(f"  {site_stage.describe(report)}")
     return report

@@ -10,7 +10,9 @@ known (BS 5837:2012, section 4.6), else the crown's drip line.
 from __future__ import annotations
 
 import json
+import math
 import os
+import re
 from pathlib import Path
 from typing import Any
 
@@ -40,8 +42,8 @@ MAX_CELLS = 200_000_000
 
 
 def default_options() -> dict[str, Any]:
-    return {"cell_size_m": 0.5, "scan_cell_m": 0.0, "label_property": "", "units": "auto",
-            "background": "outside"}
+    return {"cell_size_m": 0.5, "scan_cell_m": 0.0, "label_property": "", "layer_map": "",
+            "units": "auto", "background": "outside"}
 
 
 def _label_of(properties: dict[str, Any], chosen: str, where: str) -> str:
@@ -143,10 +145,21 @@ def zones_from_geojson(path: str | os.PathLike[str], options: dict[str, Any]) ->
         scale = float(info["horizontal_to_metres"])
     else:
         source_units, units_out, scale = "unknown", "unknown", 1.0
+    return _rasterise(polygons, trees, crs, source_units, units_out, scale, options)
+
+
+def _rasterise(polygons: list, trees: list[dict[str, Any]], crs: str | None, source_units: str,
+               units_out: str, scale: float, options: dict[str, Any]) -> dict[str, Any]:
+    """A zones.json document from labelled polygons (later ones paint over earlier ones) and
+    existing trees, in drawing units times ``scale``."""
     if scale != 1.0:
         polygons = [(o * scale, [h * scale for h in hs], lab) for o, hs, lab in polygons]
         for t in trees:
             t["x"], t["y"] = t["x"] * scale, t["y"] * scale
+            for key in ("crown_diameter_m", "height_m", "trunk_diameter_m", "protection_radius_m"):
+                if t.get(key) and t.get("_drawing_units"):
+                    t[key] = t[key] * scale
+            t.pop("_drawing_units", None)
     cell = float(options["cell_size_m"])
     if not cell > 0:
         raise UsageError("cell size must be positive")
@@ -166,6 +179,111 @@ def zones_from_geojson(path: str | os.PathLike[str], options: dict[str, Any]) ->
         "cells": cells.ravel().tolist(), "trees": trees,
         "counts": {name: int((cells == i).sum()) for i, name in enumerate(LABELS)},
     }
+
+
+# National CAD Standard layer codes (L-SITE-BLDG, C-ROAD, ...) and the zone each names.
+CAD_CODES = {"bldg": "building", "watr": "water", "pond": "water", "road": "road",
+             "pkng": "road", "walk": "path", "path": "path", "pave": "paving", "lawn": "lawn",
+             "turf": "lawn", "grss": "lawn", "slop": "steep", "tree": "tree", "trees": "tree"}
+# $INSUNITS codes (DXF reference, HEADER section) in metres.
+INSUNITS_TO_METRES = {1: 0.0254, 2: 0.3048, 3: 1609.344, 4: 0.001, 5: 0.01, 6: 1.0,
+                      7: 1000.0, 10: 0.9144, 14: 0.1, 21: 1200.0 / 3937.0}
+
+
+def layer_zone(layer: str, mapping: dict[str, str]) -> str | None:
+    """The zone a CAD layer stands for: the layer map's choice, else a CAD-standard code or a
+    zone word among the parts of its name ("L-SITE-LAWN", "Lawn areas", "C_ROAD"); None when
+    the layer names no zone (text, dimensions, a title block)."""
+    key = layer.strip().lower()
+    if key in mapping:
+        return mapping[key]
+    words = [w for w in re.split(r"[^a-z0-9]+", key) if w]
+    # Two-word names first ("car park"), then single parts, the last first: it is the most
+    # specific in CAD layer names.
+    for first, second in reversed(list(zip(words, words[1:]))):
+        if f"{first} {second}" in ALIASES:
+            return ALIASES[f"{first} {second}"]
+    for word in reversed(words):
+        if word in CAD_CODES:
+            return CAD_CODES[word]
+        if word in ALIASES:
+            return ALIASES[word]
+        if word.endswith("s") and word[:-1] in ALIASES:
+            return ALIASES[word[:-1]]
+    return None
+
+
+def parse_layer_map(text: str) -> dict[str, str]:
+    """``"LAYER=zone,LAYER=zone"`` into {layer (lower case): zone}; raises UsageError."""
+    mapping: dict[str, str] = {}
+    for item in filter(None, (part.strip() for part in (text or "").split(","))):
+        layer, sep, zone = item.partition("=")
+        zone = zone.strip().lower()
+        if not sep or not layer.strip() or zone not in ALIASES:
+            raise UsageError(f"layer map entry '{item}': give LAYER=zone with a zone of "
+                             f"{', '.join(LABELS)}")
+        mapping[layer.strip().lower()] = ALIASES[zone]
+    return mapping
+
+
+def zones_from_dxf(path: str | os.PathLike[str], options: dict[str, Any]) -> dict[str, Any]:
+    """A zones.json document from a CAD site plan (DXF): every closed polyline on a layer that
+    names a zone (``layer_zone``) is a polygon of it, larger ones painted first so that the
+    small shapes on them (a path across the lawn) win; circles on tree layers are existing
+    trees (crown = the circle)."""
+    plan = _native.read_dxf_plan(str(path))
+    mapping = parse_layer_map(options.get("layer_map", ""))
+    polygons, skipped = [], set()
+    for layer, ring in plan["rings"]:
+        zone = layer_zone(layer, mapping)
+        if zone is None:
+            skipped.add(layer)
+        elif zone == "tree":
+            # A drawn crown outline: its centroid and equivalent diameter.
+            area = 0.5 * abs(float(np.dot(ring[:, 0], np.roll(ring[:, 1], -1))
+                                   - np.dot(ring[:, 1], np.roll(ring[:, 0], -1))))
+            if area > 0:
+                x, y = ring.mean(axis=0)
+                plan["circles"].append((layer, float(x), float(y), math.sqrt(area / math.pi)))
+        else:
+            polygons.append((ring, [], zone))
+    trees = []
+    for layer, x, y, radius in plan["circles"]:
+        if layer_zone(layer, mapping) == "tree" and radius > 0:
+            trees.append({"x": float(x), "y": float(y), "crown_diameter_m": 2.0 * radius,
+                          "height_m": None, "trunk_diameter_m": None, "species": None,
+                          "protection_radius_m": radius, "_drawing_units": True})
+    if not polygons:
+        named = sorted({layer for layer, _ in plan["rings"]})
+        raise FormatError(
+            f"{path}: no closed polyline on a layer that names a zone (closed polylines on "
+            f"{', '.join(named) or 'no layer'}; {plan['open_polylines']} open polylines); map "
+            "layers to zones with --layer-map LAYER=zone,...")
+    polygons.sort(key=lambda p: -abs(_ring_area(p[0])))
+    units = options["units"]
+    if units not in UNITS_TO_METRES:
+        raise UsageError(f"units '{units}' are not auto, m, ft, us-ft or unknown")
+    if units == "auto":
+        scale = INSUNITS_TO_METRES.get(plan["insunits"])
+        source_units = {0.0254: "in", 0.3048: "ft", 0.001: "mm", 0.01: "cm", 1.0: "m"}.get(
+            scale, f"insunits {plan['insunits']}") if scale else "unknown"
+        units_out = "m" if scale else "unknown"
+        scale = scale or 1.0
+    elif units == "unknown":
+        source_units, units_out, scale = "unknown", "unknown", 1.0
+    else:
+        source_units, units_out, scale = units, "m", UNITS_TO_METRES[units]
+    doc = _rasterise(polygons, trees, None, source_units, units_out, scale, options)
+    if skipped:
+        doc["warnings"] = [f"layers naming no zone were left out: {', '.join(sorted(skipped))} "
+                           "(map them with --layer-map LAYER=zone)"]
+    return doc
+
+
+def _ring_area(ring: np.ndarray) -> float:
+    local = ring - ring[0]
+    return 0.5 * float(np.dot(local[:, 0], np.roll(local[:, 1], -1))
+                       - np.dot(local[:, 1], np.roll(local[:, 0], -1)))
 
 
 def _project(xy: np.ndarray, crs: str) -> np.ndarray:
@@ -296,13 +414,15 @@ def site_file(source: str | os.PathLike[str], out: str | os.PathLike[str],
         doc = read_zones(path)
         grid = doc.pop("_grid")
         doc["counts"] = {name: int((grid == i).sum()) for i, name in enumerate(LABELS)}
+    elif path.suffix.lower() == ".dxf":
+        doc = zones_from_dxf(path, options)
     elif path.suffix.lower() in CLOUD_SUFFIXES:
         doc = zones_from_cloud(path, options)
     else:
-        raise UsageError(f"{path}: site zones come from a GeoJSON site plan, a scan "
+        raise UsageError(f"{path}: site zones come from a GeoJSON or DXF site plan, a scan "
                          f"({', '.join(CLOUD_SUFFIXES)}) or a zones.json")
     if doc["counts"].get("lawn", 0) == 0:
-        doc["warnings"] = ["the site has no lawn: nothing can be planted"]
+        doc["warnings"] = doc.get("warnings", []) + ["the site has no lawn: nothing can be planted"]
     write_json(out, {k: v for k, v in doc.items() if not k.startswith("_")})
     area = doc["cell_size"] ** 2
     return {"zones": str(out), "width": doc["width"], "height": doc["height"],

@@ -126,11 +126,11 @@ def test_bad_input_leaves_nothing_behind(tmp_path, planted):
 def test_command_line(planted, tmp_path):
     run = subprocess.run([str(VERDANT), "export-dxf", str(planted / "layout.json"), "--out",
                           str(tmp_path / "p.dxf"), "--schedule", str(tmp_path / "p.csv"),
-                          "--json", str(tmp_path / "r.json")], capture_output=True, text=True)
+                          "--json", str(tmp_path / "r.json")], capture_output=True, text=True, encoding="utf-8")
     assert run.returncode == 0, run.stderr
     assert json.loads((tmp_path / "r.json").read_text())["inserts"] > 0
     bad = subprocess.run([str(VERDANT), "export-dxf", str(tmp_path / "nope.json"), "--out",
-                          str(tmp_path / "q.dxf")], capture_output=True, text=True)
+                          str(tmp_path / "q.dxf")], capture_output=True, text=True, encoding="utf-8")
     assert bad.returncode == 1 and "does not exist" in bad.stderr
 
 
@@ -200,7 +200,7 @@ def test_librecad_renders_the_plan(planted, tmp_path):
     copy.write_text(text[:at] + head + "\n 70\n0" + rest[rest.index("\n"):])
     env = {**os.environ, "QT_QPA_PLATFORM": "offscreen"}
     run = subprocess.run(["librecad", "dxf2pdf", "-a", str(copy.name)], cwd=tmp_path, env=env,
-                         capture_output=True, text=True, timeout=300)
+                         capture_output=True, text=True, encoding="utf-8", timeout=300)
     assert (tmp_path / "librecad.pdf").exists(), run.stdout + run.stderr
     subprocess.run(["pdftoppm", "-png", "-scale-to", "600", "librecad.pdf", "page"], cwd=tmp_path,
                    check=True, timeout=300)

@@ -17,7 +17,7 @@ VERDANT = ROOT / "bin" / "verdant"
 
 
 def verdant(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([str(VERDANT), *map(str, args)], capture_output=True, text=True,
+    return subprocess.run([str(VERDANT), *map(str, args)], capture_output=True, text=True, encoding="utf-8",
                           cwd=cwd, timeout=600)
 
 

@@ -21,7 +21,7 @@ VERDANT = ROOT / "bin" / "verdant"
 def verdant(*args, db=None) -> subprocess.CompletedProcess:
     extra = ["--db", str(db)] if db else []
     return subprocess.run([str(VERDANT), *map(str, args), *extra], capture_output=True,
-                          text=True, timeout=600)
+                          text=True, encoding="utf-8", timeout=600)
 
 
 def test_query_json_contract(tmp_path):

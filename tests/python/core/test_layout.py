@@ -220,13 +220,13 @@ def test_command_line(tmp_path):
     run = subprocess.run([str(VERDANT), "layout", "--site", str(zones), "--conditions",
                           str(conditions), "--out", str(tmp_path / "l.json"), "--seed", "3",
                           "--db", str(tmp_path / "p.sqlite"), "--json", str(tmp_path / "r.json")],
-                         capture_output=True, text=True, timeout=600)
+                         capture_output=True, text=True, encoding="utf-8", timeout=600)
     assert run.returncode == 0, run.stderr
     assert "rule violations 0" in run.stdout
     report = json.loads((tmp_path / "r.json").read_text())
     assert report["metrics"]["violations"]["total"] == 0
     bad = subprocess.run([str(VERDANT), "layout", "--site", str(tmp_path / "missing.json"),
-                          "--out", str(tmp_path / "x.json")], capture_output=True, text=True)
+                          "--out", str(tmp_path / "x.json")], capture_output=True, text=True, encoding="utf-8")
     assert bad.returncode == 1 and "Traceback" not in bad.stderr
 
 

@@ -88,11 +88,11 @@ def test_ingest_of_a_recording_writes_a_cloud_per_capture(tmp_path):
         assert cloud.has_colors
     # Through the command line, as DESIGN.md's `ingest SEQUENCE --out-dir DIR`.
     result = subprocess.run([str(ROOT / "bin" / "verdant"), "ingest", str(made["path"]),
-                             "--out-dir", str(tmp_path / "cli")], capture_output=True, text=True)
+                             "--out-dir", str(tmp_path / "cli")], capture_output=True, text=True, encoding="utf-8")
     assert result.returncode == 0, result.stderr
     assert "4 frames" in result.stdout
     result = subprocess.run([str(ROOT / "bin" / "verdant"), "ingest", str(made["path"]),
-                             "--out", str(tmp_path / "x.ply")], capture_output=True, text=True)
+                             "--out", str(tmp_path / "x.ply")], capture_output=True, text=True, encoding="utf-8")
     assert result.returncode != 0 and "is a recording: give --out-dir" in result.stderr
 
 

@@ -21,7 +21,7 @@ VERDANT = ROOT / "bin" / "verdant"
 
 
 def verdant(*args) -> subprocess.CompletedProcess:
-    return subprocess.run([str(VERDANT), *map(str, args)], capture_output=True, text=True,
+    return subprocess.run([str(VERDANT), *map(str, args)], capture_output=True, text=True, encoding="utf-8",
                           timeout=600)
 
 
