@@ -146,8 +146,8 @@ def import_rgbd(scene: bpy.types.Scene, path: str, step: int, radius: float,
                 options: dict[str, Any]) -> Step:
     """The frames of an RGB-D folder or an Azure Kinect / Orbbec Femto recording (every
     ``step``-th), registered to each other (`register --sequence`) and merged into one scan
-    object: the walk, in its first frame's camera coordinates (move it near the survey and
-    register it there)."""
+    object: the walk, upright at the 3D cursor (move it onto the survey and register it
+    there)."""
     source = Path(bpy.path.abspath(path)) if path else None
     if source is None:
         raise UsageError("choose the recording (.mkv) or a file of the frame folder first")
@@ -178,23 +178,16 @@ def import_rgbd(scene: bpy.types.Scene, path: str, step: int, radius: float,
     def finish(result):
         cloud = result.pop("cloud")
         obj = scan_objects.cloud_to_object(bpy.context, cloud, name, source,
-                                           radius or _display_radius(cloud))
+                                           radius or scan_objects.display_radius(cloud))
+        # The camera looks along +z with +y down: turned upright and set at the 3D cursor (put
+        # it where the walk began), it is a starting point for registering onto the survey.
+        upright = np.array([[1, 0, 0, 0], [0, 0, 1, 0], [0, -1, 0, 0], [0, 0, 0, 1]], dtype=float)
+        upright[:3, 3] = tuple(scene.cursor.location)
+        obj.matrix_world = _matrix(upright)
         result["object"] = obj.name
         return result
 
     return Step(compute, finish)
-
-
-def _display_radius(cloud) -> float:
-    """0.6 of the mean spacing of points spread over the cloud's bounding box, so neighbouring
-    points just overlap (a display guess)."""
-    import math
-
-    low, high = cloud.bounds()
-    extent = sorted(float(h - l) for l, h in zip(low, high))
-    # Scans are surfaces: spread the points over the two largest extents of the box.
-    area = max(extent[1] * extent[2], 1e-12)
-    return 0.6 * math.sqrt(area / max(len(cloud), 1))
 
 
 def register_objects(scene: bpy.types.Scene, target: bpy.types.Object,

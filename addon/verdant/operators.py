@@ -54,7 +54,7 @@ class VERDANT_OT_import_scan(bpy.types.Operator, ImportHelper):
         finally:
             window_manager.progress_end()
 
-        radius = settings.point_radius or flow._display_radius(cloud)
+        radius = settings.point_radius or scan_objects.display_radius(cloud)
         obj = scan_objects.cloud_to_object(context, cloud, path.stem, path, radius)
         for other in context.selected_objects:
             other.select_set(False)

@@ -198,3 +198,15 @@ def mesh_to_object(context: bpy.types.Context, mesh_data: dict, name: str,
     obj[OBJECT_KIND_KEY] = "terrain"
     context.collection.objects.link(obj)
     return obj
+
+
+def display_radius(cloud) -> float:
+    """0.6 of the mean spacing of points spread over the cloud's bounding box, so neighbouring
+    points just overlap (a display guess)."""
+    import math
+
+    low, high = cloud.bounds()
+    extent = sorted(float(h - l) for l, h in zip(low, high))
+    # Scans are surfaces: spread the points over the two largest extents of the box.
+    area = max(extent[1] * extent[2], 1e-12)
+    return 0.6 * math.sqrt(area / max(len(cloud), 1))

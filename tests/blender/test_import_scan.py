@@ -130,6 +130,12 @@ def test_rgbd_frames_are_registered_into_one_walk(tmp_path):
     # A few metres of the park in front of the camera, in the first frame's coordinates.
     extent = np.ptp(vertex_array(obj), axis=0)
     assert extent.max() < 10.0 and report["pose_graph"]["converged"]
+    # Stood upright at the 3D cursor: the camera's forward (+z) is the scene's +y, its down
+    # (+y) the scene's -z.
+    assert tuple(obj.matrix_world.translation) == pytest.approx(
+        tuple(bpy.context.scene.cursor.location))
+    assert tuple(obj.matrix_world.col[2][:3]) == pytest.approx((0, 1, 0), abs=1e-6)
+    assert tuple(obj.matrix_world.col[1][:3]) == pytest.approx((0, 0, -1), abs=1e-6)
 
 
 def test_rgbd_import_refuses_what_is_not_frames(tmp_path):

@@ -154,12 +154,14 @@ def _rasterise(polygons: list, trees: list[dict[str, Any]], crs: str | None, sou
     existing trees, in drawing units times ``scale``."""
     if scale != 1.0:
         polygons = [(o * scale, [h * scale for h in hs], lab) for o, hs, lab in polygons]
-        for t in trees:
+    for t in trees:
+        # Sizes drawn in the plan (a DXF circle) scale with it; sizes given in metres do not.
+        drawn = t.pop("_drawing_units", False)
+        if scale != 1.0:
             t["x"], t["y"] = t["x"] * scale, t["y"] * scale
             for key in ("crown_diameter_m", "height_m", "trunk_diameter_m", "protection_radius_m"):
-                if t.get(key) and t.get("_drawing_units"):
+                if drawn and t.get(key):
                     t[key] = t[key] * scale
-            t.pop("_drawing_units", None)
     cell = float(options["cell_size_m"])
     if not cell > 0:
         raise UsageError("cell size must be positive")
@@ -240,8 +242,7 @@ def zones_from_dxf(path: str | os.PathLike[str], options: dict[str, Any]) -> dic
             skipped.add(layer)
         elif zone == "tree":
             # A drawn crown outline: its centroid and equivalent diameter.
-            area = 0.5 * abs(float(np.dot(ring[:, 0], np.roll(ring[:, 1], -1))
-                                   - np.dot(ring[:, 1], np.roll(ring[:, 0], -1))))
+            area = abs(_ring_area(ring))
             if area > 0:
                 x, y = ring.mean(axis=0)
                 plan["circles"].append((layer, float(x), float(y), math.sqrt(area / math.pi)))

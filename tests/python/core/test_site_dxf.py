@@ -57,6 +57,7 @@ def test_layers_name_the_zones_and_circles_the_trees(tmp_path):
     assert a["water"] == pytest.approx(40, abs=1)
     (tree,) = doc["trees"]
     assert (tree["x"], tree["y"], tree["crown_diameter_m"]) == pytest.approx((30, 22, 6))
+    assert "_drawing_units" not in tree
     # The lawn less what is drawn on it, and less the tree's root protection zone.
     assert a["lawn"] == pytest.approx(1200 - 80 - 24 - 40 - math.pi * 9, abs=6)
     # TEXT holds no outline, so only layers with outlines are named as left out: none here.
