@@ -171,8 +171,7 @@ def _plant_mask(scene: bpy.types.Scene, folder: Path) -> bpy.types.Node | None:
     return output
 
 
-def _plant_share(output: bpy.types.Node | None, folder: Path, name: str,
-                 path: Path) -> float | None:
+def _plant_share(output: bpy.types.Node | None, folder: Path, name: str) -> float | None:
     """The share of a render's pixels that show plants, from the mask the compositor wrote."""
     if output is None:
         return None
@@ -211,7 +210,7 @@ def shoot_views(scene: bpy.types.Scene, bounds: tuple[np.ndarray, np.ndarray],
             if output is not None:
                 output.file_slots[0].path = f"{name}_plants_"
             images[name] = str(render_still(scene, folder / f"{name}.png"))
-            share = _plant_share(output, masks, name, folder)
+            share = _plant_share(output, masks, name)
             if share is not None:
                 shares[name] = round(share, 4)
     finally:
