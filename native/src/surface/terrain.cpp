@@ -107,8 +107,10 @@ TriangleMesh terrain_mesh(const PointCloud& cloud, const TerrainOptions& options
   const Bounds b = ground.bounds();
   const Eigen::Vector3d lo = b.min - ground.origin, hi = b.max - ground.origin;
   double res = options.resolution_m;
+  // The ground's own sampling sets the default grid and how far the data support the surface.
+  const double spacing = median_spacing(ground);
   if (res <= 0) {
-    res = 2.0 * median_spacing(ground);
+    res = 2.0 * spacing;
     if (!(res > 0)) res = std::max(hi.x() - lo.x(), hi.y() - lo.y()) / 100.0;
     if (!(res > 0)) throw std::invalid_argument("the ground points all lie on one vertical line: no terrain to mesh");
   }
@@ -210,9 +212,35 @@ TriangleMesh terrain_mesh(const PointCloud& cloud, const TerrainOptions& options
       }
     }
   }
+  // Gaps open to the grid's edge are not holes in the ground but the land beyond the survey:
+  // there the surface stops where the data stop supporting it (two point spacings, the reach
+  // mesh quality counts as supported; at least one cell), so the mesh grows no skirt. Holes the
+  // data surround (under a canopy, over a pond) are filled up to the gap limit.
+  const double support_cells = std::max(1.0, spacing > 0 ? 2.0 * spacing / res : 1.0);
+  std::vector<std::uint8_t> outside(N, 0);
+  if (options.max_gap_m >= 0) {
+    std::vector<std::size_t> stack;
+    auto seed = [&](std::size_t i) {
+      if (!outside[i] && distance[i] > support_cells) {
+        outside[i] = 1;
+        stack.push_back(i);
+      }
+    };
+    for (std::size_t c = 0; c < W; ++c) seed(c), seed((H - 1) * W + c);
+    for (std::size_t r = 0; r < H; ++r) seed(r * W), seed(r * W + W - 1);
+    while (!stack.empty()) {
+      const std::size_t i = stack.back();
+      stack.pop_back();
+      const std::size_t r = i / W, c = i % W;
+      if (c > 0) seed(i - 1);
+      if (c + 1 < W) seed(i + 1);
+      if (r > 0) seed(i - W);
+      if (r + 1 < H) seed(i + W);
+    }
+  }
   std::vector<std::uint8_t> valid(N, 0);
   for (std::size_t i = 0; i < N; ++i) {
-    valid[i] = has_data(i) || distance[i] <= gap_cells ? 1 : 0;
+    valid[i] = has_data(i) || (distance[i] <= gap_cells && !outside[i]) ? 1 : 0;
     if (has_data(i)) {
       ++report.data_cells;
     } else if (valid[i]) {

@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 #include <random>
 #include <stdexcept>
@@ -94,6 +95,32 @@ TEST(Terrain, GapsAreFilledHarmonicallyOrLeftOpen) {
   EXPECT_EQ(open.filled_cells, 0u);
   EXPECT_GT(open.empty_cells, 15u);
   EXPECT_GT(mesh_quality(holed, slope(30000, 2.0)).boundary_edges, mesh_quality(mesh, slope(30000, 2.0)).boundary_edges);
+}
+
+TEST(Terrain, HolesTheDataSurroundAreFilledTheLandBeyondTheSurveyIsNot) {
+  // Ground points on a ring (4 m to 9 m from the centre of the slope's 20 x 10 m box, clipped
+  // by it): the middle is a hole the data surround, the box's corners lie beyond the survey.
+  PointCloud ring = slope(60000);
+  PointCloud kept;
+  kept.origin = ring.origin;
+  for (const auto& p : ring.points) {
+    const double r = std::hypot(p.x() - 10.0, p.y() - 5.0);
+    if (r > 3.0 && r < 9.0) kept.points.push_back(p);
+  }
+  TerrainReport report;
+  TerrainOptions o = all_points(0.5, 0.0);
+  o.max_gap_m = 3.5;  // the middle is within reach of the ring
+  const auto mesh = terrain_mesh(kept, o, report);
+  const std::vector<std::array<double, 2>> probes{
+      {500010.0, 4000005.0},   // the middle: filled, on the plane
+      {500001.3, 4000000.3}};  // a corner of the grid, 0.9 m beyond the ring: no ground
+  const auto z = sample_heights(mesh, probes);
+  EXPECT_NEAR(z[0], 100.0 + plane(10.0, 5.0), 1e-3);
+  EXPECT_TRUE(std::isnan(z[1]));
+  // With every gap filled the corner is ground too.
+  o.max_gap_m = -1.0;
+  const auto all = terrain_mesh(kept, o, report);
+  EXPECT_FALSE(std::isnan(sample_heights(all, probes)[1]));
 }
 
 TEST(Terrain, TheGroundClassOrTheFilterChoosesThePoints) {

@@ -24,7 +24,8 @@ struct TerrainOptions {
   preprocess::GroundFilterOptions ground_filter;
   // Cells without data are filled (harmonic interpolation) when within this distance of data;
   // farther ones stay holes, so the mesh does not claim ground nobody measured. 0: 5 cells.
-  // Negative: fill every gap inside the grid.
+  // Gaps open to the grid's edge (beyond the survey) are filled only within the data's support,
+  // two point spacings (at least one cell), whatever this says. Negative: fill every gap.
   double max_gap_m = 0.0;
   // Weight lambda of the membrane (sum over grid edges of (z_i - z_j)^2) against the data term
   // (sum over points of the squared error of the bilinear surface, one unit per point). Gaps
