@@ -143,7 +143,8 @@ MkvReader::MkvReader(const std::string& path) : path_(path), context_(std::make_
     throw FormatError(path + ": not a Matroska recording (" + av_error(code) +
                       "); Azure Kinect and Orbbec Femto recordings are .mkv files");
   AVFormatContext* format = context_->format;
-  if (format->duration > 0) duration_s_ = format->duration / static_cast<double>(AV_TIME_BASE);
+  if (format->duration > 0)
+    duration_s_ = static_cast<double>(format->duration) / static_cast<double>(AV_TIME_BASE);
   for (unsigned i = 0; i < format->nb_streams; ++i) {
     AVStream* stream = format->streams[i];
     const AVCodecParameters* par = stream->codecpar;
@@ -239,8 +240,8 @@ void MkvReader::check_complete() const {
   // The segment's duration is written in its header: frames ending well before it mean the
   // file was cut short (a copy that stopped, a recorder that crashed).
   if (duration_s_ <= 0) return;
-  const double frame_s = 2.0 * pair_gap_us_ / 1e6;
-  const double end_s = emitted_ > 0 ? last_depth_us_ / 1e6 + frame_s : 0.0;
+  const double frame_s = 2.0 * static_cast<double>(pair_gap_us_) / 1e6;
+  const double end_s = emitted_ > 0 ? static_cast<double>(last_depth_us_) / 1e6 + frame_s : 0.0;
   if (end_s < duration_s_ - 1.5 * frame_s)
     throw FormatError(path_ + ": the recording is truncated: its header says " +
                       std::to_string(duration_s_) + " s, its depth frames end at " +
