@@ -83,7 +83,7 @@ def render_scene(scene_path: str | Path | Scene, out_dir: str | Path | None = No
         "plant_instances": planting.instance_count(plants) if plants else 0,
         "plant_share": shares,
         "appearance": appearance,
-        "unknown_colours": list(plants.get("verdant_unknown_colours", [])) if plants else [],
+        "unknown_colours": list(plants.get(planting.UNKNOWN_COLOURS_KEY, [])) if plants else [],
         "buildings": len(buildings),
         "timings_ms": {
             "build": round((built - started) * 1e3, 3),

@@ -52,6 +52,7 @@ LEAF_ATTRIBUTE, LEAF_OFF_ATTRIBUTE, FLOWER_ATTRIBUTE = ("verdant_leaf", "verdant
 LOOK_ATTRIBUTE = "verdant_look"  # index into the object's LOOKS_KEY table
 LOOKS_KEY = "verdant_looks"      # JSON: per species of the layout, then per existing tree
 APPEARANCE_KEY = "verdant_appearance"
+UNKNOWN_COLOURS_KEY = "verdant_unknown_colours"  # colour names the palette could not show
 DEFAULT_APPEARANCE = {"season": "summer", "plant_size": "mature"}
 
 
@@ -278,7 +279,7 @@ def instance_plants(scene: bpy.types.Scene, origin: np.ndarray, arrays: dict[str
     obj[SPECIES_KEY] = list(arrays["species_names"])
     obj[LOOKS_KEY] = json.dumps(arrays["looks"])
     obj[APPEARANCE_KEY] = json.dumps(arrays["appearance"])
-    obj["verdant_unknown_colours"] = list(arrays["unknown_colours"])
+    obj[UNKNOWN_COLOURS_KEY] = list(arrays["unknown_colours"])
     scene.collection.objects.link(obj)
     modifier = obj.modifiers.new("Verdant Plants", "NODES")
     modifier.node_group = _node_group(asset_collection(scene))
@@ -307,14 +308,9 @@ def refresh(obj: bpy.types.Object, appearance: dict[str, str]) -> None:
         n = len(mesh.vertices)
         co = np.empty(n * 3, dtype=np.float32)
         mesh.vertices.foreach_get("co", co)
-        columns = {}
-        for name in (PLANT_ATTRIBUTE, SPECIES_ATTRIBUTE, LOOK_ATTRIBUTE):
-            values = np.zeros(n, dtype=np.int32)
-            mesh.attributes[name].data.foreach_get("value", values)
-            columns[name] = values
         # A layout plant looks like its species (perhaps swapped); an existing tree like itself.
-        index = np.where(columns[PLANT_ATTRIBUTE] >= 0, columns[SPECIES_ATTRIBUTE],
-                         columns[LOOK_ATTRIBUTE])
+        index = np.where(_ints(obj, PLANT_ATTRIBUTE) >= 0, _ints(obj, SPECIES_ATTRIBUTE),
+                         _ints(obj, LOOK_ATTRIBUTE))
         shown = {**DEFAULT_APPEARANCE, **appearance}
         out = {"look": index, **assets.look_columns(looks, index, co.reshape(-1, 3)[:, :2], **shown)}
         for name, kind, key in ATTRIBUTES:
@@ -322,7 +318,7 @@ def refresh(obj: bpy.types.Object, appearance: dict[str, str]) -> None:
                 _write(mesh, name, kind, out[key])
         mesh.update()
         obj[APPEARANCE_KEY] = json.dumps(shown)
-        obj["verdant_unknown_colours"] = list(out["unknown_colours"])
+        obj[UNKNOWN_COLOURS_KEY] = list(out["unknown_colours"])
     finally:
         if editing:
             bpy.ops.object.mode_set(mode="EDIT")
@@ -364,16 +360,18 @@ def read_points(obj: bpy.types.Object) -> dict[str, np.ndarray]:
     mesh.vertices.foreach_get("co", co)
     matrix = np.array(obj.matrix_world, dtype=np.float64)
     world = co.reshape(-1, 3).astype(np.float64) @ matrix[:3, :3].T + matrix[:3, 3]
-    out = {"world": world}
-    for key, name in (("plant", PLANT_ATTRIBUTE), ("species", SPECIES_ATTRIBUTE),
-                      ("locked", LOCKED_ATTRIBUTE)):
-        values = np.zeros(n, dtype=np.int32)
-        attribute = mesh.attributes.get(name)
-        if attribute is None:
-            raise ValueError(f"{obj.name} lacks its {name} attribute: generate the planting again")
-        attribute.data.foreach_get("value", values)
-        out[key] = values
-    return out
+    return {"world": world, "plant": _ints(obj, PLANT_ATTRIBUTE),
+            "species": _ints(obj, SPECIES_ATTRIBUTE), "locked": _ints(obj, LOCKED_ATTRIBUTE)}
+
+
+def _ints(obj: bpy.types.Object, name: str) -> np.ndarray:
+    """An integer point attribute of the plants object (not in Edit Mode) as an array."""
+    attribute = obj.data.attributes.get(name)
+    if attribute is None:
+        raise ValueError(f"{obj.name} lacks its {name} attribute: generate the planting again")
+    values = np.zeros(len(obj.data.vertices), dtype=np.int32)
+    attribute.data.foreach_get("value", values)
+    return values
 
 
 def set_selected(obj: bpy.types.Object, name: str, value: int) -> int:
@@ -393,14 +391,10 @@ def set_selected(obj: bpy.types.Object, name: str, value: int) -> int:
                 changed += 1
         bmesh.update_edit_mesh(mesh)
         return changed
-    n = len(mesh.vertices)
-    selected = np.zeros(n, dtype=bool)
+    selected = np.zeros(len(mesh.vertices), dtype=bool)
     mesh.vertices.foreach_get("select", selected)
-    plant = np.zeros(n, dtype=np.int32)
-    mesh.attributes[PLANT_ATTRIBUTE].data.foreach_get("value", plant)
-    values = np.zeros(n, dtype=np.int32)
-    mesh.attributes[name].data.foreach_get("value", values)
-    chosen = selected & (plant >= 0)
+    values = _ints(obj, name)
+    chosen = selected & (_ints(obj, PLANT_ATTRIBUTE) >= 0)
     values[chosen] = value
     mesh.attributes[name].data.foreach_set("value", values)
     mesh.update()

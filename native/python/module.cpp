@@ -825,6 +825,13 @@ PYBIND11_MODULE(_native, m) {
           "The next capture as arrays (depth uint16, colour uint8 RGB or None), or None at the "
           "end.")
       .def(
+          "skip_frame",
+          [](io::MkvReader& r) {
+            py::gil_scoped_release release;
+            return r.next(false).has_value();
+          },
+          "Pass over the next capture without decoding it; False at the end.")
+      .def(
           "next_cloud",
           [](io::MkvReader& r, const io::RgbdCalibration& calibration,
              const io::RgbdOptions& options) -> py::object {

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from typing import Any, Iterable
 
+import numpy as np
+
 # Asset kinds in the order the instancing picks them (its Instance Index): growth form, and for
 # trees the crown shape.
 KINDS = ("tree_round", "tree_oval", "tree_columnar", "tree_conical", "tree_weeping",
@@ -137,8 +139,7 @@ def look(plant: dict[str, Any], season: str) -> dict[str, Any]:
     ``unknown`` lists colour names the table above does not know (the plant shows without
     them; report them)."""
     months = season_months(season)
-    asset = plant.get("asset") or asset_kind(plant.get("species", ""), plant.get("form", "tree"),
-                                             plant.get("genus", ""))
+    asset = plant.get("asset") or ""  # the looks table fills it in (_look_record)
     foliage = plant.get("foliage") or "evergreen"
     conifer = asset in ("tree_conical", "tree_columnar") and plant.get("genus") in CONIFER_GENERA
     kind = ("grass" if asset == "grass_clump" else "palm" if asset == "palm"
@@ -187,12 +188,9 @@ def shown_size(plant: dict[str, Any], size: str) -> tuple[float, float]:
 def jitter(x: Any, y: Any) -> Any:
     """A repeatable number in [0, 1) from a position (numpy arrays or floats): the same plant
     gets the same variation each time it is instanced, whatever else in the layout changed."""
-    import numpy as np
-
     h = np.sin(np.asarray(x, dtype=np.float64) * 12.9898 + np.asarray(y, dtype=np.float64) * 78.233)
     h = h * 43758.5453
     return h - np.floor(h)
-
 
 
 # --- Columns for the instancing ------------------------------------------------------------
@@ -233,8 +231,6 @@ def look_columns(looks: list[dict[str, Any]], look_index: Any, xy: Any, season: 
     a repeatable +-8 % variation (none for existing trees: they are as surveyed), foliage
     colour (RGBA, alpha 1: given), leaf-off, and flower colour (alpha 1 while in flower).
     Vectorised over plants; the per-species work is done once per look."""
-    import numpy as np
-
     index = np.asarray(look_index, dtype=np.int64)
     xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
     seen = [look(rec, season) for rec in looks]

@@ -522,10 +522,9 @@ def load_sequence(inputs: Sequence[str | os.PathLike[str]], units: str = "auto",
         reader, calibration, _ = rgbd.open_recording(inputs[0])
         clouds, names = [], []
         for info, cloud, _report in rgbd.recording_clouds(reader, calibration,
-                                                          _native.RgbdOptions(), report):
-            if info["index"] % step == 0:
-                clouds.append(cloud)
-                names.append(f"{Path(inputs[0]).name} frame {info['index']}")
+                                                          _native.RgbdOptions(), report, step):
+            clouds.append(cloud)
+            names.append(f"{Path(inputs[0]).name} frame {info['index']}")
         if log:
             log(f"{inputs[0]}: {len(clouds)} captures of the recording")
         return clouds, names, [None] * len(clouds)

@@ -306,13 +306,22 @@ def open_recording(path: str | os.PathLike[str], intrinsics: str = "",
 
 
 def recording_clouds(reader: Any, calibration: Any, options: Any,
-                     progress: Callable[[float], Any] | None = None) -> Iterator[tuple[dict, Any, dict]]:
-    """Yield (frame info, cloud, report) one capture at a time, decoded as it is read."""
+                     progress: Callable[[float], Any] | None = None,
+                     step: int = 1) -> Iterator[tuple[dict, Any, dict]]:
+    """Yield (frame info, cloud, report) for every ``step``-th capture, one at a time, decoded
+    as it is read (the captures between are passed over undecoded)."""
     duration = reader.duration_s
+    index = 0
     while True:
+        if index % step:
+            if not reader.skip_frame():
+                return
+            index += 1
+            continue
         item = reader.next_cloud(calibration, options)
         if item is None:
             return
+        index += 1
         info, cloud, report = item
         if progress is not None and duration > 0:
             progress(min(1.0, info["timestamp_us"] / 1e6 / duration))

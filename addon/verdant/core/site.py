@@ -187,9 +187,10 @@ def _rasterise(polygons: list, trees: list[dict[str, Any]], crs: str | None, sou
 CAD_CODES = {"bldg": "building", "watr": "water", "pond": "water", "road": "road",
              "pkng": "road", "walk": "path", "path": "path", "pave": "paving", "lawn": "lawn",
              "turf": "lawn", "grss": "lawn", "slop": "steep", "tree": "tree", "trees": "tree"}
-# $INSUNITS codes (DXF reference, HEADER section) in metres.
-INSUNITS_TO_METRES = {1: 0.0254, 2: 0.3048, 3: 1609.344, 4: 0.001, 5: 0.01, 6: 1.0,
-                      7: 1000.0, 10: 0.9144, 14: 0.1, 21: 1200.0 / 3937.0}
+# $INSUNITS codes (DXF reference, HEADER section): the unit's name and its length in metres.
+INSUNITS = {1: ("in", 0.0254), 2: ("ft", 0.3048), 3: ("mi", 1609.344), 4: ("mm", 0.001),
+            5: ("cm", 0.01), 6: ("m", 1.0), 7: ("km", 1000.0), 10: ("yd", 0.9144),
+            14: ("dm", 0.1), 21: ("us-ft", 1200.0 / 3937.0)}
 
 
 def layer_zone(layer: str, mapping: dict[str, str]) -> str | None:
@@ -265,11 +266,8 @@ def zones_from_dxf(path: str | os.PathLike[str], options: dict[str, Any]) -> dic
     if units not in UNITS_TO_METRES:
         raise UsageError(f"units '{units}' are not auto, m, ft, us-ft or unknown")
     if units == "auto":
-        scale = INSUNITS_TO_METRES.get(plan["insunits"])
-        source_units = {0.0254: "in", 0.3048: "ft", 0.001: "mm", 0.01: "cm", 1.0: "m"}.get(
-            scale, f"insunits {plan['insunits']}") if scale else "unknown"
-        units_out = "m" if scale else "unknown"
-        scale = scale or 1.0
+        source_units, scale = INSUNITS.get(plan["insunits"], ("unknown", 1.0))
+        units_out = "unknown" if source_units == "unknown" else "m"
     elif units == "unknown":
         source_units, units_out, scale = "unknown", "unknown", 1.0
     else:

@@ -218,7 +218,7 @@ bool MkvReader::read_packet() {
   return true;
 }
 
-std::optional<MkvFrame> MkvReader::next() {
+std::optional<MkvFrame> MkvReader::next(bool decode) {
   for (;;) {
     // A depth frame goes out once no colour frame closer to it can still come: the demuxer
     // returns packets in time order.
@@ -226,7 +226,7 @@ std::optional<MkvFrame> MkvReader::next() {
         (at_end_ || color_ < 0 || last_time_us_ > depth_queue_.front().time_us + pair_gap_us_)) {
       Packet depth = std::move(depth_queue_.front());
       depth_queue_.pop_front();
-      return make_frame(depth);
+      return make_frame(depth, decode);
     }
     if (at_end_) {
       check_complete();
@@ -248,13 +248,13 @@ void MkvReader::check_complete() const {
                       std::to_string(end_s) + " s (after frame " + std::to_string(emitted_) + ")");
 }
 
-MkvFrame MkvReader::make_frame(const Packet& depth) {
+MkvFrame MkvReader::make_frame(const Packet& depth, bool decode) {
   MkvFrame frame;
   frame.index = emitted_;
   frame.timestamp_us = depth.time_us;
   last_depth_us_ = depth.time_us;
   try {
-    frame.depth = decode_depth(depth);
+    if (decode) frame.depth = decode_depth(depth);
     // Colour frames too old for this depth frame are too old for the later ones as well.
     while (!color_queue_.empty() && color_queue_.front().time_us < depth.time_us - pair_gap_us_)
       color_queue_.pop_front();
@@ -265,7 +265,7 @@ MkvFrame MkvReader::make_frame(const Packet& depth) {
            std::llabs(it->time_us - depth.time_us) < std::llabs(best->time_us - depth.time_us)))
         best = it;
     if (best != color_queue_.end()) {
-      frame.color = decode_color(*best);
+      if (decode) frame.color = decode_color(*best);
       frame.color_timestamp_us = best->time_us;
       color_queue_.erase(best);
     }

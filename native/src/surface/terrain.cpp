@@ -107,8 +107,10 @@ TriangleMesh terrain_mesh(const PointCloud& cloud, const TerrainOptions& options
   const Bounds b = ground.bounds();
   const Eigen::Vector3d lo = b.min - ground.origin, hi = b.max - ground.origin;
   double res = options.resolution_m;
-  // The ground's own sampling sets the default grid and how far the data support the surface.
-  const double spacing = median_spacing(ground);
+  // The ground's own sampling sets the default grid and how far the data support the surface
+  // at the survey's edge (not needed when every gap is filled on a given grid).
+  const double spacing =
+      options.resolution_m <= 0 || options.max_gap_m >= 0 ? median_spacing(ground) : 0.0;
   if (res <= 0) {
     res = 2.0 * spacing;
     if (!(res > 0)) res = std::max(hi.x() - lo.x(), hi.y() - lo.y()) / 100.0;

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from verdant import _native
-from verdant.core import demo_kinect, ingest, rgbd
+from verdant.core import demo_kinect, ingest
 from verdant.core.errors import FormatError, UsageError
 
 ROOT = Path(__file__).resolve().parents[3]

@@ -52,8 +52,9 @@ class MkvReader {
   const std::string& calibration_json() const { return calibration_; }
   double duration_s() const { return duration_s_; }
 
-  // The next capture, or nullopt at the end of the recording.
-  std::optional<MkvFrame> next();
+  // The next capture, or nullopt at the end of the recording. With `decode` false its images
+  // are left empty (a capture skipped costs no decoding; its timestamps are still given).
+  std::optional<MkvFrame> next(bool decode = true);
 
  private:
   struct Packet {
@@ -64,7 +65,7 @@ class MkvReader {
 
   bool read_packet();  // false at the end of the file
   void check_complete() const;  // throws FormatError when the frames end before the duration
-  MkvFrame make_frame(const Packet& depth);
+  MkvFrame make_frame(const Packet& depth, bool decode);
   Image decode_depth(const Packet& packet) const;
   Image decode_color(const Packet& packet) const;
 
