@@ -30,6 +30,7 @@ find_package(PNG REQUIRED)
 find_package(JPEG REQUIRED)
 find_package(TIFF REQUIRED)
 find_package(tinyxml2 REQUIRED CONFIG)
+find_package(tsl-robin-map 1.2 REQUIRED CONFIG)
 find_package(nlohmann_json 3 REQUIRED CONFIG)
 # dxflib (Debian's libdxflib-dev) ships a pkg-config file and no CMake package.
 find_package(GDAL 3.6 REQUIRED CONFIG)

@@ -28,6 +28,7 @@ add_library(verdant STATIC
   src/preprocess/voxel_grid.cpp
   src/surface/comparisons.cpp
   src/surface/mesh.cpp
+  src/surface/screened_poisson.cpp
   src/surface/terrain.cpp
   src/layout/layout.cpp
   src/layout/outline.cpp
@@ -46,6 +47,6 @@ target_link_libraries(verdant
   PRIVATE ${PCL_IO_LIBRARIES} ${PCL_FEATURES_LIBRARIES} ${PCL_FILTERS_LIBRARIES} ${PCL_REGISTRATION_LIBRARIES}
     ${PCL_COMMON_LIBRARIES} ${PCL_SEARCH_LIBRARIES} ${PCL_SURFACE_LIBRARIES} CGAL::CGAL CGAL::Eigen3_support
     PROJ::proj PNG::PNG JPEG::JPEG TIFF::TIFF
-    tinyxml2::tinyxml2 nlohmann_json::nlohmann_json PkgConfig::DXFLIB GDAL::GDAL PkgConfig::FFMPEG
+    tinyxml2::tinyxml2 tsl::robin_map nlohmann_json::nlohmann_json PkgConfig::DXFLIB GDAL::GDAL PkgConfig::FFMPEG
 )
 target_include_directories(verdant SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})

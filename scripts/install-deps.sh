@@ -6,7 +6,7 @@ set -eu
 
 PACKAGES="
   cmake g++ make pkg-config
-  libeigen3-dev libpcl-dev libcgal-dev pybind11-dev libgtest-dev libnanoflann-dev
+  libeigen3-dev libpcl-dev libcgal-dev pybind11-dev libgtest-dev libnanoflann-dev robin-map-dev
   libproj-dev proj-data libpng-dev libjpeg-dev libtiff-dev libtinyxml2-dev nlohmann-json3-dev
   libdxflib-dev libgdal-dev libavformat-dev libavcodec-dev libavutil-dev
   python3 python3-dev python3-numpy python3-pytest

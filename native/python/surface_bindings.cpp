@@ -10,6 +10,7 @@
 #include "bindings.hpp"
 #include "verdant/surface/comparisons.hpp"
 #include "verdant/surface/mesh.hpp"
+#include "verdant/surface/screened_poisson.hpp"
 #include "verdant/surface/terrain.hpp"
 
 namespace py = pybind11;
@@ -202,6 +203,74 @@ void bind_surface(py::module_& m) {
       py::arg("cloud"), py::arg("options") = surface::TerrainOptions(), py::arg("progress") = py::none(),
       "A 2.5-D terrain mesh from the cloud's ground points; returns (mesh, report, ground "
       "points).");
+
+  py::enum_<surface::PoissonBoundary>(m, "PoissonBoundary")
+      .value("neumann", surface::PoissonBoundary::kNeumann)
+      .value("dirichlet", surface::PoissonBoundary::kDirichlet);
+  py::enum_<surface::PoissonTrim>(m, "PoissonTrim")
+      .value("auto", surface::PoissonTrim::kAuto)
+      .value("none", surface::PoissonTrim::kNone);
+  py::class_<surface::ScreenedPoissonOptions>(m, "ScreenedPoissonOptions", "Screened Poisson reconstruction's options.")
+      .def(py::init<>())
+      .def_readwrite("depth", &surface::ScreenedPoissonOptions::depth)
+      .def_readwrite("samples_per_node", &surface::ScreenedPoissonOptions::samples_per_node)
+      .def_readwrite("screening", &surface::ScreenedPoissonOptions::screening)
+      .def_readwrite("scale", &surface::ScreenedPoissonOptions::scale)
+      .def_readwrite("boundary", &surface::ScreenedPoissonOptions::boundary)
+      .def_readwrite("trim", &surface::ScreenedPoissonOptions::trim)
+      .def_readwrite("colour_neighbours", &surface::ScreenedPoissonOptions::colour_neighbours)
+      .def_readwrite("max_iterations", &surface::ScreenedPoissonOptions::max_iterations)
+      .def_readwrite("tolerance", &surface::ScreenedPoissonOptions::tolerance)
+      .def_readwrite("max_memory_bytes", &surface::ScreenedPoissonOptions::max_memory_bytes);
+  m.def(
+      "screened_poisson",
+      [](const PointCloud& cloud, const surface::ScreenedPoissonOptions& options, const py::object& progress) {
+        const ProgressCallback callback = wrap_progress(progress);
+        surface::ScreenedPoissonReport report;
+        TriangleMesh mesh;
+        {
+          py::gil_scoped_release release;
+          mesh = surface::screened_poisson(cloud, options, report, callback);
+        }
+        py::list depths;
+        for (const auto& d : report.depths) {
+          py::dict e;
+          e["depth"] = d.depth;
+          e["unknowns"] = d.unknowns;
+          e["iterations"] = d.iterations;
+          e["relative_residual"] = d.relative_residual;
+          e["converged"] = d.converged;
+          depths.append(e);
+        }
+        py::dict d;
+        d["method"] = "screened poisson (Verdant)";
+        d["normals_estimated"] = report.normals_estimated;
+        d["normals_reoriented"] = report.normals_reoriented;
+        d["inward_normals_flipped"] = report.inward_normals_flipped;
+        d["points_used"] = report.points_used;
+        d["iso_value"] = report.iso_value;
+        d["cell_size_m"] = report.cell_size_m;
+        d["estimated_memory_bytes"] = report.estimated_memory_bytes;
+        d["depths"] = depths;
+        d["solver_converged"] = report.converged;
+        d["triangles_before_trim"] = report.triangles_before_trim;
+        d["triangles_trimmed"] = report.triangles_trimmed;
+        py::dict phases;
+        for (const auto& [name, ms] : report.phase_ms) phases[py::str(name)] = ms;
+        d["phase_ms"] = phases;
+        d["elapsed_ms"] = report.elapsed_ms;
+        return py::make_tuple(std::move(mesh), d);
+      },
+      py::arg("cloud"), py::arg("options") = surface::ScreenedPoissonOptions(), py::arg("progress") = py::none(),
+      "Screened Poisson reconstruction (Kazhdan & Hoppe 2013), Verdant's own; returns (mesh, report).");
+  m.def(
+      "screened_poisson_memory",
+      [](const PointCloud& cloud, int depth, double samples_per_node, double scale) {
+        py::gil_scoped_release release;
+        return surface::screened_poisson_memory(cloud, depth, samples_per_node, scale);
+      },
+      py::arg("cloud"), py::arg("depth"), py::arg("samples_per_node") = 1.5, py::arg("scale") = 1.1,
+      "The memory screened Poisson at this depth is estimated to need, in bytes.");
 
   // Each comparison runs with the GIL released and returns (mesh, report).
   auto comparison = [](auto&& reconstruct) {

@@ -24,6 +24,7 @@ add_executable(verdant_tests
   registration/test_pose_graph.cpp
   surface/test_comparisons.cpp
   surface/test_mesh.cpp
+  surface/test_screened_poisson.cpp
   surface/test_terrain.cpp
   layout/test_layout.cpp
   layout/test_zones.cpp

@@ -182,6 +182,11 @@ def _rotation_deg(T: list[list[float]]) -> float:
 def _cmd_mesh(args: argparse.Namespace) -> int:
     options = {
         "method": args.method,
+        "depth": args.depth,
+        "trim": args.trim,
+        "boundary": args.boundary,
+        "samples_per_node": args.samples_per_node,
+        "screening": args.screening,
         "resolution_m": args.resolution,
         "ground": args.ground,
         "max_gap_m": -1.0 if args.fill_all_gaps else args.max_gap,
@@ -193,8 +198,16 @@ def _cmd_mesh(args: argparse.Namespace) -> int:
     for warning in report["warnings"]:
         print(f"warning: {warning}", file=sys.stderr)
     q = report["quality"]
-    detail = (f"terrain, {report['terrain']['resolution_m']:.3g} m cells" if "terrain" in report
-              else report["mesher"]["method"])
+    if "terrain" in report:
+        detail = f"terrain, {report['terrain']['resolution_m']:.3g} m cells"
+    elif report["method"] == "screened-poisson":
+        m = report["mesher"]
+        cell = m["cell_size_m"]
+        cell_text = f"{cell:.3g} m" if cell >= 1.0 else f"{cell * 1e3:.3g} mm"
+        detail = (f"screened Poisson, depth {args.depth}, {cell_text} cells, "
+                  f"{m['triangles_trimmed']} triangles trimmed")
+    else:
+        detail = report["mesher"]["method"]
     print(f"{args.out}: {report['triangles']} triangles ({detail}), mean distance to the data "
           f"{q['mean_distance_m'] * 1e3:.1f} mm, {q['fraction_outside_support'] * 100:.1f} % of the "
           f"area outside the data's support, {report['timings_ms']['total']:.0f} ms")
@@ -515,7 +528,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     mesh_defaults = surface_stage.default_options()
     mesh = commands.add_parser(
-        "mesh", parents=[common], help="reconstruct the terrain surface of a cloud",
+        "mesh", parents=[common], help="reconstruct the surface of a cloud",
         description="Mesh a cloud (in metres where its units are known) and measure the mesh "
         "against the data: distance, area outside the data's support, boundary, manifold.",
     )
@@ -523,9 +536,27 @@ def build_parser() -> argparse.ArgumentParser:
     mesh.add_argument("--out", required=True, metavar="MESH.ply|MESH.obj",
                       help="the mesh, with vertex colours and confidence (PLY) or colours (OBJ)")
     mesh.add_argument("--method", choices=surface_stage.METHODS, default=mesh_defaults["method"],
-                      help="terrain: a 2.5-D height field of the ground points; poisson (CGAL), "
-                      "gpt (PCL's greedy projection), ball-pivoting (CGAL's advancing front): "
-                      "the paper's comparisons on every point (default: %(default)s)")
+                      help="screened-poisson: Verdant's screened Poisson of every point; terrain: a "
+                      "2.5-D height field of the ground points; poisson (CGAL), gpt (PCL's greedy "
+                      "projection), ball-pivoting (CGAL's advancing front): the paper's "
+                      "comparisons (default: %(default)s)")
+    mesh.add_argument("--depth", type=int, default=mesh_defaults["depth"], metavar="D",
+                      help="screened Poisson: 2^D cells across the cloud; each step up halves the "
+                      "cell and needs about four times the memory (default: %(default)s)")
+    mesh.add_argument("--trim", choices=surface_stage.TRIM_MODES, default=mesh_defaults["trim"],
+                      help="screened Poisson: auto removes the surface farther from the data than "
+                      "twice the local point spacing; none keeps the closed surface "
+                      "(default: %(default)s)")
+    mesh.add_argument("--boundary", choices=surface_stage.BOUNDARIES,
+                      default=mesh_defaults["boundary"],
+                      help="screened Poisson: the condition at the edge of the solver's cube "
+                      "(default: %(default)s, the paper's choice where data is missing)")
+    mesh.add_argument("--samples-per-node", type=float, default=mesh_defaults["samples_per_node"],
+                      metavar="N", help="screened Poisson: sparse points spread over cells that "
+                      "hold this many; raise it for noisy scans (default: %(default)s)")
+    mesh.add_argument("--screening", type=float, default=mesh_defaults["screening"],
+                      metavar="ALPHA", help="screened Poisson: weight of the points' values "
+                      "(Eq. 4's alpha); 0 is plain Poisson (default: %(default)s)")
     mesh.add_argument("--resolution", type=float, default=mesh_defaults["resolution_m"],
                       metavar="M", help="grid step; 0: twice the ground points' spacing "
                       "(default: %(default)s)")

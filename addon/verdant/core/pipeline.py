@@ -263,8 +263,20 @@ define_section(
     "The surface the plants stand on, made from every ingested cloud together; written to "
     "`mesh/terrain.ply` with vertex colours, confidence and the float64 origin.",
     [
-        Key("method", CHOICE, _mesh_defaults["method"],
-            "terrain: a 2.5-D height field of the ground points", choices=surface_stage.METHODS),
+        # The scene's surface is what plants stand on: the terrain unless the scene asks for more.
+        Key("method", CHOICE, "terrain",
+            "terrain: a 2.5-D height field of the ground points; screened-poisson: Verdant's "
+            "screened Poisson of every point (buildings and trees too); poisson, gpt, "
+            "ball-pivoting: the paper's comparisons", choices=surface_stage.METHODS),
+        Key("depth", INT, _mesh_defaults["depth"],
+            "screened Poisson: 2^depth cells across the cloud", minimum=2,
+            maximum=surface_stage.MAX_DEPTH),
+        Key("trim", CHOICE, _mesh_defaults["trim"],
+            "screened Poisson: auto removes the surface farther from the data than twice the "
+            "local point spacing; none keeps the closed surface", choices=surface_stage.TRIM_MODES),
+        Key("boundary", CHOICE, _mesh_defaults["boundary"],
+            "screened Poisson: the condition at the edge of the solver's cube",
+            choices=surface_stage.BOUNDARIES),
         Key("resolution_m", FLOAT, _mesh_defaults["resolution_m"],
             "grid step; 0: twice the ground points' median spacing", minimum=0, maximum=1e4),
         Key("ground", CHOICE, _mesh_defaults["ground"],
@@ -285,8 +297,9 @@ define_section(
 
 def _run_mesh(scene: Scene, out_dir: Path, log: Log) -> dict[str, Any]:
     section = scene.section("mesh")
-    options = {key: section[key] for key in ("method", "resolution_m", "ground", "max_gap_m",
-                                               "smoothing", "colour_neighbours")}
+    options = {key: section[key] for key in ("method", "depth", "trim", "boundary", "resolution_m",
+                                               "ground", "max_gap_m", "smoothing",
+                                               "colour_neighbours")}
     if not scene.has("ingest"):
         raise SceneError(f"{scene.path or 'scene'}: [mesh] needs clouds: add an [ingest] section")
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -312,8 +325,11 @@ def _run_mesh(scene: Scene, out_dir: Path, log: Log) -> dict[str, Any]:
     report = surface_stage.mesh_file(source, out_dir / "terrain.ply", options, units="m",
                                      reference=section["reference"])
     q = report["quality"]
-    log(f"  mesh {report['method']}: {report['triangles']} triangles at "
-        f"{report['terrain']['resolution_m']:.3g} m, mean distance {q['mean_distance_m'] * 1e3:.1f} mm, "
+    cells = (report["terrain"]["resolution_m"] if "terrain" in report
+             else report["mesher"].get("cell_size_m"))
+    detail = f" at {cells:.3g} m" if cells else ""
+    log(f"  mesh {report['method']}: {report['triangles']} triangles{detail}, "
+        f"mean distance {q['mean_distance_m'] * 1e3:.1f} mm, "
         f"{q['fraction_outside_support'] * 100:.1f} % outside the data "
         f"({report['timings_ms']['total']:.0f} ms)")
     if "reference" in report:

@@ -21,20 +21,29 @@ from .options import with_defaults
 
 Progress = Callable[[float], Any]
 
-# The methods this build has: the terrain mesher and the paper's comparisons through CGAL and
-# PCL; DESIGN.md's screened Poisson joins when it lands.
-METHODS: tuple[str, ...] = ("terrain", "poisson", "gpt", "ball-pivoting")
+# DESIGN.md's methods: Verdant's screened Poisson (the default), the 2.5-D terrain mesher, and
+# the paper's comparisons through CGAL and PCL.
+METHODS: tuple[str, ...] = ("screened-poisson", "terrain", "poisson", "gpt", "ball-pivoting")
 _COMPARISONS = {"poisson": "poisson_cgal", "gpt": "greedy_projection_pcl",
                 "ball-pivoting": "advancing_front_cgal"}
 GROUND_MODES = ("auto", "classified", "filter", "all")
+TRIM_MODES = ("auto", "none")
+BOUNDARIES = ("neumann", "dirichlet")
+MAX_DEPTH = 12
 
 
 def default_options() -> dict[str, Any]:
     """Mesh options with their defaults, taken from the native structs (one source)."""
     terrain = _native.TerrainOptions()
+    poisson = _native.ScreenedPoissonOptions()
     quality = _native.MeshQualityOptions()
     return {
-        "method": "terrain",
+        "method": "screened-poisson",
+        "depth": poisson.depth,
+        "trim": poisson.trim.name,
+        "boundary": poisson.boundary.name,
+        "samples_per_node": poisson.samples_per_node,
+        "screening": poisson.screening,
         "resolution_m": terrain.resolution_m,  # 0: twice the ground points' median spacing
         "ground": terrain.ground.name,
         "max_gap_m": terrain.max_gap_m,  # 0: five cells; negative: fill every gap
@@ -49,9 +58,16 @@ def check_options(options: dict[str, Any] | None) -> dict[str, Any]:
     effective = with_defaults(default_options(), options, "mesh")
     if effective["method"] not in METHODS:
         raise UsageError(f"mesh method '{effective['method']}' is not one of {', '.join(METHODS)}")
-    if effective["ground"] not in GROUND_MODES:
-        raise UsageError(f"ground '{effective['ground']}' is not one of {', '.join(GROUND_MODES)}")
-    for key, low in (("resolution_m", 0.0), ("smoothing", 0.0)):
+    for key, allowed in (("ground", GROUND_MODES), ("trim", TRIM_MODES), ("boundary", BOUNDARIES)):
+        if effective[key] not in allowed:
+            raise UsageError(f"{key} '{effective[key]}' is not one of {', '.join(allowed)}")
+    depth = effective["depth"]
+    if isinstance(depth, bool) or not isinstance(depth, int) or not 2 <= depth <= MAX_DEPTH:
+        raise UsageError(f"depth must be an integer from 2 to {MAX_DEPTH}, got {depth!r}")
+    spn = effective["samples_per_node"]
+    if isinstance(spn, bool) or not isinstance(spn, (int, float)) or not math.isfinite(spn) or spn <= 0:
+        raise UsageError(f"samples_per_node must be a number above 0, got {spn!r}")
+    for key, low in (("resolution_m", 0.0), ("smoothing", 0.0), ("screening", 0.0)):
         value = effective[key]
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
                 or value < low:
@@ -78,6 +94,21 @@ def terrain(cloud: Any, options: dict[str, Any] | None = None,
     o.smoothing = float(effective["smoothing"])
     o.colour_neighbours = effective["colour_neighbours"]
     return _native.terrain_mesh(cloud, o, progress)
+
+
+def screened_poisson(cloud: Any, options: dict[str, Any] | None = None,
+                     progress: Progress | None = None) -> tuple[Any, dict[str, Any]]:
+    """Verdant's screened Poisson surface of a cloud (normals estimated where it has none), and
+    the solver's report."""
+    effective = check_options(options)
+    o = _native.ScreenedPoissonOptions()
+    o.depth = effective["depth"]
+    o.trim = getattr(_native.PoissonTrim, effective["trim"])
+    o.boundary = getattr(_native.PoissonBoundary, effective["boundary"])
+    o.samples_per_node = float(effective["samples_per_node"])
+    o.screening = float(effective["screening"])
+    o.colour_neighbours = effective["colour_neighbours"]
+    return _native.screened_poisson(cloud, o, progress)
 
 
 def quality(mesh: Any, cloud: Any, samples: int = 200000) -> dict[str, Any]:
@@ -124,6 +155,12 @@ def mesh_file(path: str | os.PathLike[str], out: str | os.PathLike[str] | None,
     read_ms = (time.perf_counter() - started) * 1e3
     if effective["method"] == "terrain":
         mesh, mesher, ground = terrain(cloud, effective, progress)
+    elif effective["method"] == "screened-poisson":
+        mesh, mesher = screened_poisson(cloud, effective, progress)
+        if mesh.triangle_count == 0:
+            raise VerdantError(f"screened Poisson kept no triangles of {os.fspath(path)}: "
+                               "the surface lies nowhere near the points (try --trim none to see it)")
+        ground = cloud
     else:
         mesh, mesher = getattr(_native, _COMPARISONS[effective["method"]])(cloud)
         if mesh.triangle_count == 0:
@@ -145,6 +182,17 @@ def mesh_file(path: str | os.PathLike[str], out: str | os.PathLike[str] | None,
     if effective["method"] == "terrain" and not mesher["solver_converged"]:
         warnings.append(f"the height solver stopped after {mesher['solver_iterations']} iterations "
                         "without converging: heights in large filled gaps may be rough")
+    if mesher.get("normals_reoriented"):
+        warnings.append("the cloud's normals pointed against their neighbours' (more than a fifth "
+                        "of neighbouring pairs): propagated PCA normals were used instead")
+    if mesher.get("inward_normals_flipped"):
+        warnings.append("the cloud's normals all point inward: the surface was turned to face out")
+    if effective["method"] == "screened-poisson" and not mesher["solver_converged"]:
+        stuck = [d for d in mesher["depths"] if not d["converged"]]
+        warnings.append("the Poisson solver did not converge at depth " +
+                        ", ".join(f"{d['depth']} (residual {d['relative_residual']:.1e} after "
+                                  f"{d['iterations']} iterations)" for d in stuck) +
+                        ": the surface may be rough there")
     if placed["units"] == "unknown":
         warnings.append("the cloud's units are unknown: distances are in its own units (give --units)")
     report: dict[str, Any] = {

@@ -47,7 +47,13 @@ def write_cloud(path: Path, points: np.ndarray, colours=None, origin=(0.0, 0.0, 
     ("resolution_m", -1.0, "at least 0"),
     ("smoothing", float("inf"), "smoothing must be"),
     ("colour_neighbours", 0, "at least 1"),
-    ("depth", 8, "unknown mesh option"),
+    ("depth", 13, "depth must be an integer from 2 to 12"),
+    ("depth", 7.5, "depth must be an integer"),
+    ("trim", "tidy", "not one of"),
+    ("boundary", "periodic", "not one of"),
+    ("samples_per_node", 0, "above 0"),
+    ("screening", -1.0, "at least 0"),
+    ("iso", 0.5, "unknown mesh option"),
 ])
 def test_bad_options_name_the_key(key, value, words):
     with pytest.raises(UsageError, match=words):
@@ -96,7 +102,7 @@ def test_cli_mesh_writes_ply_and_obj_with_the_report(tmp_path):
     points = hill(20000)
     colours = rng.integers(0, 255, (len(points), 3), dtype=np.uint8)
     cloud = write_cloud(tmp_path / "site.ply", points, colours)
-    result = verdant("mesh", cloud, "--ground", "all", "--units", "m",
+    result = verdant("mesh", cloud, "--method", "terrain", "--ground", "all", "--units", "m",
                      "--out", tmp_path / "terrain.ply", "--json", tmp_path / "r.json")
     assert result.returncode == 0, result.stderr
     report = json.loads((tmp_path / "r.json").read_text())
@@ -109,7 +115,7 @@ def test_cli_mesh_writes_ply_and_obj_with_the_report(tmp_path):
     header = (tmp_path / "terrain.ply").read_bytes()[:600].decode("latin-1")
     assert "element face" in header and "property uchar red" in header
     assert "property float confidence" in header
-    obj = verdant("mesh", cloud, "--ground", "all", "--out", tmp_path / "terrain.obj")
+    obj = verdant("mesh", cloud, "--method", "terrain", "--ground", "all", "--out", tmp_path / "terrain.obj")
     assert obj.returncode == 0, obj.stderr
     text = (tmp_path / "terrain.obj").read_text()
     assert "# verdant_origin" in text and text.count("\nf ") == report["triangles"]
@@ -119,9 +125,12 @@ def test_cli_mesh_writes_ply_and_obj_with_the_report(tmp_path):
     (["--out", "x.stl"], 2, "give a .ply or .obj file name"),
     (["--out", "x.ply", "--method", "marching-cubes"], 2, "invalid choice"),
     (["--out", "x.ply", "--resolution", "-2"], 2, "resolution_m must be"),
-    (["--out", "x.ply", "--ground", "classified"], 1, "no point is classified as ground"),
-    (["--out", "x.ply", "--resolution", "0.00001", "--ground", "all"], 1,
+    (["--out", "x.ply", "--method", "terrain", "--ground", "classified"], 1,
+     "no point is classified as ground"),
+    (["--out", "x.ply", "--method", "terrain", "--resolution", "0.00001", "--ground", "all"], 1,
      "use a resolution of at least"),
+    (["--out", "x.ply", "--depth", "1"], 2, "depth must be an integer from 2 to 12"),
+    (["--out", "x.ply", "--trim", "tidy"], 2, "invalid choice"),
 ])
 def test_cli_mesh_bad_input(tmp_path, args, status, words):
     cloud = write_cloud(tmp_path / "site.ply", hill(3000))
@@ -133,12 +142,16 @@ def test_cli_mesh_bad_input(tmp_path, args, status, words):
 
 def test_too_few_points_is_a_clear_error(tmp_path):
     cloud = write_cloud(tmp_path / "two.ply", np.array([[0.0, 0, 0], [1, 1, 0]]))
-    result = verdant("mesh", cloud, "--ground", "all", "--out", tmp_path / "m.ply")
+    result = verdant("mesh", cloud, "--method", "terrain", "--ground", "all", "--out", tmp_path / "m.ply")
     assert result.returncode == 1 and "a terrain needs at least 3" in result.stderr
+    result = verdant("mesh", cloud, "--out", tmp_path / "m.ply")
+    assert result.returncode == 1 and "screened Poisson needs at least 32 points" in result.stderr
+    assert not (tmp_path / "m.ply").exists()
 
 
 def test_autzen_terrain_from_its_ground_class(tmp_path):
-    report = surface.mesh_file(shared_file("pdal-autzen/autzen_trim.las"), tmp_path / "a.ply")
+    report = surface.mesh_file(shared_file("pdal-autzen/autzen_trim.las"), tmp_path / "a.ply",
+                               {"method": "terrain"})
     assert report["units"] == "m"  # converted from the file's feet
     assert report["terrain"]["ground_source"] == "classification"
     q = report["quality"]
@@ -147,11 +160,23 @@ def test_autzen_terrain_from_its_ground_class(tmp_path):
     assert (tmp_path / "a.ply").is_file()
 
 
+def test_autzen_with_default_options_stays_on_its_data(tmp_path):
+    # The target: the whole park (ground, trees, roofs) by the default method, screened
+    # Poisson trimmed automatically, keeps under 1 % of its area outside the data's support.
+    report = surface.mesh_file(shared_file("pdal-autzen/autzen_trim.las"), tmp_path / "a.ply")
+    assert report["method"] == "screened-poisson" and report["options"]["trim"] == "auto"
+    mesher, q = report["mesher"], report["quality"]
+    assert mesher["solver_converged"] and mesher["normals_estimated"]
+    assert mesher["triangles_trimmed"] > 0
+    assert q["fraction_outside_support"] < 0.01 and q["manifold"]
+    assert report["has_color"]
+
+
 def test_read_mesh_round_trips_what_mesh_writes(tmp_path):
     origin = (600000.0, 3000000.0, 5.0)
     cloud = write_cloud(tmp_path / "site.ply", hill(5000) + origin,
                         np.full((5000, 3), 90, dtype=np.uint8), origin=origin)
-    surface.mesh_file(cloud, tmp_path / "m.ply", {"ground": "all"})
+    surface.mesh_file(cloud, tmp_path / "m.ply", {"method": "terrain", "ground": "all"})
     mesh = surface.read_mesh(tmp_path / "m.ply")
     assert mesh["origin"] == list(origin)
     assert mesh["triangles"].dtype == np.uint32 and mesh["triangles"].shape[1] == 3
@@ -210,6 +235,38 @@ def test_cli_comparison_methods_mesh_a_sphere(tmp_path, method):
     assert report["quality"]["mean_distance_m"] < 0.02
     mesh = surface.read_mesh(tmp_path / "ball_mesh.ply")
     assert (mesh["colors"] == 200).all()
+
+
+def test_cli_screened_poisson_closes_a_sphere_or_trims_it(tmp_path):
+    cloud = write_cloud(tmp_path / "ball.ply", sphere_points(4000), np.full((4000, 3), 120, np.uint8))
+    result = verdant("mesh", cloud, "--units", "m", "--depth", "6", "--trim", "none",
+                     "--out", tmp_path / "closed.ply", "--json", tmp_path / "closed.json")
+    assert result.returncode == 0, result.stderr
+    assert "screened Poisson, depth 6" in result.stdout and "no normals" in result.stderr
+    closed = json.loads((tmp_path / "closed.json").read_text())
+    assert closed["method"] == "screened-poisson" and closed["quality"]["watertight"]
+    assert [d["depth"] for d in closed["mesher"]["depths"]] == [5, 6]
+    assert all(d["converged"] for d in closed["mesher"]["depths"])
+    assert closed["mesher"]["triangles_trimmed"] == 0
+    mesh = surface.read_mesh(tmp_path / "closed.ply")
+    radius = np.linalg.norm(mesh["vertices"].astype(float), axis=1)
+    assert np.abs(radius - 1).max() < 0.01 and (mesh["colors"] == 120).all()
+    # The sphere is all data: trimming takes almost nothing from it.
+    result = verdant("mesh", cloud, "--units", "m", "--depth", "6", "--boundary", "dirichlet",
+                     "--out", tmp_path / "trimmed.ply", "--json", tmp_path / "trimmed.json")
+    assert result.returncode == 0, result.stderr
+    trimmed = json.loads((tmp_path / "trimmed.json").read_text())
+    assert trimmed["triangles"] > 0.99 * closed["triangles"]
+
+
+def test_screened_poisson_of_open_ground_is_trimmed_to_it(tmp_path):
+    # A one-sided hill: Poisson closes it into a slab; --trim auto keeps the hill alone.
+    cloud = write_cloud(tmp_path / "hill.ply", hill(20000))
+    report = surface.mesh_file(cloud, tmp_path / "m.ply", {"depth": 7}, units="m")
+    q = report["quality"]
+    assert q["fraction_outside_support"] < 0.01 and q["manifold"] and not q["watertight"]
+    assert q["area_m2"] == pytest.approx(600, rel=0.08)  # 30 m x 20 m, a gentle hill
+    assert q["mean_distance_m"] < 0.05
 
 
 def test_poisson_refuses_an_open_one_sided_cloud(tmp_path):
