@@ -167,24 +167,41 @@ int splat_depth(double spacing, double samples_per_node, int depth) {
   return std::max(std::min(kBaseDepth, depth), depth - coarser);
 }
 
-// Nodes the finest depth will hold, from the cells the points splat into: a splat at depth l
-// reaches (2^(D-l) + 1) finest nodes either side in every direction, the surface passes through
-// it as a sheet, and b widens the band by one node each side.
+// The memory a reconstruction needs, from the size of the finest band (the corners of the
+// cells that hold points and one ring round them), counted in bricks of 4^3 nodes with one bit
+// each so that the count costs little even where the real thing would not fit. Everything a
+// finest node brings (maps, values, 27 neighbours and coefficients, the solver's vectors, the
+// coarser depths, the extraction's cells) came to 500-570 bytes measured on the bunny at depths
+// 8 and 9; 600 keeps to the safe side.
 double estimate_memory(const std::vector<Sample>& samples, int depth) {
+  const int n = 1 << depth;
   KeySet cells;
-  double nodes = 0.0;
   for (const auto& s : samples) {
-    const int n = 1 << s.depth;
     const auto cw = cell_weights(s.q, n);
-    const Key k = pack(cw.cell[0], cw.cell[1], cw.cell[2]) ^ (static_cast<Key>(s.depth) << 60);
-    if (!cells.insert(k).second) continue;
-    const double r = std::ldexp(1.0, depth - s.depth);
-    nodes += r * r * (2.0 * r + 4.0);
+    cells.insert(pack(cw.cell[0], cw.cell[1], cw.cell[2]));
   }
-  // Per finest node: the maps, values, the 27 neighbours and coefficients, the solver's vectors;
-  // the coarser depths add about a seventh.
-  constexpr double kBytesPerNode = 8 + 16 + 8 + 27 * 4 + 27 * 4 + 6 * 8 + 16 * 4;
-  return nodes * kBytesPerNode * 8.0 / 7.0 + static_cast<double>(samples.size()) * 96.0;
+  KeyMap<std::uint64_t> bricks;
+  for (Key k : cells) {
+    const auto c = unpack(k);
+    std::array<int, 3> lo{}, hi{};
+    for (int a = 0; a < 3; ++a) {
+      lo[static_cast<std::size_t>(a)] = std::max(c[static_cast<std::size_t>(a)] - 1, 0);
+      hi[static_cast<std::size_t>(a)] = std::min(c[static_cast<std::size_t>(a)] + 2, n);
+    }
+    for (int bz = lo[2] >> 2; bz <= hi[2] >> 2; ++bz)
+      for (int by = lo[1] >> 2; by <= hi[1] >> 2; ++by)
+        for (int bx = lo[0] >> 2; bx <= hi[0] >> 2; ++bx) {
+          std::uint64_t mask = 0;
+          for (int z = std::max(lo[2], 4 * bz); z <= std::min(hi[2], 4 * bz + 3); ++z)
+            for (int y = std::max(lo[1], 4 * by); y <= std::min(hi[1], 4 * by + 3); ++y)
+              for (int x = std::max(lo[0], 4 * bx); x <= std::min(hi[0], 4 * bx + 3); ++x)
+                mask |= std::uint64_t{1} << ((x & 3) + 4 * (y & 3) + 16 * (z & 3));
+          bricks[pack(bx, by, bz)] |= mask;
+        }
+  }
+  double nodes = 0.0;
+  for (const auto& [k, mask] : bricks) nodes += __builtin_popcountll(mask);
+  return nodes * 600.0 + static_cast<double>(samples.size()) * 160.0;
 }
 
 std::vector<Sample> make_samples(const std::vector<Eigen::Vector3d>& points, const std::vector<Eigen::Vector3d>& normals,
@@ -445,9 +462,30 @@ TriangleMesh screened_poisson(const PointCloud& input, const ScreenedPoissonOpti
   const int base = std::min(kBaseDepth, depth);
   const std::size_t level_count = static_cast<std::size_t>(depth - base + 1);
 
-  // V: each point's inward normal times its area, splatted at its depth into the hat basis
-  // (coefficient = a_p n_p B_j(p) / int B_j), then carried to the finest depth exactly by the
-  // two-scale relation of the hats (a coarse hat is the fine hats with weights 1/2, 1, 1/2).
+  // The nodes each depth above the base solves for: the corners of the cells that hold points
+  // and one ring round them (where b lives), as an octree refined round every sample.
+  std::vector<std::vector<Key>> band(level_count);
+  for (std::size_t li = 1; li < level_count; ++li) {
+    const int n = 1 << (base + static_cast<int>(li));
+    KeySet occupied;
+    for (const auto& s : samples) {
+      const auto cw = cell_weights(s.q, n);
+      occupied.insert(pack(cw.cell[0], cw.cell[1], cw.cell[2]));
+    }
+    KeySet nodes;
+    nodes.reserve(occupied.size() * 8);
+    for (Key k : occupied) {
+      const auto c = unpack(k);
+      for (int z = std::max(c[2] - 1, 0); z <= std::min(c[2] + 2, n); ++z)
+        for (int y = std::max(c[1] - 1, 0); y <= std::min(c[1] + 2, n); ++y)
+          for (int x = std::max(c[0] - 1, 0); x <= std::min(c[0] + 2, n); ++x) nodes.insert(pack(x, y, z));
+    }
+    band[li].assign(nodes.begin(), nodes.end());
+    std::sort(band[li].begin(), band[li].end());  // a fixed order: the same answer every run
+  }
+
+  // V: each point's inward normal times its area, splatted at its own depth into the hat basis
+  // (coefficient = a_p n_p B_j(p) / int B_j).
   std::vector<KeyMap<Eigen::Vector3d>> field(level_count);
   for (const auto& s : samples) {
     const std::size_t li = static_cast<std::size_t>(s.depth - base);
@@ -459,60 +497,99 @@ TriangleMesh screened_poisson(const PointCloud& input, const ScreenedPoissonOpti
       field[li].try_emplace(k, Eigen::Vector3d::Zero()).first.value() -= s.n * (s.area * cw.w[c] / h3);
     }
   }
-  for (std::size_t li = 0; li + 1 < level_count; ++li) {
-    const int fine_n = 1 << (base + static_cast<int>(li) + 1);
-    for (const auto& [k, v] : field[li]) {
-      const auto c = unpack(k);
-      for (int ex = -1; ex <= 1; ++ex)
-        for (int ey = -1; ey <= 1; ++ey)
-          for (int ez = -1; ez <= 1; ++ez) {
-            const int fx = 2 * c[0] + ex, fy = 2 * c[1] + ey, fz = 2 * c[2] + ez;
-            if (fx < 0 || fy < 0 || fz < 0 || fx > fine_n || fy > fine_n || fz > fine_n) continue;
-            const double w = (ex ? 0.5 : 1.0) * (ey ? 0.5 : 1.0) * (ez ? 0.5 : 1.0);
-            field[li + 1].try_emplace(pack(fx, fy, fz), Eigen::Vector3d::Zero()).first.value() += w * v;
-          }
-    }
-    KeyMap<Eigen::Vector3d>().swap(field[li]);
-  }
 
-  // b at the finest depth, b_i = sum_j v_j . int B_j grad B_i, then at each coarser depth by the
-  // transpose of the two-scale relation (exact: the coarse hats are combinations of fine ones).
+  // b_i = int V . grad B_i at every depth. With W_l the splats of depths <= l carried to depth l
+  // by the two-scale relation of the hats (a coarse hat is the fine hats weighted 1/2, 1, 1/2)
+  // and G_l the stencil int B_j grad B_i, b_l = G_l W_l + R_l, where R_l = P^T (G_{l+1} V_{l+1} +
+  // R_{l+1}) brings in the finer splats by the transpose of that relation: exactly the b of the
+  // finest depth restricted, without carrying coarse splats to depths that do not need them.
+  const auto stencil = [](int ex, int ey, int ez, int n) {
+    // int B_{i+e} grad B_i: along an axis -e / 2, across it the mass (2h/3, or h/6 one off).
+    const double h = 1.0 / n, m0 = 2.0 * h / 3.0, m1 = h / 6.0;
+    const double mx = ex ? m1 : m0, my = ey ? m1 : m0, mz = ez ? m1 : m0;
+    return Eigen::Vector3d(-0.5 * ex * my * mz, -0.5 * ey * mx * mz, -0.5 * ez * mx * my);
+  };
   std::vector<KeyMap<double>> rhs_field(level_count);
-  {
-    const int n = 1 << depth;
-    const double h = 1.0 / n;
-    const double m0 = 2.0 * h / 3.0, m1 = h / 6.0;
-    for (const auto& [k, v] : field.back()) {
+  for (std::size_t li = level_count - 1; li > 0; --li) {
+    // F = G_l V_l + R_l, then R_{l-1} = P^T F.
+    const int n = 1 << (base + static_cast<int>(li));
+    KeyMap<double> f = rhs_field[li];
+    for (const auto& [k, v] : field[li]) {
       const auto j = unpack(k);
-      for (int ex = -1; ex <= 1; ++ex)
+      for (int ez = -1; ez <= 1; ++ez)
         for (int ey = -1; ey <= 1; ++ey)
-          for (int ez = -1; ez <= 1; ++ez) {
-            // e = j - i; int B_j B_i' = -e / 2 along the axis, the mass across it.
-            const int ix = j[0] - ex, iy = j[1] - ey, iz = j[2] - ez;
-            if (ix < 0 || iy < 0 || iz < 0 || ix > n || iy > n || iz > n) continue;
-            const double mx = ex ? m1 : m0, my = ey ? m1 : m0, mz = ez ? m1 : m0;
-            const double b = -0.5 * ex * my * mz * v[0] - 0.5 * ey * mx * mz * v[1] - 0.5 * ez * mx * my * v[2];
-            rhs_field.back()[pack(ix, iy, iz)] += b;
+          for (int ex = -1; ex <= 1; ++ex) {
+            const int x = j[0] - ex, y = j[1] - ey, z = j[2] - ez;
+            if (x < 0 || y < 0 || z < 0 || x > n || y > n || z > n) continue;
+            f[pack(x, y, z)] += stencil(ex, ey, ez, n).dot(v);
           }
     }
-    KeyMap<Eigen::Vector3d>().swap(field.back());
-  }
-  for (std::size_t li = level_count - 1; li > 0; --li) {
-    const int coarse_n = 1 << (base + static_cast<int>(li) - 1);
-    for (const auto& [k, b] : rhs_field[li]) {
-      const auto f = unpack(k);
-      const int xs[2] = {f[0] >> 1, (f[0] + 1) >> 1}, ys[2] = {f[1] >> 1, (f[1] + 1) >> 1},
-                zs[2] = {f[2] >> 1, (f[2] + 1) >> 1};
-      const int nx = (f[0] & 1) + 1, ny = (f[1] & 1) + 1, nz = (f[2] & 1) + 1;
+    const int coarse_n = n / 2;
+    for (const auto& [k, b] : f) {
+      const auto c = unpack(k);
+      const int xs[2] = {c[0] >> 1, (c[0] + 1) >> 1}, ys[2] = {c[1] >> 1, (c[1] + 1) >> 1},
+                zs[2] = {c[2] >> 1, (c[2] + 1) >> 1};
+      const int nx = (c[0] & 1) + 1, ny = (c[1] & 1) + 1, nz = (c[2] & 1) + 1;
       const double w = 1.0 / (nx * ny * nz);
       for (int a = 0; a < nx; ++a)
-        for (int c = 0; c < ny; ++c)
+        for (int q = 0; q < ny; ++q)
           for (int e = 0; e < nz; ++e) {
-            if (xs[a] > coarse_n || ys[c] > coarse_n || zs[e] > coarse_n) continue;
-            rhs_field[li - 1][pack(xs[a], ys[c], zs[e])] += w * b;
+            if (xs[a] > coarse_n || ys[q] > coarse_n || zs[e] > coarse_n) continue;
+            rhs_field[li - 1][pack(xs[a], ys[q], zs[e])] += w * b;
           }
     }
   }
+  // W_l at a node: the node's own splat plus the coarser W interpolated there; memoised, since
+  // each node is asked for by its 27 neighbours.
+  std::vector<KeyMap<Eigen::Vector3d>> carried(level_count);
+  struct Carry {
+    const std::vector<KeyMap<Eigen::Vector3d>>& field;
+    std::vector<KeyMap<Eigen::Vector3d>>& memo;
+    Eigen::Vector3d operator()(std::size_t li, int x, int y, int z) {
+      const Key k = pack(x, y, z);
+      const auto found = memo[li].find(k);
+      if (found != memo[li].end()) return found->second;
+      Eigen::Vector3d w = Eigen::Vector3d::Zero();
+      const auto own = field[li].find(k);
+      if (own != field[li].end()) w = own->second;
+      if (li > 0) {
+        const int xs[2] = {x >> 1, (x + 1) >> 1}, ys[2] = {y >> 1, (y + 1) >> 1}, zs[2] = {z >> 1, (z + 1) >> 1};
+        const int nx = (x & 1) + 1, ny = (y & 1) + 1, nz = (z & 1) + 1;
+        Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+        for (int a = 0; a < nx; ++a)
+          for (int b = 0; b < ny; ++b)
+            for (int c = 0; c < nz; ++c) sum += (*this)(li - 1, xs[a], ys[b], zs[c]);
+        w += sum / (nx * ny * nz);
+      }
+      memo[li].emplace(k, w);
+      return w;
+    }
+  } carry{field, carried};
+  for (std::size_t li = 0; li < level_count; ++li) {
+    const int n = 1 << (base + static_cast<int>(li));
+    std::vector<Key> all;
+    if (li == 0) {
+      for (int z = 0; z <= n; ++z)
+        for (int y = 0; y <= n; ++y)
+          for (int x = 0; x <= n; ++x) all.push_back(pack(x, y, z));
+    }
+    const std::vector<Key>& nodes = li == 0 ? all : band[li];
+    KeyMap<double>& rhs = rhs_field[li];
+    for (Key k : nodes) {
+      const auto i = unpack(k);
+      double b = 0.0;
+      for (int ez = -1; ez <= 1; ++ez)
+        for (int ey = -1; ey <= 1; ++ey)
+          for (int ex = -1; ex <= 1; ++ex) {
+            const int x = i[0] + ex, y = i[1] + ey, z = i[2] + ez;
+            if (x < 0 || y < 0 || z < 0 || x > n || y > n || z > n) continue;
+            b += stencil(ex, ey, ez, n).dot(carry(li, x, y, z));
+          }
+      rhs[k] += b;
+    }
+  }
+  std::vector<KeyMap<Eigen::Vector3d>>().swap(carried);
+  std::vector<KeyMap<Eigen::Vector3d>>().swap(field);
   report.phase_ms.push_back({"splatting", lap()});
   reporter.update(0.15);
 
@@ -532,7 +609,7 @@ TriangleMesh screened_poisson(const PointCloud& input, const ScreenedPoissonOpti
     const auto start_value = [&](int x, int y, int z) {
       return li == 0 ? 0.0 : from_coarser(levels, li, x, y, z);
     };
-    // Unknowns: every node at the base (but a Dirichlet boundary), else the support of b.
+    // Unknowns: every node at the base (but a Dirichlet boundary), else the band.
     if (li == 0) {
       for (int z = 0; z <= n; ++z)
         for (int y = 0; y <= n; ++y)
@@ -540,19 +617,13 @@ TriangleMesh screened_poisson(const PointCloud& input, const ScreenedPoissonOpti
             if (!(dirichlet && on_boundary(x, y, z))) level.add(pack(x, y, z), 0.0);
           }
     } else {
-      std::vector<Key> support;
-      support.reserve(rhs_field[li].size());
-      for (const auto& [k, b] : rhs_field[li]) {
+      level.keys.reserve(band[li].size() * 3 / 2);
+      level.x.reserve(band[li].size() * 3 / 2);
+      for (Key k : band[li]) {
         const auto c = unpack(k);
-        if (!(dirichlet && on_boundary(c[0], c[1], c[2]))) support.push_back(k);
+        if (!(dirichlet && on_boundary(c[0], c[1], c[2]))) level.add(k, start_value(c[0], c[1], c[2]));
       }
-      std::sort(support.begin(), support.end());  // a fixed order: the same answer every run
-      level.keys.reserve(support.size() * 3 / 2);
-      level.x.reserve(support.size() * 3 / 2);
-      for (Key k : support) {
-        const auto c = unpack(k);
-        level.add(k, start_value(c[0], c[1], c[2]));
-      }
+      std::vector<Key>().swap(band[li]);
     }
     level.unknowns = level.keys.size();
     const std::size_t m = level.unknowns;

@@ -266,8 +266,11 @@ TEST(ScreenedPoisson, ADepthBeyondTheMemoryIsRefusedWithTheEstimate) {
   o.depth = 10;
   o.max_memory_bytes = 64.0 * 1024 * 1024;
   EXPECT_GT(screened_poisson_memory(cloud, 10), o.max_memory_bytes);
-  // Each depth needs about four times the last: the estimate grows with the surface's cells.
-  EXPECT_GT(screened_poisson_memory(cloud, 9), 2.5 * screened_poisson_memory(cloud, 8));
+  // While the cells are coarser than the points' spacing, each depth needs about four times the
+  // last (the surface's cells); once every point has cells of its own, the band grows with the
+  // points alone.
+  EXPECT_GT(screened_poisson_memory(cloud, 6), 3.0 * screened_poisson_memory(cloud, 5));
+  EXPECT_GT(screened_poisson_memory(cloud, 10), screened_poisson_memory(cloud, 9));
   ScreenedPoissonReport report;
   try {
     screened_poisson(cloud, o, report);
