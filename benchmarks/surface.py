@@ -1,7 +1,9 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """bench surface: Verdant's surfaces against their peers, in one run on the same points.
 
-So far: the terrain mesher on the ground points of airborne LiDAR (pdal-autzen, its ASPRS
+Verdant's screened Poisson on the merged bunny against Open3D's (the issue's targets: distance
+to bun_zipper.ply and the time of the whole command), the paper's Fig. 9 comparison, and the
+terrain mesher on the ground points of airborne LiDAR (pdal-autzen, its ASPRS
 ground class, in metres) and of the built-in demo park, against Open3D's screened Poisson on
 the same points (normals from 16 neighbours oriented by its consistent tangent plane, depth 8,
 the vertices of lowest 2 % density removed: the issue's recipe), timed from the points to the
@@ -14,6 +16,8 @@ spacings from every point.
 
 from __future__ import annotations
 
+import json
+import subprocess
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -23,6 +27,7 @@ import numpy as np
 from benchmarks.driver import Bench, data_dir, time_python
 
 BASELINE = "Verdant terrain (Python)"
+VERDANT = Path(__file__).resolve().parents[1] / "bin" / "verdant"
 SAMPLES = 200000
 
 
@@ -127,7 +132,10 @@ def _figure9(bench: Bench, o3d, scenes: list[tuple[str, Any, Any]]) -> list[dict
     from verdant import _native
     from verdant.core.errors import VerdantError
 
-    methods = [("gpt (PCL)", _native.greedy_projection_pcl),
+    from verdant.core import surface
+
+    methods = [("screened poisson (Verdant), depth 8", lambda c: surface.screened_poisson(c, {"depth": 8})),
+               ("gpt (PCL)", _native.greedy_projection_pcl),
                ("ball-pivoting (CGAL advancing front)", _native.advancing_front_cgal),
                ("poisson (CGAL)", _native.poisson_cgal)]
     rows = []
@@ -176,6 +184,94 @@ def _figure9(bench: Bench, o3d, scenes: list[tuple[str, Any, Any]]) -> list[dict
     return rows
 
 
+def _bunny_target(bench: Bench, o3d, merged, reference, tmp: Path) -> dict[str, Any]:
+    """The issue's bunny targets: at depth 8, a distance to bun_zipper.ply no worse than
+    Open3D's, and the whole command (``bin/verdant mesh``: read, normals, solve, trim, colour,
+    measure, write) no slower than Open3D's normals + Poisson from points in memory."""
+    from verdant import _native
+    from verdant.core import surface
+
+    case = "merged bunny, 1 mm, no normals, depth 8"
+    bench.describe_case(case, points=len(merged))
+    cloud_file, mesh_file, report_file = tmp / "merged.ply", tmp / "ours.ply", tmp / "ours.json"
+    _native.write_ply(merged, str(cloud_file), _native.PlyWriteOptions())
+    held: dict[str, Any] = {}
+
+    def command():
+        result = subprocess.run([str(VERDANT), "mesh", str(cloud_file), "--out", str(mesh_file), "--depth", "8",
+                                 "--units", "m", "--json", str(report_file)],
+                                capture_output=True, text=True, encoding="utf-8", check=False)
+        if result.returncode != 0:
+            raise RuntimeError(f"bin/verdant mesh failed: {result.stderr.strip()}")
+
+    def in_process():
+        held["ours"] = surface.screened_poisson(merged, {"depth": 8})
+
+    def open3d():
+        held["o3d"] = _open3d_poisson(o3d, merged)
+
+    repeat = max(1, min(bench.repeat, 5))
+    rows = {"command": time_python(command, repeat), "in_process": time_python(in_process, repeat),
+            "open3d": time_python(open3d, max(1, min(bench.repeat, 3)))}
+    bench.add(case, "bin/verdant mesh --depth 8 (whole command)", len(merged), rows["command"])
+    bench.add(case, "Verdant screened Poisson (Python, points in memory)", len(merged), rows["in_process"])
+    bench.add(case, f"Open3D {o3d.__version__} normals + screened Poisson", len(merged), rows["open3d"])
+    mesh, report = held["ours"]
+    ours = _o3d_mesh(o3d, mesh.vertices, mesh.triangles)
+    out = {
+        "case": case,
+        "command_ms": float(np.median(rows["command"])),
+        "in_process_ms": float(np.median(rows["in_process"])),
+        "open3d_ms": float(np.median(rows["open3d"])),
+        "distance_mm": _surface_distance(o3d, ours, reference) * 1e3,
+        "open3d_distance_mm": _surface_distance(o3d, held["o3d"], reference) * 1e3,
+        "triangles": mesh.triangle_count, "open3d_triangles": len(held["o3d"].triangles),
+        "phase_ms": report["phase_ms"], "depths": report["depths"],
+        "command_report": json.loads(report_file.read_text())["timings_ms"],
+    }
+    lines = ["| | Verdant | Open3D | target | met |", "| --- | ---: | ---: | --- | --- |",
+             f"| distance to bun_zipper.ply, mm | {out['distance_mm']:.3f} | {out['open3d_distance_mm']:.3f} | "
+             f"no worse than Open3D | {'yes' if out['distance_mm'] <= out['open3d_distance_mm'] else 'no'} |",
+             f"| time, ms (Verdant: the whole command) | {out['command_ms']:.0f} | {out['open3d_ms']:.0f} | "
+             f"no slower than Open3D | {'yes' if out['command_ms'] <= out['open3d_ms'] else 'no'} |",
+             f"| time, ms (Verdant: points in memory) | {out['in_process_ms']:.0f} | {out['open3d_ms']:.0f} | - | - |",
+             f"| triangles | {out['triangles']:,} | {out['open3d_triangles']:,} | - | - |"]
+    out["markdown"] = "\n".join(lines)
+    bench.log("\nScreened Poisson on the merged bunny, depth 8:\n")
+    bench.log(out["markdown"])
+    bench.log("phases (ms): " + ", ".join(f"{k} {v:.0f}" for k, v in report["phase_ms"].items()))
+    return out
+
+
+def _autzen_default(bench: Bench) -> dict[str, Any]:
+    """The issue's autzen target: `bin/verdant mesh` with default options (screened Poisson,
+    depth 8, --trim auto) on the whole park keeps under 1 % of its area outside the support."""
+    from verdant.core import surface
+
+    with tempfile.TemporaryDirectory(prefix="verdant-bench-") as tmp:
+        held: dict[str, Any] = {}
+
+        def ours():
+            held["report"] = surface.mesh_file(data_dir() / "pdal-autzen" / "autzen_trim.las",
+                                               Path(tmp) / "autzen.ply")
+
+        samples = time_python(ours, 1)
+    report = held["report"]
+    case = "autzen, every point, default options"
+    bench.describe_case(case, points=report["mesher"]["points_used"])
+    bench.add(case, "bin/verdant mesh defaults (Python)", report["mesher"]["points_used"], samples)
+    q = report["quality"]
+    out = {"case": case, "ms": float(np.median(samples)), "triangles": report["triangles"],
+           "triangles_trimmed": report["mesher"]["triangles_trimmed"],
+           "fraction_outside_support": q["fraction_outside_support"], "manifold": q["manifold"],
+           "mean_distance_m": q["mean_distance_m"]}
+    bench.log(f"\nautzen with default options: {out['triangles']:,} triangles "
+              f"({out['triangles_trimmed']:,} trimmed), {out['fraction_outside_support'] * 100:.2f} % of the "
+              f"area outside the support (target < 1 %), mean distance {out['mean_distance_m'] * 1e3:.0f} mm, "
+              f"{out['ms']:.0f} ms")
+    return out
+
+
 def run(bench: Bench) -> None:
     from verdant.core import surface
 
@@ -217,6 +313,9 @@ def run(bench: Bench) -> None:
     bench.log(bench.extra["quality_markdown"])
 
     merged, reference = _merged_bunny(o3d)
+    with tempfile.TemporaryDirectory(prefix="verdant-bench-") as tmp:
+        bench.extra["bunny_target"] = _bunny_target(bench, o3d, merged, reference, Path(tmp))
+    bench.extra["autzen_default"] = _autzen_default(bench)
     autzen_ground = None
     with tempfile.TemporaryDirectory(prefix="verdant-bench-") as tmp:
         autzen_ground = _ground_cases(Path(tmp))[0][1]

@@ -255,6 +255,8 @@ class VERDANT_OT_make_terrain(_Step, bpy.types.Operator):
         flow.remember(context.scene, "mesh", {
             "triangles": report["triangles"], "method": report["method"],
             "resolution_m": report.get("terrain", {}).get("resolution_m"),
+            "depth": report["options"]["depth"],
+            "trimmed": report.get("mesher", {}).get("triangles_trimmed"),
             "mean_distance_m": q["mean_distance_m"],
             "outside_support": q["fraction_outside_support"], "warnings": report["warnings"]})
         for warning in report["warnings"]:

@@ -101,16 +101,26 @@ class VIEW3D_PT_verdant_surface(_VerdantPanel, bpy.types.Panel):
         layout = self.layout
         mesh = context.scene.verdant.mesh
         column = layout.column(align=True)
-        for name in ("method", "resolution_m", "ground", "max_gap_m", "smoothing",
-                     "colour_neighbours"):
+        column.prop(mesh, "method")
+        # Only the method's own settings: depth and trimming for screened Poisson, the grid and
+        # its gaps for the terrain; the comparisons have none.
+        if mesh.method == "screened-poisson":
+            names = ("depth", "trim", "boundary")
+        elif mesh.method == "terrain":
+            names = ("resolution_m", "ground", "max_gap_m", "smoothing")
+        else:
+            names = ()
+        for name in names + ("colour_neighbours",):
             column.prop(mesh, name)
         layout.operator(VERDANT_OT_make_terrain.bl_idname, icon="MESH_GRID")
         report = flow.recalled(context.scene, "mesh")
         if report:
-            _report_lines(layout, [
-                f"{report['triangles']:,} triangles ({report['method']})",
-                f"mean distance to the scans {report['mean_distance_m'] * 1e3:.1f} mm",
-                f"{report['outside_support'] * 100:.1f} % of the surface away from the data"])
+            lines = [f"{report['triangles']:,} triangles ({report['method']})"]
+            if report.get("trimmed") is not None:
+                lines.append(f"depth {report['depth']}, {report['trimmed']:,} triangles trimmed")
+            lines += [f"mean distance to the scans {report['mean_distance_m'] * 1e3:.1f} mm",
+                      f"{report['outside_support'] * 100:.1f} % of the surface away from the data"]
+            _report_lines(layout, lines)
 
 
 class VIEW3D_PT_verdant_site(_VerdantPanel, bpy.types.Panel):

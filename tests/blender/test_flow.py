@@ -542,3 +542,51 @@ def test_a_tagged_shape_without_faces_is_refused(tmp_path):
     # An empty is no shape: left untagged, with a warning.
     assert bpy.ops.verdant.tag_zone(zone="path") == {"CANCELLED"}
     assert "verdant_zone" not in empty
+
+
+def test_the_surface_panel_offers_depth_and_trimming_for_screened_poisson(tmp_path):
+    use_work_folder(tmp_path)
+    add_scan("survey", site_cloud(n=20000))
+    mesh = bpy.context.scene.verdant.mesh
+    mesh.method = "screened-poisson"
+    mesh.depth = 6
+    mesh.trim = "auto"
+
+    def drawn():
+        seen = []
+        panel = type("Stub", (), {"layout": _Layout(seen)})()
+        bpy.types.VIEW3D_PT_verdant_surface.draw(panel, bpy.context)
+        return seen
+
+    seen = drawn()
+    for name in ("method", "depth", "trim", "boundary", "colour_neighbours"):
+        assert ("prop", name) in seen, name
+    assert ("prop", "resolution_m") not in seen  # the terrain's grid is not this method's
+    assert bpy.ops.verdant.make_terrain() == {"FINISHED"}
+    obj = scan_objects.terrain_objects(bpy.context.scene)[0]
+    report = flow.recalled(bpy.context.scene, "mesh")
+    assert report["method"] == "screened-poisson" and report["depth"] == 6
+    # A one-sided lawn: Poisson closes it into a slab and the automatic trim takes the rest off.
+    assert report["trimmed"] > 0 and report["outside_support"] < 0.01
+    assert len(obj.data.polygons) == report["triangles"]
+    labels = [text for kind, text in drawn() if kind == "label"]
+    assert any(text.startswith("depth 6, ") and "trimmed" in text for text in labels)
+    mesh.method = "terrain"
+    seen = drawn()
+    assert ("prop", "resolution_m") in seen and ("prop", "depth") not in seen
+
+
+def test_esc_stops_screened_poisson_in_its_solver(tmp_path):
+    from verdant.core.errors import Cancelled
+
+    work = use_work_folder(tmp_path)
+    add_scan("survey", site_cloud(n=20000))
+    settings = bpy.context.scene.verdant
+    settings.mesh.method = "screened-poisson"
+    options = properties.section_values(settings, "mesh")
+    job = flow.Job(flow.make_terrain(bpy.context, options))
+    job.cancel()
+    job.start()
+    job.join(timeout=120)
+    assert isinstance(job.error, Cancelled)
+    assert not (work / "mesh" / "terrain.ply").exists()

@@ -249,7 +249,8 @@ struct Rows {
 };
 
 PoissonDepthReport solve_level(Level& level, const Rows& rows, const std::vector<double>& rhs,
-                               const ScreenedPoissonOptions& options, int max_iterations) {
+                               const ScreenedPoissonOptions& options, int max_iterations,
+                               ProgressReporter& progress, double done, double share) {
   const std::size_t m = level.unknowns;
   PoissonDepthReport report;
   report.depth = level.depth;
@@ -309,6 +310,8 @@ PoissonDepthReport solve_level(Level& level, const Rows& rows, const std::vector
     for (std::size_t i = 0; i < m; ++i) p[i] = z[i] + beta * p[i];
     ++it;
     relative = std::sqrt(r_norm) / scale;
+    // Esc reaches the solver between iterations (the reporter calls back at most every 50 ms).
+    progress.update(done + share * std::min(1.0, static_cast<double>(it) / max_iterations));
   }
   std::copy(x.begin(), x.end(), level.x.begin());
   report.iterations = it;
@@ -410,6 +413,7 @@ TriangleMesh screened_poisson(const PointCloud& input, const ScreenedPoissonOpti
   for (std::size_t i = 0; i < cloud->size() && cloud->has_normals(); ++i) {
     const Eigen::Vector3f& n = cloud->normals[i];
     if (n.squaredNorm() < 0.5f) continue;  // a degenerate neighbourhood: no direction to give
+    if (!cloud->points[i].allFinite() || !n.allFinite()) continue;  // no place to put it
     points.push_back(cloud->points[i].cast<double>());
     normals.push_back(n.cast<double>().normalized());
   }
@@ -705,7 +709,9 @@ TriangleMesh screened_poisson(const PointCloud& input, const ScreenedPoissonOpti
     }
     // The base is solved from nothing and is small; finer depths start close to their answer.
     const int iterations = li == 0 ? std::max(options.max_iterations, 4 * n) : options.max_iterations;
-    PoissonDepthReport depth_report = solve_level(level, rows, rhs, options, iterations);
+    const double done = 0.15 + 0.55 * static_cast<double>(li) / static_cast<double>(level_count);
+    PoissonDepthReport depth_report =
+        solve_level(level, rows, rhs, options, iterations, reporter, done, 0.55 / static_cast<double>(level_count));
     report.converged = report.converged && depth_report.converged;
     report.depths.push_back(depth_report);
     reporter.update(0.15 + 0.55 * static_cast<double>(li + 1) / static_cast<double>(level_count));

@@ -260,6 +260,23 @@ TEST(ScreenedPoisson, BadInputIsRefusedWithTheReason) {
   EXPECT_NE(message(sphere(100, true), negative).find("screening >= 0"), std::string::npos);
 }
 
+TEST(ScreenedPoisson, PointsWithoutAPlaceAreLeftOut) {
+  PointCloud cloud = sphere(3000, true);
+  cloud.points[10] = Eigen::Vector3f(std::nanf(""), 0.0f, 0.0f);
+  ScreenedPoissonReport report;
+  auto mesh = screened_poisson(cloud, closed(6), report);
+  EXPECT_EQ(report.points_used, 2999u);
+  EXPECT_FALSE(report.normals_estimated);
+  EXPECT_LT(worst_radius_error(mesh), 0.01);
+  // A point whose normal is unknown (zero) makes the cloud's normals incomplete: all are
+  // estimated, as for a cloud without any.
+  cloud = sphere(3000, true);
+  cloud.normals[20] = Eigen::Vector3f::Zero();
+  mesh = screened_poisson(cloud, closed(6), report);
+  EXPECT_TRUE(report.normals_estimated);
+  EXPECT_LT(worst_radius_error(mesh), 0.01);
+}
+
 TEST(ScreenedPoisson, ADepthBeyondTheMemoryIsRefusedWithTheEstimate) {
   const PointCloud cloud = sphere(20000, true);
   ScreenedPoissonOptions o;
