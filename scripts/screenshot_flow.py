@@ -45,6 +45,9 @@ def prepare():
     settings.site_source = "PLAN"
     settings.site_plan = str(work / "site" / "site_plan.geojson")
     settings.site.units = "m"
+    # The Surface panel shows the chosen method's own settings: screened Poisson's depth and
+    # trimming, which the demo's terrain does not use.
+    settings.mesh.method = "screened-poisson"
     settings.plants.zone, settings.plants.light = "9a", "full-sun"
     settings.plants.region, settings.plants.habitat = "yangtze-delta", "park"
     with bpy.context.temp_override(window=window, area=area, region=region):
