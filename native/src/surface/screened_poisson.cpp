@@ -75,6 +75,7 @@ struct Level {
   KeyMap<std::uint32_t> slot;
   std::vector<Key> keys;
   std::vector<double> x;
+  std::vector<Eigen::Vector3d> w;  // W of the splatted normals at every slot (see b below)
   std::size_t unknowns = 0;
 
   std::uint32_t add(Key k, double value) {
@@ -240,6 +241,31 @@ double value_at(const std::vector<Level>& levels, std::size_t li, int x, int y, 
   const auto it = level.slot.find(pack(x, y, z));
   if (it != level.slot.end()) return level.x[it->second];
   return li == 0 ? 0.0 : from_coarser(levels, li, x, y, z);
+}
+
+// W_l at a node: the splats of depth l there plus W_{l-1} interpolated (the two-scale relation
+// of the hats: a coarse hat is the fine hats weighted 1/2, 1, 1/2). A level's own slots have it
+// stored once their level is set up; other nodes are worked out from the coarser depths.
+Eigen::Vector3d carried_field(const std::vector<Level>& levels, const std::vector<KeyMap<Eigen::Vector3d>>& field,
+                              std::size_t li, int x, int y, int z, bool stored = true) {
+  const Key k = pack(x, y, z);
+  if (stored) {
+    const auto at = levels[li].slot.find(k);
+    if (at != levels[li].slot.end() && at->second < levels[li].w.size()) return levels[li].w[at->second];
+  }
+  Eigen::Vector3d w = Eigen::Vector3d::Zero();
+  const auto own = field[li].find(k);
+  if (own != field[li].end()) w = own->second;
+  if (li > 0) {
+    const int xs[2] = {x >> 1, (x + 1) >> 1}, ys[2] = {y >> 1, (y + 1) >> 1}, zs[2] = {z >> 1, (z + 1) >> 1};
+    const int nx = (x & 1) + 1, ny = (y & 1) + 1, nz = (z & 1) + 1;
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    for (int a = 0; a < nx; ++a)
+      for (int b = 0; b < ny; ++b)
+        for (int c = 0; c < nz; ++c) sum += carried_field(levels, field, li - 1, xs[a], ys[b], zs[c]);
+    w += sum / (nx * ny * nz);
+  }
+  return w;
 }
 
 // Jacobi-preconditioned conjugate gradients on the rows of one level, started from x.
@@ -543,57 +569,6 @@ TriangleMesh screened_poisson(const PointCloud& input, const ScreenedPoissonOpti
           }
     }
   }
-  // W_l at a node: the node's own splat plus the coarser W interpolated there; memoised, since
-  // each node is asked for by its 27 neighbours.
-  std::vector<KeyMap<Eigen::Vector3d>> carried(level_count);
-  struct Carry {
-    const std::vector<KeyMap<Eigen::Vector3d>>& field;
-    std::vector<KeyMap<Eigen::Vector3d>>& memo;
-    Eigen::Vector3d operator()(std::size_t li, int x, int y, int z) {
-      const Key k = pack(x, y, z);
-      const auto found = memo[li].find(k);
-      if (found != memo[li].end()) return found->second;
-      Eigen::Vector3d w = Eigen::Vector3d::Zero();
-      const auto own = field[li].find(k);
-      if (own != field[li].end()) w = own->second;
-      if (li > 0) {
-        const int xs[2] = {x >> 1, (x + 1) >> 1}, ys[2] = {y >> 1, (y + 1) >> 1}, zs[2] = {z >> 1, (z + 1) >> 1};
-        const int nx = (x & 1) + 1, ny = (y & 1) + 1, nz = (z & 1) + 1;
-        Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-        for (int a = 0; a < nx; ++a)
-          for (int b = 0; b < ny; ++b)
-            for (int c = 0; c < nz; ++c) sum += (*this)(li - 1, xs[a], ys[b], zs[c]);
-        w += sum / (nx * ny * nz);
-      }
-      memo[li].emplace(k, w);
-      return w;
-    }
-  } carry{field, carried};
-  for (std::size_t li = 0; li < level_count; ++li) {
-    const int n = 1 << (base + static_cast<int>(li));
-    std::vector<Key> all;
-    if (li == 0) {
-      for (int z = 0; z <= n; ++z)
-        for (int y = 0; y <= n; ++y)
-          for (int x = 0; x <= n; ++x) all.push_back(pack(x, y, z));
-    }
-    const std::vector<Key>& nodes = li == 0 ? all : band[li];
-    KeyMap<double>& rhs = rhs_field[li];
-    for (Key k : nodes) {
-      const auto i = unpack(k);
-      double b = 0.0;
-      for (int ez = -1; ez <= 1; ++ez)
-        for (int ey = -1; ey <= 1; ++ey)
-          for (int ex = -1; ex <= 1; ++ex) {
-            const int x = i[0] + ex, y = i[1] + ey, z = i[2] + ez;
-            if (x < 0 || y < 0 || z < 0 || x > n || y > n || z > n) continue;
-            b += stencil(ex, ey, ez, n).dot(carry(li, x, y, z));
-          }
-      rhs[k] += b;
-    }
-  }
-  std::vector<KeyMap<Eigen::Vector3d>>().swap(carried);
-  std::vector<KeyMap<Eigen::Vector3d>>().swap(field);
   report.phase_ms.push_back({"splatting", lap()});
   reporter.update(0.15);
 
@@ -625,52 +600,117 @@ TriangleMesh screened_poisson(const PointCloud& input, const ScreenedPoissonOpti
       level.x.reserve(band[li].size() * 3 / 2);
       for (Key k : band[li]) {
         const auto c = unpack(k);
-        if (!(dirichlet && on_boundary(c[0], c[1], c[2]))) level.add(k, start_value(c[0], c[1], c[2]));
+        if (!(dirichlet && on_boundary(c[0], c[1], c[2]))) level.add(k, 0.0);
       }
       std::vector<Key>().swap(band[li]);
     }
     level.unknowns = level.keys.size();
     const std::size_t m = level.unknowns;
 
-    // Rows: the 27 neighbours (adding the fixed ring) and the stiffness of each.
+    // Rows: the 27 neighbours and the stiffness of each. The neighbours outside the unknowns
+    // (the fixed ring) are gathered first, in parallel, then added in one sorted pass, so the
+    // slots are the same on any number of threads.
     Rows rows;
     rows.neighbour.resize(m);
     rows.coef.resize(m);
-    for (std::size_t i = 0; i < m; ++i) {
-      const auto c = unpack(level.keys[i]);
-      for (int ez = -1; ez <= 1; ++ez)
-        for (int ey = -1; ey <= 1; ++ey)
-          for (int ex = -1; ex <= 1; ++ex) {
-            const int k = offset_index(ex, ey, ez);
-            const int x = c[0] + ex, y = c[1] + ey, z = c[2] + ez;
-            if (x < 0 || y < 0 || z < 0 || x > n || y > n || z > n) {
-              rows.neighbour[i][static_cast<std::size_t>(k)] = -1;
-              rows.coef[i][static_cast<std::size_t>(k)] = 0.0f;
-              continue;
+    constexpr std::int32_t kMissing = -2;
+    constexpr std::size_t kRowGrain = 4096;
+    std::vector<std::vector<Key>> missing((m + kRowGrain - 1) / kRowGrain);
+    parallel_for(m, kRowGrain, [&](std::size_t begin, std::size_t end) {
+      auto& ring = missing[begin / kRowGrain];
+      for (std::size_t i = begin; i < end; ++i) {
+        const auto c = unpack(level.keys[i]);
+        for (int ez = -1; ez <= 1; ++ez)
+          for (int ey = -1; ey <= 1; ++ey)
+            for (int ex = -1; ex <= 1; ++ex) {
+              const auto k = static_cast<std::size_t>(offset_index(ex, ey, ez));
+              const int x = c[0] + ex, y = c[1] + ey, z = c[2] + ez;
+              if (x < 0 || y < 0 || z < 0 || x > n || y > n || z > n) {
+                rows.neighbour[i][k] = -1;
+                rows.coef[i][k] = 0.0f;
+                continue;
+              }
+              const auto it = level.slot.find(pack(x, y, z));
+              if (it != level.slot.end()) {
+                rows.neighbour[i][k] = static_cast<std::int32_t>(it->second);
+              } else {
+                rows.neighbour[i][k] = kMissing;
+                ring.push_back(pack(x, y, z));
+              }
+              const double mx = mass_1d(c[0], ex, n, h), my = mass_1d(c[1], ey, n, h), mz = mass_1d(c[2], ez, n, h);
+              rows.coef[i][k] = static_cast<float>(stiffness_1d(c[0], ex, n, h) * my * mz +
+                                                   mx * stiffness_1d(c[1], ey, n, h) * mz +
+                                                   mx * my * stiffness_1d(c[2], ez, n, h));
             }
-            const Key nk = pack(x, y, z);
-            std::uint32_t s;
-            const auto it = level.slot.find(nk);
-            if (it != level.slot.end()) {
-              s = it->second;
-            } else {
-              // Outside the unknowns: the coarser solution's value, or 0 on a Dirichlet boundary.
-              const double fixed = (dirichlet && on_boundary(x, y, z)) ? 0.0 : start_value(x, y, z);
-              s = level.add(nk, fixed);
-            }
-            rows.neighbour[i][static_cast<std::size_t>(k)] = static_cast<std::int32_t>(s);
-            const double mx = mass_1d(c[0], ex, n, h), my = mass_1d(c[1], ey, n, h), mz = mass_1d(c[2], ez, n, h);
-            const double stiffness = stiffness_1d(c[0], ex, n, h) * my * mz + mx * stiffness_1d(c[1], ey, n, h) * mz +
-                                     mx * my * stiffness_1d(c[2], ez, n, h);
-            rows.coef[i][static_cast<std::size_t>(k)] = static_cast<float>(stiffness);
-          }
+      }
+    });
+    {
+      std::vector<Key> ring;
+      for (auto& part : missing) {
+        ring.insert(ring.end(), part.begin(), part.end());
+        std::vector<Key>().swap(part);
+      }
+      std::sort(ring.begin(), ring.end());
+      ring.erase(std::unique(ring.begin(), ring.end()), ring.end());
+      for (Key k : ring) level.add(k, 0.0);
     }
+    // Start values: the coarser solution at every slot (the unknowns' first guess, the fixed
+    // ring's value), 0 on a Dirichlet boundary.
+    parallel_for(level.keys.size(), 4096, [&](std::size_t begin, std::size_t end) {
+      for (std::size_t i = begin; i < end; ++i) {
+        const auto c = unpack(level.keys[i]);
+        level.x[i] = (dirichlet && on_boundary(c[0], c[1], c[2])) ? 0.0 : start_value(c[0], c[1], c[2]);
+      }
+    });
+    parallel_for(m, kRowGrain, [&](std::size_t begin, std::size_t end) {
+      for (std::size_t i = begin; i < end; ++i) {
+        const auto c = unpack(level.keys[i]);
+        for (std::size_t k = 0; k < 27; ++k) {
+          if (rows.neighbour[i][k] != kMissing) continue;
+          const int ex = static_cast<int>(k % 3) - 1, ey = static_cast<int>(k / 3 % 3) - 1, ez = static_cast<int>(k / 9) - 1;
+          rows.neighbour[i][k] = static_cast<std::int32_t>(level.slot.find(pack(c[0] + ex, c[1] + ey, c[2] + ez))->second);
+        }
+      }
+    });
     std::vector<double> rhs(m, 0.0);
     for (std::size_t i = 0; i < m; ++i) {
       const auto it = rhs_field[li].find(level.keys[i]);
       if (it != rhs_field[li].end()) rhs[i] = it->second;
     }
     KeyMap<double>().swap(rhs_field[li]);
+    // b's G_l W_l part, through the rows' neighbours: W at every slot (unknown or fixed ring)
+    // first, then the 27-point stencil int B_{i+e} grad B_i applied.
+    {
+      std::vector<Eigen::Vector3d> w(level.keys.size());
+      parallel_for(level.keys.size(), 4096, [&](std::size_t begin, std::size_t end) {
+        for (std::size_t i = begin; i < end; ++i) {
+          const auto c = unpack(level.keys[i]);
+          w[i] = carried_field(levels, field, li, c[0], c[1], c[2], false);
+        }
+      });
+      level.w = std::move(w);
+    }
+    {
+      std::array<Eigen::Vector3d, 27> gradient;
+      const double m0 = 2.0 * h / 3.0, m1 = h / 6.0;
+      for (int ez = -1; ez <= 1; ++ez)
+        for (int ey = -1; ey <= 1; ++ey)
+          for (int ex = -1; ex <= 1; ++ex) {
+            const double mx = ex ? m1 : m0, my = ey ? m1 : m0, mz = ez ? m1 : m0;
+            gradient[static_cast<std::size_t>(offset_index(ex, ey, ez))] =
+                Eigen::Vector3d(-0.5 * ex * my * mz, -0.5 * ey * mx * mz, -0.5 * ez * mx * my);
+          }
+      parallel_for(m, 4096, [&](std::size_t begin, std::size_t end) {
+        for (std::size_t i = begin; i < end; ++i) {
+          double b = 0.0;
+          for (std::size_t k = 0; k < 27; ++k) {
+            const std::int32_t j = rows.neighbour[i][k];
+            if (j >= 0) b += gradient[k].dot(level.w[static_cast<std::size_t>(j)]);
+          }
+          rhs[i] += b;
+        }
+      });
+    }
 
     // Screening (Eq. 4's second term) at this depth's basis: the weight grows as 2^d, as in
     // Kazhdan & Hoppe, so the balance with the gradient term is the same at every depth.
@@ -717,6 +757,8 @@ TriangleMesh screened_poisson(const PointCloud& input, const ScreenedPoissonOpti
     reporter.update(0.15 + 0.55 * static_cast<double>(li + 1) / static_cast<double>(level_count));
   }
 
+  std::vector<KeyMap<Eigen::Vector3d>>().swap(field);
+  for (auto& level : levels) std::vector<Eigen::Vector3d>().swap(level.w);
   report.phase_ms.push_back({"solving", lap()});
 
   // The iso-value: the area-weighted mean of chi at the points (Kazhdan & Hoppe).
