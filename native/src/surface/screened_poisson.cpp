@@ -88,6 +88,63 @@ struct Level {
   }
 };
 
+// Where the unknowns of a level sit, by brick of 4^3 nodes: the first slot of the brick's nodes
+// and which of its nodes there are. Finding a neighbour is then one probe per brick (and the
+// 27 neighbours of a node lie in one to eight bricks) instead of one hash probe per node. Needs
+// each brick's nodes in consecutive slots in bit order, as the band lists them.
+class BrickIndex {
+ public:
+  // Builds the index of slots [0, count) of `keys`; false when they are not in brick order.
+  bool build(const std::vector<Key>& keys, std::size_t count) {
+    bricks_.clear();
+    Key current = ~Key{0};
+    Entry* entry = nullptr;
+    int last_bit = -1;
+    for (std::size_t i = 0; i < count; ++i) {
+      const auto c = unpack(keys[i]);
+      const Key b = pack(c[0] >> 2, c[1] >> 2, c[2] >> 2);
+      const int bit = (c[0] & 3) + 4 * (c[1] & 3) + 16 * (c[2] & 3);
+      if (b != current) {
+        const auto [it, inserted] = bricks_.try_emplace(b, Entry{static_cast<std::uint32_t>(i), 0});
+        if (!inserted) return false;  // the brick came before: not contiguous
+        entry = &it.value();
+        current = b;
+        last_bit = -1;
+      }
+      if (bit <= last_bit) return false;
+      entry->mask |= std::uint64_t{1} << bit;
+      last_bit = bit;
+    }
+    return true;
+  }
+  // The slot of node (x, y, z), or -1 when it is not one of the indexed nodes. `cache` holds the
+  // last brick looked up, for the run of neighbours that fall in it.
+  struct Cache {
+    Key brick = ~Key{0};
+    std::uint32_t offset = 0;
+    std::uint64_t mask = 0;
+  };
+  std::int64_t find(int x, int y, int z, Cache& cache) const {
+    const Key b = pack(x >> 2, y >> 2, z >> 2);
+    if (b != cache.brick) {
+      const auto it = bricks_.find(b);
+      cache.brick = b;
+      cache.offset = it == bricks_.end() ? 0 : it->second.offset;
+      cache.mask = it == bricks_.end() ? 0 : it->second.mask;
+    }
+    const int bit = (x & 3) + 4 * (y & 3) + 16 * (z & 3);
+    if (!((cache.mask >> bit) & 1)) return -1;
+    return cache.offset + __builtin_popcountll(cache.mask & ((std::uint64_t{1} << bit) - 1));
+  }
+
+ private:
+  struct Entry {
+    std::uint32_t offset;
+    std::uint64_t mask;
+  };
+  tsl::robin_map<Key, Entry, KeyHash> bricks_;
+};
+
 // A point scaled into the unit cube, with its normal, area and the depth it splats at.
 struct Sample {
   Eigen::Vector3d q;
@@ -168,26 +225,25 @@ int splat_depth(double spacing, double samples_per_node, int depth) {
   return std::max(std::min(kBaseDepth, depth), depth - coarser);
 }
 
-// The memory a reconstruction needs, from the size of the finest band (the corners of the
-// cells that hold points and one ring round them), counted in bricks of 4^3 nodes with one bit
-// each so that the count costs little even where the real thing would not fit. Everything a
-// finest node brings (maps, values, 27 neighbours and coefficients, the solver's vectors, the
-// coarser depths, the extraction's cells) came to 500-570 bytes measured on the bunny at depths
-// 8 and 9; 600 keeps to the safe side.
-double estimate_memory(const std::vector<Sample>& samples, int depth) {
+// The band of a depth: the corners of the cells that hold points and one ring round them, as
+// bricks of 4^3 nodes with one bit each (by the brick's lowest node / 4), which costs a few
+// bytes per node however large the band.
+KeyMap<std::uint64_t> band_bricks(const std::vector<Sample>& samples, int depth) {
   const int n = 1 << depth;
-  KeySet cells;
-  for (const auto& s : samples) {
-    const auto cw = cell_weights(s.q, n);
-    cells.insert(pack(cw.cell[0], cw.cell[1], cw.cell[2]));
+  std::vector<Key> cells(samples.size());
+  for (std::size_t i = 0; i < samples.size(); ++i) {
+    const auto cw = cell_weights(samples[i].q, n);
+    cells[i] = pack(cw.cell[0], cw.cell[1], cw.cell[2]);
   }
+  std::sort(cells.begin(), cells.end());
+  cells.erase(std::unique(cells.begin(), cells.end()), cells.end());
   KeyMap<std::uint64_t> bricks;
   for (Key k : cells) {
     const auto c = unpack(k);
     std::array<int, 3> lo{}, hi{};
-    for (int a = 0; a < 3; ++a) {
-      lo[static_cast<std::size_t>(a)] = std::max(c[static_cast<std::size_t>(a)] - 1, 0);
-      hi[static_cast<std::size_t>(a)] = std::min(c[static_cast<std::size_t>(a)] + 2, n);
+    for (std::size_t a = 0; a < 3; ++a) {
+      lo[a] = std::max(c[a] - 1, 0);
+      hi[a] = std::min(c[a] + 2, n);
     }
     for (int bz = lo[2] >> 2; bz <= hi[2] >> 2; ++bz)
       for (int by = lo[1] >> 2; by <= hi[1] >> 2; ++by)
@@ -200,8 +256,17 @@ double estimate_memory(const std::vector<Sample>& samples, int depth) {
           bricks[pack(bx, by, bz)] |= mask;
         }
   }
+  return bricks;
+}
+
+// The memory a reconstruction needs, from the size of the finest band, counted in its bricks so
+// that the count costs little even where the real thing would not fit. Everything a finest node
+// brings (maps, values, 27 neighbours and coefficients, the solver's vectors, the coarser
+// depths, the extraction's cells) came to 500-570 bytes measured on the bunny at depths 8 and
+// 9; 600 keeps to the safe side.
+double estimate_memory(const std::vector<Sample>& samples, int depth) {
   double nodes = 0.0;
-  for (const auto& [k, mask] : bricks) nodes += __builtin_popcountll(mask);
+  for (const auto& [k, mask] : band_bricks(samples, depth)) nodes += __builtin_popcountll(mask);
   return nodes * 600.0 + static_cast<double>(samples.size()) * 160.0;
 }
 
@@ -496,22 +561,21 @@ TriangleMesh screened_poisson(const PointCloud& input, const ScreenedPoissonOpti
   // and one ring round them (where b lives), as an octree refined round every sample.
   std::vector<std::vector<Key>> band(level_count);
   for (std::size_t li = 1; li < level_count; ++li) {
-    const int n = 1 << (base + static_cast<int>(li));
-    KeySet occupied;
-    for (const auto& s : samples) {
-      const auto cw = cell_weights(s.q, n);
-      occupied.insert(pack(cw.cell[0], cw.cell[1], cw.cell[2]));
+    const auto bricks = band_bricks(samples, base + static_cast<int>(li));
+    std::vector<std::pair<Key, std::uint64_t>> sorted(bricks.begin(), bricks.end());
+    // Brick by brick in a fixed order (the same answer every run), which also keeps the nodes
+    // of a neighbourhood close together in memory for the solver.
+    std::sort(sorted.begin(), sorted.end());
+    std::size_t count = 0;
+    for (const auto& [k, mask] : sorted) count += static_cast<std::size_t>(__builtin_popcountll(mask));
+    band[li].reserve(count);
+    for (const auto& [k, mask] : sorted) {
+      const auto b = unpack(k);
+      for (std::uint64_t bits = mask; bits != 0; bits &= bits - 1) {
+        const int bit = __builtin_ctzll(bits);
+        band[li].push_back(pack(4 * b[0] + (bit & 3), 4 * b[1] + ((bit >> 2) & 3), 4 * b[2] + (bit >> 4)));
+      }
     }
-    KeySet nodes;
-    nodes.reserve(occupied.size() * 8);
-    for (Key k : occupied) {
-      const auto c = unpack(k);
-      for (int z = std::max(c[2] - 1, 0); z <= std::min(c[2] + 2, n); ++z)
-        for (int y = std::max(c[1] - 1, 0); y <= std::min(c[1] + 2, n); ++y)
-          for (int x = std::max(c[0] - 1, 0); x <= std::min(c[0] + 2, n); ++x) nodes.insert(pack(x, y, z));
-    }
-    band[li].assign(nodes.begin(), nodes.end());
-    std::sort(band[li].begin(), band[li].end());  // a fixed order: the same answer every run
   }
 
   // V: each point's inward normal times its area, splatted at its own depth into the hat basis
@@ -616,8 +680,11 @@ TriangleMesh screened_poisson(const PointCloud& input, const ScreenedPoissonOpti
     constexpr std::int32_t kMissing = -2;
     constexpr std::size_t kRowGrain = 4096;
     std::vector<std::vector<Key>> missing((m + kRowGrain - 1) / kRowGrain);
+    BrickIndex unknowns;
+    const bool by_brick = unknowns.build(level.keys, m);
     parallel_for(m, kRowGrain, [&](std::size_t begin, std::size_t end) {
       auto& ring = missing[begin / kRowGrain];
+      BrickIndex::Cache cache;
       for (std::size_t i = begin; i < end; ++i) {
         const auto c = unpack(level.keys[i]);
         for (int ez = -1; ez <= 1; ++ez)
@@ -630,9 +697,15 @@ TriangleMesh screened_poisson(const PointCloud& input, const ScreenedPoissonOpti
                 rows.coef[i][k] = 0.0f;
                 continue;
               }
-              const auto it = level.slot.find(pack(x, y, z));
-              if (it != level.slot.end()) {
-                rows.neighbour[i][k] = static_cast<std::int32_t>(it->second);
+              std::int64_t slot = -1;
+              if (by_brick) {
+                slot = unknowns.find(x, y, z, cache);
+              } else {
+                const auto it = level.slot.find(pack(x, y, z));
+                if (it != level.slot.end()) slot = it->second;
+              }
+              if (slot >= 0) {
+                rows.neighbour[i][k] = static_cast<std::int32_t>(slot);
               } else {
                 rows.neighbour[i][k] = kMissing;
                 ring.push_back(pack(x, y, z));
@@ -643,6 +716,9 @@ TriangleMesh screened_poisson(const PointCloud& input, const ScreenedPoissonOpti
                                                    mx * my * stiffness_1d(c[2], ez, n, h));
             }
       }
+      // A ring node is the neighbour of several unknowns: each chunk keeps it once.
+      std::sort(ring.begin(), ring.end());
+      ring.erase(std::unique(ring.begin(), ring.end()), ring.end());
     });
     {
       std::vector<Key> ring;
