@@ -639,6 +639,8 @@ TriangleMesh screened_poisson(const PointCloud& input, const ScreenedPoissonOpti
   // The cascade, coarse to fine.
   const bool dirichlet = options.boundary == PoissonBoundary::kDirichlet;
   std::vector<Level> levels(level_count);
+  std::vector<BrickIndex> unknown_index(level_count);  // the unknowns of each depth but the base
+  std::vector<char> by_brick(level_count, 0);
   report.converged = true;
   for (std::size_t li = 0; li < level_count; ++li) {
     Level& level = levels[li];
@@ -680,8 +682,8 @@ TriangleMesh screened_poisson(const PointCloud& input, const ScreenedPoissonOpti
     constexpr std::int32_t kMissing = -2;
     constexpr std::size_t kRowGrain = 4096;
     std::vector<std::vector<Key>> missing((m + kRowGrain - 1) / kRowGrain);
-    BrickIndex unknowns;
-    const bool by_brick = unknowns.build(level.keys, m);
+    BrickIndex& unknowns = unknown_index[li];
+    by_brick[li] = li > 0 && unknowns.build(level.keys, m);
     parallel_for(m, kRowGrain, [&](std::size_t begin, std::size_t end) {
       auto& ring = missing[begin / kRowGrain];
       BrickIndex::Cache cache;
@@ -698,7 +700,7 @@ TriangleMesh screened_poisson(const PointCloud& input, const ScreenedPoissonOpti
                 continue;
               }
               std::int64_t slot = -1;
-              if (by_brick) {
+              if (by_brick[li]) {
                 slot = unknowns.find(x, y, z, cache);
               } else {
                 const auto it = level.slot.find(pack(x, y, z));
@@ -909,12 +911,15 @@ TriangleMesh screened_poisson(const PointCloud& input, const ScreenedPoissonOpti
   };
   for (std::size_t li = 0; li + 1 < level_count; ++li) {
     const Level& child_level = levels[li + 1];
+    const BrickIndex& child_index = unknown_index[li + 1];
+    const bool child_brick = by_brick[li + 1] != 0;
     // Outputs by chunk, joined in chunk order: the same cells in the same order on any number
     // of threads, so the mesh is the same too.
     constexpr std::size_t kCellGrain = 1024;
     std::vector<std::vector<Cell>> parts((cells.size() + kCellGrain - 1) / kCellGrain);
     parallel_for(cells.size(), kCellGrain, [&](std::size_t begin, std::size_t end) {
       auto& out = parts[begin / kCellGrain];
+      BrickIndex::Cache cache;
       for (std::size_t ci = begin; ci < end; ++ci) {
         const Cell& cell = cells[ci];
         if (!straddles(cell) && !refined[li].count(pack(cell.at[0], cell.at[1], cell.at[2]))) continue;
@@ -926,10 +931,17 @@ TriangleMesh screened_poisson(const PointCloud& input, const ScreenedPoissonOpti
           for (int oy = 0; oy < 3; ++oy)
             for (int ox = 0; ox < 3; ++ox) {
               const int x = 2 * cell.at[0] + ox, y = 2 * cell.at[1] + oy, z = 2 * cell.at[2] + oz;
-              const auto it = child_level.slot.find(pack(x, y, z));
+              // Only the unknowns differ from the interpolation: the fixed ring was set to it.
+              std::int64_t slot = -1;
+              if (child_brick) {
+                slot = child_index.find(x, y, z, cache);
+              } else {
+                const auto it = child_level.slot.find(pack(x, y, z));
+                if (it != child_level.slot.end() && it->second < child_level.unknowns) slot = it->second;
+              }
               double value;
-              if (it != child_level.slot.end()) {
-                value = child_level.x[it->second];
+              if (slot >= 0) {
+                value = child_level.x[static_cast<std::size_t>(slot)];
               } else {
                 const int ax[2] = {ox >> 1, (ox + 1) >> 1}, ay[2] = {oy >> 1, (oy + 1) >> 1}, az[2] = {oz >> 1, (oz + 1) >> 1};
                 const int nx = (ox & 1) + 1, ny = (oy & 1) + 1, nz = (oz & 1) + 1;
