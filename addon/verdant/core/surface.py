@@ -176,7 +176,7 @@ def mesh_file(path: str | os.PathLike[str], out: str | os.PathLike[str] | None,
     measured = quality(mesh, ground, effective["quality_samples"])
     quality_ms = (time.perf_counter() - started) * 1e3 - read_ms - mesh_ms
     warnings = list(read_report.get("warnings", [])) + list(placed["warnings"])
-    if mesher.get("normals_estimated"):
+    if mesher.get("normals_estimated") and not mesher.get("normals_reoriented"):
         warnings.append("the cloud had no normals: PCA normals (16 neighbours, propagated) were "
                         "estimated first; give oriented normals for a better surface")
     if effective["method"] == "terrain" and not mesher["solver_converged"]:

@@ -259,6 +259,24 @@ def test_cli_screened_poisson_closes_a_sphere_or_trims_it(tmp_path):
     assert trimmed["triangles"] > 0.99 * closed["triangles"]
 
 
+def test_normals_that_disagree_or_point_inward_are_said_so(tmp_path):
+    points = sphere_points(4000)
+    rng = np.random.default_rng(3)
+    signs = np.where(rng.random(len(points)) < 0.5, -1.0, 1.0)[:, None]
+    for name, normals, words in (("mixed", points * signs, "pointed against their neighbours'"),
+                                 ("inward", -points, "all point inward")):
+        cloud = tmp_path / f"{name}.ply"
+        _native.write_ply(_native.PointCloud(points, normals=normals), str(cloud), _native.PlyWriteOptions())
+        result = verdant("mesh", cloud, "--units", "m", "--depth", "6", "--trim", "none",
+                         "--out", tmp_path / f"{name}_mesh.ply", "--json", tmp_path / f"{name}.json")
+        assert result.returncode == 0, result.stderr
+        assert words in result.stderr and "had no normals" not in result.stderr
+        report = json.loads((tmp_path / f"{name}.json").read_text())
+        assert report["quality"]["watertight"]
+        mesh = surface.read_mesh(tmp_path / f"{name}_mesh.ply")
+        assert np.abs(np.linalg.norm(mesh["vertices"].astype(float), axis=1) - 1).max() < 0.01
+
+
 def test_screened_poisson_of_open_ground_is_trimmed_to_it(tmp_path):
     # A one-sided hill: Poisson closes it into a slab; --trim auto keeps the hill alone.
     cloud = write_cloud(tmp_path / "hill.ply", hill(20000))
