@@ -11,9 +11,10 @@
 // system (L + alpha_d S) x = b of Eq. 5, with L the stiffness, S the screening mass at the
 // points and b_i = int V . grad B_i.
 //
-// Sparsity: the base depth is a full grid; at every finer depth only the nodes that the data
-// reaches (the support of b) are unknowns, and the nodes around them keep the value the coarser
-// solution gives them. That is a cascadic multigrid (Bornemann & Deuflhard 1996, the solver of
+// Sparsity: the base depth is a full grid; at every finer depth only the nodes round the samples
+// (the corners of the cells that hold points and one ring more, as an octree refined round every
+// sample) are unknowns, and the nodes around them keep the value the coarser solution gives
+// them. That is a cascadic multigrid (Bornemann & Deuflhard 1996, the solver of
 // Kazhdan & Hoppe): the coarse solution starts each finer depth, conjugate gradients relax it.
 // The function is then defined at every node of the finest grid (solved, or interpolated from
 // coarser depths), so marching cubes on that one grid gives a surface without cracks.
