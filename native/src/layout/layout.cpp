@@ -999,18 +999,22 @@ std::vector<Pose> heuristic(Problem& p, std::vector<int>& dropped, ProgressRepor
            (static_cast<std::int64_t>(std::floor(y / hcell)) & 0xffffffff);
   };
   double failed_r_in = kInf;
-  // What each position has taught: an upper bound on the room free there (it only shrinks as
-  // polygons are placed) and the smallest inscribed radius that found no rotation there. The
-  // traversal skips a position that cannot hold the current polygon by either.
+  // What each position has taught: the largest inscribed radius its visit could still accept
+  // (it only shrinks as polygons are placed: the distance to B plus a cell, or the room left by
+  // the placed polygons' inscribed disks, each as the visit tests it) and the smallest inscribed
+  // radius that found no rotation there. The traversal skips a position that cannot hold the
+  // current polygon by either. (With a cell of slack on the polygons' room too, a position a
+  // little too tight was visited, and refused, by every polygon of that size: on 100 ha half a
+  // million visits.)
   std::vector<float> room(positions.size(), std::numeric_limits<float>::infinity());
   std::vector<float> failed(positions.size(), std::numeric_limits<float>::infinity());
-  // A position can take a polygon of inscribed radius r when r <= room + cell and
-  // r < 0.95 x the radius that failed there (tried again only for one 5 % narrower).
+  // A position can take a polygon of inscribed radius r when r <= room and r < 0.95 x the
+  // radius that failed there (tried again only for one 5 % narrower).
   MaxTree eligible(positions.size());
   const auto key = [&](std::size_t k) {
     if (occupancy[g.index(positions[k].c, positions[k].r)] > 0)
       return -std::numeric_limits<float>::infinity();
-    return std::min(room[k] + static_cast<float>(g.cell), 0.95f * failed[k] * 0.99999f);
+    return std::min(room[k], 0.95f * failed[k] * 0.99999f);
   };
   for (std::size_t k = 0; k < positions.size(); ++k) eligible.set(k, key(k));
   const int ring_width = std::max(1, static_cast<int>(std::round(2.0 / g.cell)));
@@ -1063,7 +1067,7 @@ std::vector<Pose> heuristic(Problem& p, std::vector<int>& dropped, ProgressRepor
         }
         const double free_b = g.free_m[cell];
         if (free_b < shape.r_in - g.cell) {  // non-layout area inside: infeasible
-          room[k] = static_cast<float>(free_b);
+          room[k] = static_cast<float>(free_b + g.cell);
           eligible.set(k, key(k));
           continue;
         }
