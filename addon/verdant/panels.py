@@ -105,7 +105,7 @@ class VIEW3D_PT_verdant_surface(_VerdantPanel, bpy.types.Panel):
         # Only the method's own settings: depth and trimming for screened Poisson, the grid and
         # its gaps for the terrain; the comparisons have none.
         if mesh.method == "screened-poisson":
-            names = ("depth", "trim", "boundary")
+            names = ("depth", "trim", "boundary", "samples_per_node", "screening")
         elif mesh.method == "terrain":
             names = ("resolution_m", "ground", "max_gap_m", "smoothing")
         else:

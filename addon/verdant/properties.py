@@ -36,8 +36,8 @@ NOT_GIVEN = "NOT_GIVEN"
 # The keys of each stage's section the panels show. Paths of the scene-file flow (its inputs
 # and outputs) are left out: in Blender the inputs are the scene's objects.
 SECTION_KEYS: dict[str, tuple[str, ...]] = {
-    "mesh": ("method", "depth", "trim", "boundary", "resolution_m", "ground", "max_gap_m",
-             "smoothing", "colour_neighbours"),
+    "mesh": ("method", "depth", "trim", "boundary", "samples_per_node", "screening",
+             "resolution_m", "ground", "max_gap_m", "smoothing", "colour_neighbours"),
     "site": ("cell_size_m", "label_property", "layer_map", "units", "background"),
     "plants": ("zone", "light", "region", "water", "soil", "ph", "drought", "flood", "salt",
                "habitat", "forms", "max_height_m", "plants", "mix_forms", "diversity",

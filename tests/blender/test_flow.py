@@ -559,7 +559,8 @@ def test_the_surface_panel_offers_depth_and_trimming_for_screened_poisson(tmp_pa
         return seen
 
     seen = drawn()
-    for name in ("method", "depth", "trim", "boundary", "colour_neighbours"):
+    for name in ("method", "depth", "trim", "boundary", "samples_per_node", "screening",
+                 "colour_neighbours"):
         assert ("prop", name) in seen, name
     assert ("prop", "resolution_m") not in seen  # the terrain's grid is not this method's
     assert bpy.ops.verdant.make_terrain() == {"FINISHED"}

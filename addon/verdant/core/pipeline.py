@@ -277,6 +277,12 @@ define_section(
         Key("boundary", CHOICE, _mesh_defaults["boundary"],
             "screened Poisson: the condition at the edge of the solver's cube",
             choices=surface_stage.BOUNDARIES),
+        Key("samples_per_node", FLOAT, _mesh_defaults["samples_per_node"],
+            "screened Poisson: sparse points spread their normals over cells that hold this many; "
+            "raise it for noisy scans", minimum=0.01, maximum=100),
+        Key("screening", FLOAT, _mesh_defaults["screening"],
+            "screened Poisson: weight of the points' values (Eq. 4's alpha); 0 is plain Poisson",
+            minimum=0, maximum=1e4),
         Key("resolution_m", FLOAT, _mesh_defaults["resolution_m"],
             "grid step; 0: twice the ground points' median spacing", minimum=0, maximum=1e4),
         Key("ground", CHOICE, _mesh_defaults["ground"],
@@ -297,7 +303,8 @@ define_section(
 
 def _run_mesh(scene: Scene, out_dir: Path, log: Log) -> dict[str, Any]:
     section = scene.section("mesh")
-    options = {key: section[key] for key in ("method", "depth", "trim", "boundary", "resolution_m",
+    options = {key: section[key] for key in ("method", "depth", "trim", "boundary",
+                                               "samples_per_node", "screening", "resolution_m",
                                                "ground", "max_gap_m", "smoothing",
                                                "colour_neighbours")}
     if not scene.has("ingest"):

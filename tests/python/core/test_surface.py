@@ -212,6 +212,28 @@ def test_scene_mesh_stage_meshes_the_ingested_clouds(tmp_path):
         load_scene(bad)
 
 
+def test_scene_mesh_stage_takes_screened_poissons_options(tmp_path):
+    from verdant.core import pipeline
+    from verdant.core.errors import SceneError
+    from verdant.core.scene import load_scene
+
+    write_cloud(tmp_path / "a.ply", hill(8000, seed=5))
+    scene_file = tmp_path / "s.toml"
+    scene_file.write_text('[ingest]\ninputs = ["a.ply"]\nunits = "m"\n'
+                          '[mesh]\nmethod = "screened-poisson"\ndepth = 6\nboundary = "dirichlet"\n'
+                          'samples_per_node = 3.0\nscreening = 8.0\n')
+    report = pipeline.run(load_scene(scene_file), tmp_path / "out")["stages"]["mesh"]
+    assert report["method"] == "screened-poisson"
+    assert [d["depth"] for d in report["mesher"]["depths"]] == [5, 6]
+    assert report["options"]["boundary"] == "dirichlet" and report["options"]["screening"] == 8.0
+    assert report["options"]["samples_per_node"] == 3.0
+    assert report["quality"]["fraction_outside_support"] < 0.01  # trimmed by default
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[ingest]\ninputs = ["a.ply"]\n[mesh]\nmethod = "screened-poisson"\ndepth = 13\n')
+    with pytest.raises(SceneError, match="depth"):
+        load_scene(bad)
+
+
 def sphere_points(n: int = 2000) -> np.ndarray:
     i = np.arange(n) + 0.5
     z = 1 - 2 * i / n
