@@ -5,7 +5,6 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <queue>
 #include <stdexcept>
 
 #include "verdant/common/kdtree.hpp"
@@ -30,8 +29,26 @@ std::size_t propagate(PointCloud& cloud, const ScratchVector<std::uint32_t>& nei
   std::sort(order.begin(), order.end(), [&](std::uint32_t a, std::uint32_t b) {
     return cloud.points[a].dot(up) > cloud.points[b].dot(up);
   });
-  using Edge = std::pair<float, std::uint32_t>;  // cost, target; the source's normal is settled
-  std::priority_queue<Edge, std::vector<Edge>, std::greater<>> queue;
+  // The frontier, by cost quantised to 1/1023 in a bucket queue: Prim's order up to ties of a
+  // thousandth (which cannot decide an orientation), at O(1) a push and a pop instead of a
+  // binary heap's log n. On a million points with 16 neighbours the heap's 16 M pushes and pops
+  // were two thirds of the normals' time.
+  constexpr std::size_t kLevels = 1024;
+  std::vector<std::vector<std::uint32_t>> buckets(kLevels);
+  std::size_t lowest = kLevels, queued = 0;
+  const auto push = [&](float cost, std::uint32_t t) {
+    const auto b = std::min(kLevels - 1, static_cast<std::size_t>(cost * static_cast<float>(kLevels - 1) + 0.5f));
+    buckets[b].push_back(t);
+    lowest = std::min(lowest, b);
+    ++queued;
+  };
+  const auto pop = [&] {
+    while (buckets[lowest].empty()) ++lowest;
+    const std::uint32_t t = buckets[lowest].back();
+    buckets[lowest].pop_back();
+    --queued;
+    return t;
+  };
   std::vector<std::uint32_t> parent(n, 0);
   std::size_t flipped = 0;
   components = 0;
@@ -49,13 +66,12 @@ std::size_t propagate(PointCloud& cloud, const ScratchVector<std::uint32_t>& nei
         const std::uint32_t t = neighbours[i * k + j];
         if (t == i || visited[t] || cloud.normals[t].squaredNorm() == 0.0f) continue;
         parent[t] = i;
-        queue.push({1.0f - std::abs(ni.dot(cloud.normals[t])), t});
+        push(1.0f - std::abs(ni.dot(cloud.normals[t])), t);
       }
     };
     push_neighbours(seed);
-    while (!queue.empty()) {
-      const auto [cost, t] = queue.top();
-      queue.pop();
+    while (queued > 0) {
+      const std::uint32_t t = pop();
       if (visited[t]) continue;
       visited[t] = 1;
       // The cheapest edge into t may be older than the latest parent written; orient t against
@@ -75,7 +91,6 @@ std::size_t propagate(PointCloud& cloud, const ScratchVector<std::uint32_t>& nei
         cloud.normals[t] = -cloud.normals[t];
         ++flipped;
       }
-      (void)cost;
       push_neighbours(t);
     }
   }
