@@ -109,11 +109,19 @@ Buffer<float> local_spacing(const PointCloud& cloud, int k) {
 
 void colour_from_cloud(TriangleMesh& mesh, const PointCloud& cloud, int k, bool colours) {
   require(cloud);
+  const KdTree tree(cloud.points);
+  colour_from_cloud(mesh, cloud, tree, local_spacing(cloud), k, colours);
+}
+
+void colour_from_cloud(TriangleMesh& mesh, const PointCloud& cloud, const KdTree& tree, const Buffer<float>& spacing,
+                       int k, bool colours) {
+  require(cloud);
   mesh.check_consistent();
   if (k < 1) throw std::invalid_argument("colour mapping needs k of at least 1");
   if (colours && !cloud.has_colors()) throw std::invalid_argument("the cloud has no colours to map onto the mesh");
-  const KdTree tree(cloud.points);
-  const Buffer<float> spacing = local_spacing(cloud);
+  if (tree.size() != cloud.size() || spacing.size() != cloud.size()) {
+    throw std::invalid_argument("colour mapping: the KD-tree and the spacing must be of the cloud's points");
+  }
   const std::vector<Eigen::Vector3f> vertices = shifted_vertices(mesh, cloud);
   if (colours) mesh.colors.assign(vertices.size(), Rgb8{});
   mesh.confidence.assign(vertices.size(), 0.0f);

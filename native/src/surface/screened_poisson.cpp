@@ -532,14 +532,13 @@ TriangleMesh screened_poisson(const PointCloud& input, const ScreenedPoissonOpti
   }
 
   const Frame frame = frame_of(points, options.scale);
-  std::vector<double> spacing(points.size());
-  {
-    PointCloud used;
-    used.points.resize(points.size());
-    for (std::size_t i = 0; i < points.size(); ++i) used.points[i] = points[i].cast<float>();
-    const Buffer<float> s = local_spacing(used);
-    for (std::size_t i = 0; i < points.size(); ++i) spacing[i] = s[i];
-  }
+  // The points used, as floats, with their local spacing; their KD-tree serves the trimming
+  // and, when every point of the cloud was used, the colours too.
+  PointCloud used;
+  used.points.resize(points.size());
+  for (std::size_t i = 0; i < points.size(); ++i) used.points[i] = points[i].cast<float>();
+  const Buffer<float> used_spacing = local_spacing(used);
+  const std::vector<double> spacing(used_spacing.begin(), used_spacing.end());
   const std::vector<Sample> samples = make_samples(points, normals, spacing, frame, options.samples_per_node, depth);
   report.cell_size_m = frame.size * std::ldexp(1.0, -depth);
   report.estimated_memory_bytes = estimate_memory(samples, depth);
@@ -1068,13 +1067,11 @@ TriangleMesh screened_poisson(const PointCloud& input, const ScreenedPoissonOpti
   report.phase_ms.push_back({"marching cubes", lap()});
   reporter.update(0.9);
 
+  const KdTree tree(used.points);
   if (options.trim == PoissonTrim::kAuto && !mesh.triangles.empty()) {
     // A triangle stays if its corners and its centre all lie within twice the local point
     // spacing of the nearest point: the data's support as mesh_quality measures it, so what is
     // kept is surface the sampling explains, whatever the scan's density.
-    std::vector<Eigen::Vector3f> data(points.size());
-    for (std::size_t i = 0; i < points.size(); ++i) data[i] = points[i].cast<float>();
-    const KdTree tree(data);
     const auto supported = [&](const Eigen::Vector3f& at) {
       const auto [i, d2] = tree.nearest(at);
       const double limit = 2.0 * spacing[i];
@@ -1115,7 +1112,11 @@ TriangleMesh screened_poisson(const PointCloud& input, const ScreenedPoissonOpti
   }
   if (!mesh.triangles.empty()) {
     split_nonmanifold_vertices(mesh);
-    colour_from_cloud(mesh, *cloud, options.colour_neighbours, cloud->has_colors());
+    if (points.size() == cloud->size()) {
+      colour_from_cloud(mesh, *cloud, tree, used_spacing, options.colour_neighbours, cloud->has_colors());
+    } else {
+      colour_from_cloud(mesh, *cloud, options.colour_neighbours, cloud->has_colors());
+    }
   }
   report.phase_ms.push_back({"trimming and colour", lap()});
   reporter.finish();

@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <string>
 
+#include "verdant/common/kdtree.hpp"
 #include "verdant/common/point_cloud.hpp"
 
 namespace verdant::surface {
@@ -31,6 +32,10 @@ struct TriangleMesh {
 // colour mapping, Section II.A) and sets its confidence. The cloud must have colours for the
 // first; confidence is set either way. Throws std::invalid_argument for an empty cloud or k = 0.
 void colour_from_cloud(TriangleMesh& mesh, const PointCloud& cloud, int k = 8, bool colours = true);
+// The same with the cloud's KD-tree and local spacing (local_spacing) given, for a caller that
+// has built them already; both must be of `cloud`'s points, in its order.
+void colour_from_cloud(TriangleMesh& mesh, const PointCloud& cloud, const KdTree& tree,
+                       const Buffer<float>& spacing, int k = 8, bool colours = true);
 
 // Makes every vertex manifold: where the triangles round a vertex form several fans that touch
 // only at it (two patches meeting at a corner), each fan beyond the first gets its own copy of
