@@ -265,10 +265,14 @@ KeyMap<std::uint64_t> band_bricks(const std::vector<Sample>& samples, int depth)
 // brings (maps, values, 27 neighbours and coefficients, the solver's vectors, the coarser
 // depths, the extraction's cells) came to 500-570 bytes measured on the bunny at depths 8 and
 // 9; 600 keeps to the safe side.
-double estimate_memory(const std::vector<Sample>& samples, int depth) {
+double estimate_memory(const KeyMap<std::uint64_t>& finest_bricks, std::size_t samples) {
   double nodes = 0.0;
-  for (const auto& [k, mask] : band_bricks(samples, depth)) nodes += __builtin_popcountll(mask);
-  return nodes * 600.0 + static_cast<double>(samples.size()) * 160.0;
+  for (const auto& [k, mask] : finest_bricks) nodes += __builtin_popcountll(mask);
+  return nodes * 600.0 + static_cast<double>(samples) * 160.0;
+}
+
+double estimate_memory(const std::vector<Sample>& samples, int depth) {
+  return estimate_memory(band_bricks(samples, depth), samples.size());
 }
 
 std::vector<Sample> make_samples(const std::vector<Eigen::Vector3d>& points, const std::vector<Eigen::Vector3d>& normals,
@@ -286,11 +290,27 @@ std::vector<Sample> make_samples(const std::vector<Eigen::Vector3d>& points, con
   return out;
 }
 
+// The two-scale relation of the hats (a coarse hat is the fine hats weighted 1/2, 1, 1/2): calls
+// f(x, y, z) for the coarser nodes a node lies between, one along an axis where its coordinate
+// is even and two where it is odd, x outermost (a fixed order, so that a node two cells share
+// sums alike in both); returns how many, each weighing 1 / that.
+template <typename F>
+int for_each_parent(int x, int y, int z, F&& f) {
+  const int xs[2] = {x >> 1, (x + 1) >> 1}, ys[2] = {y >> 1, (y + 1) >> 1}, zs[2] = {z >> 1, (z + 1) >> 1};
+  const int nx = (x & 1) + 1, ny = (y & 1) + 1, nz = (z & 1) + 1;
+  for (int a = 0; a < nx; ++a)
+    for (int b = 0; b < ny; ++b)
+      for (int c = 0; c < nz; ++c) f(xs[a], ys[b], zs[c]);
+  return nx * ny * nz;
+}
+
 double value_at(const std::vector<Level>& levels, std::size_t li, int x, int y, int z);
 
 // chi at a node of level `li` (li > 0) from the coarser depth alone: the trilinear interpolation
 // of the coarser nodes around it, which is what the coarser hat basis equals there.
 double from_coarser(const std::vector<Level>& levels, std::size_t li, int x, int y, int z) {
+  // Spelled out rather than through for_each_parent: this recursion is the hot path of the
+  // start values, and through the lambda the solving phase measured 30 % slower (bunny, depth 8).
   const int xs[2] = {x >> 1, (x + 1) >> 1}, ys[2] = {y >> 1, (y + 1) >> 1}, zs[2] = {z >> 1, (z + 1) >> 1};
   const int nx = (x & 1) + 1, ny = (y & 1) + 1, nz = (z & 1) + 1;
   double sum = 0.0;
@@ -309,8 +329,8 @@ double value_at(const std::vector<Level>& levels, std::size_t li, int x, int y, 
   return li == 0 ? 0.0 : from_coarser(levels, li, x, y, z);
 }
 
-// W_l at a node: the splats of depth l there plus W_{l-1} interpolated (the two-scale relation
-// of the hats: a coarse hat is the fine hats weighted 1/2, 1, 1/2). A level's own slots have it
+// W_l at a node: the splats of depth l there plus W_{l-1} interpolated (the two-scale
+// relation). A level's own slots have it
 // stored once their level is set up; other nodes are worked out from the coarser depths.
 Eigen::Vector3d carried_field(const std::vector<Level>& levels, const std::vector<KeyMap<Eigen::Vector3d>>& field,
                               std::size_t li, int x, int y, int z, bool stored = true) {
@@ -323,13 +343,11 @@ Eigen::Vector3d carried_field(const std::vector<Level>& levels, const std::vecto
   const auto own = field[li].find(k);
   if (own != field[li].end()) w = own->second;
   if (li > 0) {
-    const int xs[2] = {x >> 1, (x + 1) >> 1}, ys[2] = {y >> 1, (y + 1) >> 1}, zs[2] = {z >> 1, (z + 1) >> 1};
-    const int nx = (x & 1) + 1, ny = (y & 1) + 1, nz = (z & 1) + 1;
     Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-    for (int a = 0; a < nx; ++a)
-      for (int b = 0; b < ny; ++b)
-        for (int c = 0; c < nz; ++c) sum += carried_field(levels, field, li - 1, xs[a], ys[b], zs[c]);
-    w += sum / (nx * ny * nz);
+    const int count = for_each_parent(x, y, z, [&](int px, int py, int pz) {
+      sum += carried_field(levels, field, li - 1, px, py, pz);
+    });
+    w += sum / count;
   }
   return w;
 }
@@ -541,7 +559,9 @@ TriangleMesh screened_poisson(const PointCloud& input, const ScreenedPoissonOpti
   const std::vector<double> spacing(used_spacing.begin(), used_spacing.end());
   const std::vector<Sample> samples = make_samples(points, normals, spacing, frame, options.samples_per_node, depth);
   report.cell_size_m = frame.size * std::ldexp(1.0, -depth);
-  report.estimated_memory_bytes = estimate_memory(samples, depth);
+  // The finest band's bricks: the memory estimate now, the finest depth's unknowns later.
+  KeyMap<std::uint64_t> finest_bricks = band_bricks(samples, depth);
+  report.estimated_memory_bytes = estimate_memory(finest_bricks, samples.size());
   const double budget = options.max_memory_bytes > 0.0 ? options.max_memory_bytes : 0.8 * available_memory();
   if (report.estimated_memory_bytes > budget) {
     int fits = depth;
@@ -561,7 +581,8 @@ TriangleMesh screened_poisson(const PointCloud& input, const ScreenedPoissonOpti
   // and one ring round them (where b lives), as an octree refined round every sample.
   std::vector<std::vector<Key>> band(level_count);
   for (std::size_t li = 1; li < level_count; ++li) {
-    const auto bricks = band_bricks(samples, base + static_cast<int>(li));
+    const KeyMap<std::uint64_t> bricks =
+        li + 1 == level_count ? std::move(finest_bricks) : band_bricks(samples, base + static_cast<int>(li));
     std::vector<std::pair<Key, std::uint64_t>> sorted(bricks.begin(), bricks.end());
     // Brick by brick in a fixed order (the same answer every run), which also keeps the nodes
     // of a neighbourhood close together in memory for the solver.
@@ -621,16 +642,11 @@ TriangleMesh screened_poisson(const PointCloud& input, const ScreenedPoissonOpti
     const int coarse_n = n / 2;
     for (const auto& [k, b] : f) {
       const auto c = unpack(k);
-      const int xs[2] = {c[0] >> 1, (c[0] + 1) >> 1}, ys[2] = {c[1] >> 1, (c[1] + 1) >> 1},
-                zs[2] = {c[2] >> 1, (c[2] + 1) >> 1};
       const int nx = (c[0] & 1) + 1, ny = (c[1] & 1) + 1, nz = (c[2] & 1) + 1;
       const double w = 1.0 / (nx * ny * nz);
-      for (int a = 0; a < nx; ++a)
-        for (int q = 0; q < ny; ++q)
-          for (int e = 0; e < nz; ++e) {
-            if (xs[a] > coarse_n || ys[q] > coarse_n || zs[e] > coarse_n) continue;
-            rhs_field[li - 1][pack(xs[a], ys[q], zs[e])] += w * b;
-          }
+      for_each_parent(c[0], c[1], c[2], [&](int px, int py, int pz) {
+        if (px <= coarse_n && py <= coarse_n && pz <= coarse_n) rhs_field[li - 1][pack(px, py, pz)] += w * b;
+      });
     }
   }
   report.phase_ms.push_back({"splatting", lap()});
@@ -943,13 +959,13 @@ TriangleMesh screened_poisson(const PointCloud& input, const ScreenedPoissonOpti
               if (slot >= 0) {
                 value = child_level.x[static_cast<std::size_t>(slot)];
               } else {
-                const int ax[2] = {ox >> 1, (ox + 1) >> 1}, ay[2] = {oy >> 1, (oy + 1) >> 1}, az[2] = {oz >> 1, (oz + 1) >> 1};
-                const int nx = (ox & 1) + 1, ny = (oy & 1) + 1, nz = (oz & 1) + 1;
+                // The offsets within the cell have the same parents as the grid's nodes: the
+                // cell's corners.
                 double sum = 0.0;
-                for (int a = 0; a < nx; ++a)
-                  for (int b = 0; b < ny; ++b)
-                    for (int c = 0; c < nz; ++c) sum += cell.v[static_cast<std::size_t>(ax[a] + 2 * ay[b] + 4 * az[c])];
-                value = sum / (nx * ny * nz);
+                const int count = for_each_parent(ox, oy, oz, [&](int px, int py, int pz) {
+                  sum += cell.v[static_cast<std::size_t>(px + 2 * py + 4 * pz)];
+                });
+                value = sum / count;
               }
               v[static_cast<std::size_t>(ox + 3 * oy + 9 * oz)] = value;
             }
