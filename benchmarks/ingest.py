@@ -139,6 +139,39 @@ def _preprocess(bench: Bench, tmp: Path) -> None:
                       time_python(open3d, repeat), f"{open3d():,} out")
 
 
+def _height_ceiling(points: np.ndarray, truth: np.ndarray) -> dict:
+    """The best balanced accuracy that any height band round the file's *own* ground can reach:
+    each point's height above a plane fitted to its 10 nearest class-2 neighbours in plan (itself
+    left out), and the band [lo, hi] that best separates class 2 from the rest. A filter that
+    labels ground by height above a terrain model cannot beat a terrain model made from the
+    answer, so this bounds every such filter (SMRF, PMF, CSF, TIN densification) on the file."""
+    o3d = _open3d()
+    ground = points[truth]
+    flat = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(
+        np.c_[ground[:, :2], np.zeros(len(ground))]))
+    tree = o3d.geometry.KDTreeFlann(flat)
+    neighbours = np.empty((len(points), 10), dtype=np.int64)
+    for i, p in enumerate(points):
+        _, idx, _ = tree.search_knn_vector_3d((p[0], p[1], 0.0), 11)
+        idx = np.asarray(idx)
+        neighbours[i] = idx[1:11] if truth[i] else idx[:10]
+    q = ground[neighbours]  # (n, 10, 3)
+    a = np.concatenate([np.ones(q.shape[:2] + (1,)), q[:, :, :2] - points[:, None, :2]], axis=2)
+    ata = np.einsum("nki,nkj->nij", a, a) + 1e-9 * np.eye(3)
+    atb = np.einsum("nki,nk->ni", a, q[:, :, 2])
+    height = points[:, 2] - np.linalg.solve(ata, atb[..., None])[:, 0, 0]
+    on, off = np.sort(height[truth]), np.sort(height[~truth])
+    best = (0.0, 0.0, 0.0)
+    for lo in np.arange(-0.5, 0.001, 0.02):
+        for hi in np.arange(0.0, 0.501, 0.005):
+            recall = (np.searchsorted(on, hi, "right") - np.searchsorted(on, lo)) / len(on)
+            wrong = (np.searchsorted(off, hi, "right") - np.searchsorted(off, lo)) / len(off)
+            score = (recall + 1 - wrong) / 2
+            if score > best[0]:
+                best = (float(score), float(lo), float(hi))
+    return {"balanced_accuracy": best[0], "band_m": [best[1], best[2]]}
+
+
 def ground_agreement() -> list[dict]:
     """SMRF with default options on real LiDAR, against each file's ground class (2)."""
     from verdant import _native
@@ -175,19 +208,24 @@ def ground_agreement() -> list[dict]:
             "object_recall": float((~predicted & objects).sum() / objects.sum()),
             "class1_within_0.5m_of_file_ground": float(
                 (~truth & (np.abs(points[:, 2] - ground_top) <= 0.5)).sum() / (~truth).sum()),
+            "ceiling_from_file_ground": _height_ceiling(points, truth),
         })
     return rows
 
 
 def ground_table(rows: list[dict]) -> str:
     lines = ["| file | points | ms | ground recall | non-ground recall | balanced | object recall "
-             "(> 0.5 m above file ground) | class 1 within 0.5 m of file ground |",
-             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+             "(> 0.5 m above file ground) | class 1 within 0.5 m of file ground | "
+             "ceiling: best height band round the file's own ground |",
+             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for r in rows:
         lines.append(f"| {r['file']} | {r['points']:,} | {r['ms']:.0f} | {r['ground_recall']:.3f} | "
                      f"{r['non_ground_recall']:.3f} | {r['balanced_accuracy']:.3f} | "
                      f"{r['object_recall']:.3f} ({r['objects']:,}) | "
-                     f"{r['class1_within_0.5m_of_file_ground']:.2f} |")
+                     f"{r['class1_within_0.5m_of_file_ground']:.2f} | "
+                     f"{r['ceiling_from_file_ground']['balanced_accuracy']:.3f} "
+                     f"({r['ceiling_from_file_ground']['band_m'][0]:+.2f} to "
+                     f"{r['ceiling_from_file_ground']['band_m'][1]:+.3f} m) |")
     return "\n".join(lines)
 
 
