@@ -101,6 +101,9 @@ def _stripped_recall(cloud_path: Path, units: str, tmp: Path) -> dict[str, Any]:
     water = classes == 9
     if water.any():
         out["water_recall"] = round(float((labels[water] == site.LABELS.index("water")).mean()), 4)
+        # Of the returns in cells zoned water, the share the file calls water.
+        zoned = labels == site.LABELS.index("water")
+        out["water_precision"] = round(float(water[zoned].mean()), 4) if zoned.any() else None
     return out
 
 

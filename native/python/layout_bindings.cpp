@@ -245,6 +245,11 @@ void bind_layout(py::module_& m) {
       .def_readwrite("steep_slope", &site::ClassifyOptions::steep_slope)
       .def_readwrite("path_half_width_m", &site::ClassifyOptions::path_half_width_m)
       .def_readwrite("min_water_m2", &site::ClassifyOptions::min_water_m2)
+      .def_readwrite("water_rms_m", &site::ClassifyOptions::water_rms_m)
+      .def_readwrite("water_window_m", &site::ClassifyOptions::water_window_m)
+      .def_readwrite("water_slope", &site::ClassifyOptions::water_slope)
+      .def_readwrite("min_open_water_m2", &site::ClassifyOptions::min_open_water_m2)
+      .def_readwrite("water_band_m", &site::ClassifyOptions::water_band_m)
       .def_readwrite("green_index", &site::ClassifyOptions::green_index)
       .def_readwrite("grey_saturation", &site::ClassifyOptions::grey_saturation);
   m.def(

@@ -312,6 +312,89 @@ ClassifyResult classify_site(const PointCloud& cloud, const ClassifyOptions& opt
       label[i] = static_cast<std::uint8_t>(pond ? Zone::Water : edge ? Zone::Outside : Zone::Lawn);
     }
   }
+  // Open water that returned the beam: a surface flat and level to a centimetre or two over
+  // metres, which lawn (micro-relief) and most paving (graded to drain at 1-2 %) are not. Each
+  // ground cell fits a plane to the ground heights round it; the level, smooth cells that join
+  // into a sheet of at least min_open_water_m2 within a band of water_band_m are water. Colour,
+  // where there is any, overrules it: grey cells are paving, green ones grass, however level (a
+  // laser-graded sports field is as level as a pond; without colour it is zoned water).
+  if (opt.water_rms_m > 0) {
+    const int reach = std::max(2, static_cast<int>(std::ceil(opt.water_window_m / cell)));
+    // Calls f(dc, dr, j) for the ground cells j within `reach` of (c, r).
+    const auto window = [&](int c, int r, auto&& f) {
+      for (int dr = -reach; dr <= reach; ++dr) {
+        for (int dc = -reach; dc <= reach; ++dc) {
+          const int cc = c + dc, rr = r + dr;
+          if (cc < 0 || rr < 0 || cc >= w || rr >= h || dc * dc + dr * dr > reach * reach)
+            continue;
+          const std::size_t j = static_cast<std::size_t>(rr) * w + cc;
+          if (cells[j].ground > 0) f(dc, dr, j);
+        }
+      }
+    };
+    std::vector<std::uint8_t> level(n, 0);
+    for (int r = 0; r < h; ++r) {
+      for (int c = 0; c < w; ++c) {
+        const std::size_t i = static_cast<std::size_t>(r) * w + c;
+        if (cells[i].ground == 0 || label[i] != static_cast<std::uint8_t>(Zone::Lawn) ||
+            paved[i] || object[i])
+          continue;
+        if (out.colour_used) {
+          const Cell& k = cells[i];
+          const double red = k.r / k.ground, green = k.g / k.ground, blue = k.b / k.ground;
+          if ((2 * green - red - blue) / (red + green + blue + 1e-9) > opt.green_index) continue;
+        }
+        Eigen::Matrix3d A = Eigen::Matrix3d::Zero();
+        Eigen::Vector3d bvec = Eigen::Vector3d::Zero();
+        int used = 0;
+        window(c, r, [&](int dc, int dr, std::size_t j) {
+          const Eigen::Vector3d row(dc * cell, dr * cell, 1.0);
+          A += row * row.transpose();
+          bvec += row * dtm[j];
+          ++used;
+        });
+        if (used < 8) continue;
+        const Eigen::Vector3d plane = A.ldlt().solve(bvec);
+        if (std::hypot(plane[0], plane[1]) > opt.water_slope) continue;
+        double sum = 0;
+        window(c, r, [&](int dc, int dr, std::size_t j) {
+          const double e = dtm[j] - (plane[0] * dc * cell + plane[1] * dr * cell + plane[2]);
+          sum += e * e;
+        });
+        level[i] = std::sqrt(sum / used) <= opt.water_rms_m;
+      }
+    }
+    for (const auto& comp : components(w, h, level)) {
+      if (static_cast<double>(comp.size()) * cell * cell < opt.min_open_water_m2) continue;
+      std::vector<double> z;
+      for (std::size_t i : comp) z.push_back(dtm[i]);
+      std::sort(z.begin(), z.end());
+      const double band = z[z.size() * 95 / 100] - z[z.size() * 5 / 100];
+      if (band > opt.water_band_m) continue;
+      // The window of a cell near the shore reaches the bank, so the sheet stops short of it:
+      // grow it over the ground cells at its level (within twice water_rms_m of its median).
+      const double level_z = z[z.size() / 2];
+      std::deque<std::size_t> grow(comp.begin(), comp.end());
+      for (std::size_t i : comp) label[i] = static_cast<std::uint8_t>(Zone::Water);
+      while (!grow.empty()) {
+        const std::size_t i = grow.front();
+        grow.pop_front();
+        const int c = static_cast<int>(i % w), r = static_cast<int>(i / w);
+        for (int dr = -1; dr <= 1; ++dr) {
+          for (int dc = -1; dc <= 1; ++dc) {
+            const int cc = c + dc, rr = r + dr;
+            if (cc < 0 || rr < 0 || cc >= w || rr >= h) continue;
+            const std::size_t j = static_cast<std::size_t>(rr) * w + cc;
+            if (cells[j].ground == 0 || label[j] != static_cast<std::uint8_t>(Zone::Lawn) ||
+                paved[j] || object[j] || std::abs(dtm[j] - level_z) > 2 * opt.water_rms_m)
+              continue;
+            label[j] = static_cast<std::uint8_t>(Zone::Water);
+            grow.push_back(j);
+          }
+        }
+      }
+    }
+  }
   // Paved areas: paths are narrow, roads long and wide, the rest paving.
   const std::vector<float> half_width = inside_distance(w, h, paved);
   for (const auto& comp : components(w, h, paved)) {

@@ -85,5 +85,64 @@ TEST(ClassifySite, EmptyOrGroundlessCloudIsRefused) {
   EXPECT_NO_THROW(classify_site(c));
 }
 
+// 60 m x 40 m of colourless airborne returns at 2 per m2 on ground sloping 2 %, with 4 cm of
+// micro-relief, and a pond (x 20..40, y 10..30) whose surface returns lie at one level, 5 mm
+// of range noise on them. `pond_fall` tilts the pond's surface (rise over run along x); `side`
+// is its edge in metres.
+PointCloud level_water_site(float pond_fall = 0.0f, float side = 20.0f) {
+  PointCloud cloud;
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<float> u(0.0f, 1.0f);
+  std::normal_distribution<float> relief(0.0f, 0.04f), range(0.0f, 0.005f);
+  for (int i = 0; i < 60 * 40 * 2; ++i) {
+    const float x = 60 * u(rng), y = 40 * u(rng);
+    const bool pond = x > 20 && x < 20 + side && y > 10 && y < 10 + side;
+    const float z = pond ? -0.3f + pond_fall * (x - 20) + range(rng) : 0.02f * x + relief(rng);
+    cloud.points.emplace_back(x, y, z);
+    cloud.classification.push_back(asprs::kGround);
+  }
+  return cloud;
+}
+
+Zone zone_at(const ClassifyResult& r, double x, double y) {
+  return static_cast<Zone>(r.zones.at(static_cast<int>((x - r.zones.origin_x) / r.zones.cell_size_m),
+                                      static_cast<int>((y - r.zones.origin_y) / r.zones.cell_size_m)));
+}
+
+TEST(ClassifySite, LevelSheetOfReturnsIsOpenWater) {
+  const ClassifyResult r = classify_site(level_water_site());
+  EXPECT_EQ(zone_at(r, 30, 20), Zone::Water);
+  EXPECT_EQ(zone_at(r, 24, 14), Zone::Water);
+  EXPECT_EQ(zone_at(r, 10, 20), Zone::Lawn);
+  EXPECT_EQ(zone_at(r, 50, 20), Zone::Lawn);
+  std::size_t water = 0;
+  for (auto z : r.zones.cells) water += z == static_cast<std::uint8_t>(Zone::Water);
+  const double m2 = static_cast<double>(water) * r.zones.cell_size_m * r.zones.cell_size_m;
+  EXPECT_GT(m2, 0.7 * 400.0);  // the window reaches over the shore: the rim is lost
+  EXPECT_LT(m2, 1.05 * 400.0);
+  ClassifyOptions off;
+  off.water_rms_m = 0.0;
+  EXPECT_EQ(zone_at(classify_site(level_water_site(), off), 30, 20), Zone::Lawn);
+}
+
+TEST(ClassifySite, SheetThatFallsOneInHundredIsNotWater) {
+  // Graded paving or a drained lawn as smooth as water but not level.
+  const ClassifyResult r = classify_site(level_water_site(0.01f));
+  for (auto z : r.zones.cells) EXPECT_NE(z, static_cast<std::uint8_t>(Zone::Water));
+}
+
+TEST(ClassifySite, LevelPatchTooSmallForAPondIsNotWater) {
+  const ClassifyResult r = classify_site(level_water_site(0.0f, 5.0f));  // 25 m2 < 50 m2
+  for (auto z : r.zones.cells) EXPECT_NE(z, static_cast<std::uint8_t>(Zone::Water));
+}
+
+TEST(ClassifySite, GreenLevelGroundStaysLawn) {
+  // A laser-graded sports field: as level as the pond, but colour says grass.
+  PointCloud c = level_water_site();
+  c.colors.assign(c.size(), Rgb8{70, 130, 50});
+  const ClassifyResult r = classify_site(c);
+  EXPECT_EQ(zone_at(r, 30, 20), Zone::Lawn);
+}
+
 }  // namespace
 }  // namespace verdant::site

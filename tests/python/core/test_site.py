@@ -175,6 +175,29 @@ def test_classified_airborne_lidar_ground_against_the_files_classes(tmp_path):
     assert len(zones["trees"]) > 20
 
 
+def test_river_with_returns_is_zoned_water_in_colourless_lidar(tmp_path):
+    # Real data: Topography.las (lidR) has a river whose surface returned the beam (class 9) and
+    # no colour, so only its level, smooth surface tells it from the ground round it.
+    from datasets import shared_file
+    from verdant.core.native import _native
+
+    cloud, _ = _native.read_cloud(str(shared_file("lidr-extdata/Topography.las")))
+    classes = np.asarray(cloud.classification)
+    stripped = _native.PointCloud(np.asarray(cloud.points), origin=tuple(cloud.origin))
+    path = tmp_path / "topography.ply"
+    _native.write_ply(stripped, str(path), _native.PlyWriteOptions())
+    site.site_file(path, tmp_path / "zones.json", site.default_options())
+    zones = site.read_zones(tmp_path / "zones.json")
+    xy = np.asarray(cloud.points)[:, :2] + np.asarray(cloud.origin)[:2]
+    cell = zones["cell_size"]
+    c = np.clip(((xy[:, 0] - zones["origin"][0]) / cell).astype(int), 0, zones["width"] - 1)
+    r = np.clip(((xy[:, 1] - zones["origin"][1]) / cell).astype(int), 0, zones["height"] - 1)
+    zoned_water = zones["_grid"][r, c] == site.LABELS.index("water")
+    water = classes == 9
+    assert zoned_water[water].mean() >= 0.8  # recall
+    assert water[zoned_water].mean() >= 0.95  # precision: the banks stay ground
+
+
 def test_buildings_stand_on_their_footprints_at_the_surveyed_height():
     # Known answer: a 10 x 8 m footprint whose roof points are 6 m above ground at 100 m.
     plan = [([[0, 0], [30, 0], [30, 30], [0, 30]], [], site.LABELS.index("lawn")),

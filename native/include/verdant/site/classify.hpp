@@ -22,6 +22,14 @@ struct ClassifyOptions {
   double steep_slope = 0.5;        // rise over run (1:2) beyond which nothing is planted
   double path_half_width_m = 1.6;  // paved strips narrower than twice this are paths
   double min_water_m2 = 4.0;       // smaller gaps in the returns are not ponds
+  // Open water with returns: ground flat to water_rms_m about a plane through water_window_m
+  // round each cell, that plane within water_slope of level, joined into a sheet of at least
+  // min_open_water_m2 whose heights span at most water_band_m (5th to 95th percentile).
+  double water_rms_m = 0.02;  // 0: off
+  double water_window_m = 3.0;
+  double water_slope = 0.005;
+  double min_open_water_m2 = 50.0;
+  double water_band_m = 0.15;
   double green_index = 0.04;       // excess green (2G - R - B) / (R + G + B) of lawn
   // Not green and of low saturation ((max - min) / max of RGB): asphalt, concrete, gravel.
   // Browner ground (bare soil) stays plantable.
