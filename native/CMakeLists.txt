@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 add_library(verdant STATIC
   src/common/file.cpp
+  src/common/grid_knn.cpp
   src/common/kdtree.cpp
   src/common/point_cloud.cpp
   src/common/progress.cpp

@@ -7,10 +7,9 @@
 #include <cmath>
 #include <stdexcept>
 
-#include "verdant/common/kdtree.hpp"
+#include "common/grid_knn.hpp"
 #include "verdant/common/memory.hpp"
 #include "verdant/common/parallel.hpp"
-#include "verdant/common/spatial_order.hpp"
 #include "preprocess/pca.hpp"
 
 namespace verdant::preprocess {
@@ -135,45 +134,37 @@ NormalResult estimate_normals(PointCloud& cloud, const NormalOptions& options,
   const bool keep_neighbours = orientation == NormalOrientation::kPropagate;
   ScratchVector<std::uint32_t> neighbours(keep_neighbours ? n * k : 0);
   Buffer<double> curvature(options.store_curvature ? n : 0, 0.0);
-  // Work in Morton order: the tree's leaves and consecutive queries then touch nearby memory,
-  // which more than halves the time on clouds stored in scan or random order.
-  const std::vector<std::uint32_t> order = morton_order(cloud.points);
-  ScratchVector<Eigen::Vector3f> sorted(n);
-  for (std::size_t s = 0; s < n; ++s) sorted[s] = cloud.points[order[s]];
-  const KdTree tree(sorted, 32);  // leaf size 32: measured fastest for k of 8-32
+  // All k-neighbourhoods at once through a grid (common/grid_knn.hpp): the neighbours a KD-tree
+  // finds, in cell order, so that consecutive neighbourhoods share memory.
+  GridKnn knn(cloud.points.data(), n, k);
+  const auto& order = knn.order();
   const float max_sq = static_cast<float>(options.max_radius_m * options.max_radius_m);
   ProgressReporter progress(progress_callback);
   std::vector<std::uint8_t> degenerate(n, 0);
-
-  parallel_for(
-      n, 2048,
-      [&](std::size_t begin, std::size_t end) {
-        std::vector<std::uint32_t> idx(k);
-        std::vector<float> dist(k);
-        for (std::size_t s = begin; s < end; ++s) {
-          const std::size_t i = order[s];
-          std::size_t found = tree.knn(sorted[s], k, idx.data(), dist.data());
-          if (max_sq > 0.0f) {
-            while (found > 0 && dist[found - 1] > max_sq) --found;
-          }
-          for (std::size_t j = 0; j < found; ++j) idx[j] = order[idx[j]];  // back to cloud indices
-          if (keep_neighbours) {
-            for (std::size_t j = 0; j < k; ++j) {
-              neighbours[i * k + j] = j < found ? idx[j] : static_cast<std::uint32_t>(i);
-            }
-          }
-          Eigen::Vector3f normal;
-          double c = 0.0;
-          const auto point_at = [&](std::uint32_t j) -> const Eigen::Vector3f& { return cloud.points[j]; };
-          if (!pca_normal(point_at, idx.data(), found, cloud.points[i], options.centre, normal, &c)) {
-            degenerate[i] = 1;  // a line, or a single repeated point, has no plane
-            continue;
-          }
-          cloud.normals[i] = normal;
-          if (options.store_curvature) curvature[i] = c;
+  const auto point_at = [&](std::uint32_t s) -> const Eigen::Vector3f& {
+    return knn.sorted_point(s);
+  };
+  knn.for_each(
+      [&](std::size_t s, const std::uint32_t* idx, const float* dist, std::size_t found) {
+        const std::size_t i = order[s];
+        if (max_sq > 0.0f) {
+          while (found > 0 && dist[found - 1] > max_sq) --found;
         }
+        if (keep_neighbours) {
+          for (std::size_t j = 0; j < k; ++j) {
+            neighbours[i * k + j] = j < found ? order[idx[j]] : static_cast<std::uint32_t>(i);
+          }
+        }
+        Eigen::Vector3f normal;
+        double c = 0.0;
+        if (!pca_normal(point_at, idx, found, cloud.points[i], options.centre, normal, &c)) {
+          degenerate[i] = 1;  // a line, or a single repeated point, has no plane
+          return;
+        }
+        cloud.normals[i] = normal;
+        if (options.store_curvature) curvature[i] = c;
       },
-      &progress);
+      /*sorted=*/keep_neighbours || max_sq > 0.0f, &progress);
 
   for (auto d : degenerate) result.degenerate += d;
   result.estimated = n - result.degenerate;

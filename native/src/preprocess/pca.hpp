@@ -5,12 +5,48 @@
 
 #include <Eigen/Core>
 #include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
 #include <cstddef>
 #include <cstdint>
 
 #include "verdant/preprocess/normals.hpp"
 
 namespace verdant::preprocess {
+
+// The smallest eigenpair of a symmetric positive semi-definite 3x3 matrix, without the
+// trigonometry of the closed form or the other two eigenvectors: lambda by Newton's method on
+// the characteristic polynomial from 0 (below its smallest root the polynomial is convex and
+// decreasing, so the iterates climb to the root without overshooting), the eigenvector as the
+// longest cross product of two rows of C - lambda I. False when that eigenvalue is not simple
+// (the rows span less than a plane), for the caller to use the full solver.
+inline bool smallest_eigenpair(const Eigen::Matrix3d& C, double& lambda, Eigen::Vector3d& v) {
+  const double c2 = C.trace();
+  if (!(c2 > 0.0)) return false;
+  const double c1 = C(0, 0) * C(1, 1) - C(0, 1) * C(0, 1) + C(0, 0) * C(2, 2) -
+                    C(0, 2) * C(0, 2) + C(1, 1) * C(2, 2) - C(1, 2) * C(1, 2);
+  const double c0 = C.determinant();
+  lambda = 0.0;
+  for (int it = 0; it < 64; ++it) {
+    const double p = ((-lambda + c2) * lambda - c1) * lambda + c0;
+    const double dp = (-3.0 * lambda + 2.0 * c2) * lambda - c1;
+    if (!(dp < 0.0)) break;  // a double root: Newton stalls, the solver decides
+    const double step = p / dp;
+    lambda -= step;
+    if (std::abs(step) <= 1e-15 * c2) break;
+  }
+  lambda = std::max(lambda, 0.0);
+  Eigen::Matrix3d M = C;
+  M.diagonal().array() -= lambda;
+  const Eigen::Vector3d a = M.row(0).cross(M.row(1)), b = M.row(0).cross(M.row(2)),
+                        c = M.row(1).cross(M.row(2));
+  const double na = a.squaredNorm(), nb = b.squaredNorm(), nc = c.squaredNorm();
+  const double best = std::max({na, nb, nc});
+  // |cross| ~ (l1 - l0)(l2 - l0): too small and the direction is noise.
+  if (!(best > 1e-12 * c2 * c2 * c2 * c2)) return false;
+  v = (na == best ? a : nb == best ? b : c) / std::sqrt(best);
+  return true;
+}
 
 // Normal and curvature l0 / (l0 + l1 + l2) of the points `idx[0..found)` around `p0`. Returns
 // false for a neighbourhood without a plane (fewer than 3 points, a line, a repeated point).
@@ -31,6 +67,13 @@ bool pca_normal(const PointAt& point_at, const std::uint32_t* idx, std::size_t f
   mean /= static_cast<double>(found);
   Eigen::Matrix3d covariance = second / static_cast<double>(found);
   if (centre == PcaCentre::kCentroid) covariance -= mean * mean.transpose();
+  double lambda0 = 0.0;
+  Eigen::Vector3d smallest;
+  if (smallest_eigenpair(covariance, lambda0, smallest)) {
+    normal = smallest.cast<float>();
+    if (curvature != nullptr) *curvature = lambda0 / covariance.trace();
+    return true;
+  }
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver;
   solver.computeDirect(covariance);
   const Eigen::Vector3d lambda = solver.eigenvalues();  // ascending

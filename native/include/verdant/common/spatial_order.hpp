@@ -12,6 +12,12 @@ namespace verdant {
 // KD-tree queries and neighbourhood loops cache-friendly on clouds stored in scan or random
 // order. Deterministic: ties keep the input order.
 std::vector<std::uint32_t> morton_order(const Eigen::Vector3f* points, std::size_t count);
+// The same over the cells of a grid: the cell of p is floor((p - origin) * per_cell) on each
+// axis (21 bits at most, not negative), and points of one cell end up together. `sorted_keys`,
+// when given, receives each sorted point's Morton key (equal keys: the same cell).
+std::vector<std::uint32_t> morton_order(const Eigen::Vector3f* points, std::size_t count,
+                                        const Eigen::Vector3f& origin, double per_cell,
+                                        std::vector<std::uint64_t>* sorted_keys = nullptr);
 template <typename A>
 std::vector<std::uint32_t> morton_order(const std::vector<Eigen::Vector3f, A>& points) {
   return morton_order(points.data(), points.size());
