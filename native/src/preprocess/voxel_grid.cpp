@@ -20,22 +20,26 @@ namespace {
 constexpr int kAxisBits = 21;  // three axes in one 63-bit key
 constexpr std::uint64_t kAxisLimit = std::uint64_t{1} << kAxisBits;
 
-// LSD radix sort of 64-bit words on bits [low, low + bits), 11 bits a pass (2048 buckets stay
-// in L1). Stable, so equal keys keep their input order.
+// LSD radix sort of 64-bit words on bits [low, low + bits). Stable, so equal keys keep their
+// input order. As few passes as digits of at most 14 bits allow (16,384 counters stay in L2):
+// each pass reads and writes every word, and on these machines memory bandwidth is the cost
+// (a 28-bit key in two passes of 14 bits took 9.4 ms on 990k words, in three of 11 12.8 ms).
 void radix_sort(ScratchVector<std::uint64_t>& words, int low, int bits) {
-  constexpr int kDigit = 11;
-  constexpr std::size_t kBuckets = std::size_t{1} << kDigit;
+  const int passes = std::max(1, (bits + 13) / 14);
+  const int digit = (bits + passes - 1) / passes;
+  const std::size_t buckets = std::size_t{1} << digit;
   ScratchVector<std::uint64_t> scratch(words.size());
-  for (int shift = low; shift < low + bits; shift += kDigit) {
-    std::array<std::size_t, kBuckets> count{};
-    for (const std::uint64_t w : words) ++count[(w >> shift) & (kBuckets - 1)];
+  std::vector<std::size_t> count(buckets);
+  for (int shift = low; shift < low + bits; shift += digit) {
+    std::fill(count.begin(), count.end(), 0);
+    for (const std::uint64_t w : words) ++count[(w >> shift) & (buckets - 1)];
     std::size_t sum = 0;
     for (auto& c : count) {
       const std::size_t n = c;
       c = sum;
       sum += n;
     }
-    for (const std::uint64_t w : words) scratch[count[(w >> shift) & (kBuckets - 1)]++] = w;
+    for (const std::uint64_t w : words) scratch[count[(w >> shift) & (buckets - 1)]++] = w;
     words.swap(scratch);
   }
 }
@@ -68,14 +72,33 @@ VoxelGridResult voxel_grid(const PointCloud& cloud, const VoxelGridOptions& opti
     throw std::invalid_argument("voxel_grid takes at most 4 billion points");
   }
 
-  Eigen::Vector3f lo = cloud.points.front();
-  Eigen::Vector3f hi = lo;
-  for (const auto& p : cloud.points) {
-    if (!p.allFinite()) {
-      throw std::invalid_argument("the cloud has non-finite points; remove them first");
+  // Bounds, both cores: per-part boxes, then their union.
+  const std::size_t parts = static_cast<std::size_t>(std::max(1, worker_count())) * 4;
+  const std::size_t part = (cloud.size() + parts - 1) / parts;
+  std::vector<Eigen::Vector3f> part_lo(parts, cloud.points.front()), part_hi = part_lo;
+  std::vector<std::uint8_t> part_bad(parts, 0);
+  parallel_for(parts, 1, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t t = begin; t < end; ++t) {
+      Eigen::Vector3f a = part_lo[t], b = part_hi[t];
+      bool finite = true;
+      for (std::size_t i = t * part, e = std::min(cloud.size(), (t + 1) * part); i < e; ++i) {
+        const Eigen::Vector3f& p = cloud.points[i];
+        finite &= p.allFinite();
+        a = a.cwiseMin(p);
+        b = b.cwiseMax(p);
+      }
+      part_bad[t] = finite ? 0 : 1;
+      part_lo[t] = a;
+      part_hi[t] = b;
     }
-    lo = lo.cwiseMin(p);
-    hi = hi.cwiseMax(p);
+  });
+  if (std::any_of(part_bad.begin(), part_bad.end(), [](std::uint8_t b) { return b != 0; })) {
+    throw std::invalid_argument("the cloud has non-finite points; remove them first");
+  }
+  Eigen::Vector3f lo = part_lo[0], hi = part_hi[0];
+  for (std::size_t t = 1; t < parts; ++t) {
+    lo = lo.cwiseMin(part_lo[t]);
+    hi = hi.cwiseMax(part_hi[t]);
   }
   std::array<std::uint64_t, 3> dims{};
   for (int k = 0; k < 3; ++k) {
@@ -122,21 +145,39 @@ VoxelGridResult voxel_grid(const PointCloud& cloud, const VoxelGridOptions& opti
   radix_sort(words, index_bits, key_bits);
   progress.update(0.6);
 
-  // Runs of equal keys are the voxels; only those with enough points are kept.
-  ScratchVector<std::uint32_t> runs;  // (start, end) of each kept run
-  runs.reserve(2 * n);
-  std::size_t run_begin = 0;
-  for (std::size_t i = 1; i <= n; ++i) {
-    if (i == n || (words[i] >> index_bits) != (words[i - 1] >> index_bits)) {
-      ++result.voxels;
-      if (i - run_begin >= options.min_points_per_voxel) {
-        runs.push_back(static_cast<std::uint32_t>(run_begin));
-        runs.push_back(static_cast<std::uint32_t>(i));
-      }
-      run_begin = i;
+  // Runs of equal keys are the voxels; only those with enough points are kept. The sorted words
+  // are walked in parts on both cores, each part taking the runs that start in it, twice: once
+  // to count the kept runs (so each part knows where its output begins), once to reduce them.
+  const auto key_at = [&](std::size_t i) { return words[i] >> index_bits; };
+  // Calls f(begin, end) for each run starting in part t, in order.
+  const auto runs_in = [&](std::size_t t, auto&& f) {
+    const std::size_t e = std::min(n, (t + 1) * part);
+    std::size_t i = t * part;
+    while (i > 0 && i < e && key_at(i) == key_at(i - 1)) ++i;  // a run from the part before
+    while (i < e) {
+      std::size_t j = i + 1;
+      while (j < n && key_at(j) == key_at(i)) ++j;
+      f(i, j);
+      i = j;
     }
+  };
+  std::vector<std::size_t> part_voxels(parts, 0), part_kept(parts + 1, 0);
+  parallel_for(parts, 1, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t t = begin; t < end; ++t) {
+      std::size_t voxels = 0, kept = 0;  // locals: the parts' counters share a cache line
+      runs_in(t, [&](std::size_t i, std::size_t j) {
+        ++voxels;
+        kept += j - i >= options.min_points_per_voxel ? 1 : 0;
+      });
+      part_voxels[t] = voxels;
+      part_kept[t + 1] = kept;
+    }
+  });
+  for (std::size_t t = 0; t < parts; ++t) {
+    result.voxels += part_voxels[t];
+    part_kept[t + 1] += part_kept[t];  // now: kept runs before part t + 1
   }
-  const std::size_t m = runs.size() / 2;
+  const std::size_t m = part_kept[parts];
   result.dropped_voxels = result.voxels - m;
   auto index_at = [&](std::size_t j) { return static_cast<std::uint32_t>(words[j] & index_mask); };
 
@@ -153,68 +194,72 @@ VoxelGridResult voxel_grid(const PointCloud& cloud, const VoxelGridOptions& opti
     resize_huge(out.scalar_fields.back().values, m);
   }
 
-  parallel_for(m, 4096, [&](std::size_t begin, std::size_t end) {
+  parallel_for(parts, 1, [&](std::size_t part_begin, std::size_t part_end) {
     std::array<std::uint32_t, 256> class_count{};
-    for (std::size_t o = begin; o < end; ++o) {
-      // On clouds in random order every point is a cache miss; fetch a few voxels ahead.
-      constexpr std::size_t kAhead = 16;
-      if (o + kAhead < end) {
-        const std::uint32_t ahead = index_at(runs[2 * (o + kAhead)]);
-        __builtin_prefetch(&cloud.points[ahead]);
-        if (cloud.has_colors()) __builtin_prefetch(&cloud.colors[ahead]);
-      }
-      const std::size_t a = runs[2 * o], b = runs[2 * o + 1];
-      const double count = static_cast<double>(b - a);
-      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-      for (std::size_t j = a; j < b; ++j) sum += cloud.points[index_at(j)].cast<double>();
-      out.points[o] = (sum / count).cast<float>();
-      const std::uint32_t first = index_at(a);
-      if (cloud.has_normals()) {
-        Eigen::Vector3f normal = Eigen::Vector3f::Zero();
-        for (std::size_t j = a; j < b; ++j) normal += cloud.normals[index_at(j)];
-        const float norm = normal.norm();
-        out.normals[o] = norm > 0.0f ? Eigen::Vector3f(normal / norm) : Eigen::Vector3f::Zero();
-      }
-      if (cloud.has_colors()) {
-        std::array<double, 3> c{};
-        for (std::size_t j = a; j < b; ++j) {
-          const Rgb8& rgb = cloud.colors[index_at(j)];
-          c[0] += rgb.r;
-          c[1] += rgb.g;
-          c[2] += rgb.b;
+    for (std::size_t t = part_begin; t < part_end; ++t) {
+      std::size_t o = part_kept[t];
+      runs_in(t, [&](std::size_t a, std::size_t b) {
+        if (b - a < options.min_points_per_voxel) return;
+        // On clouds in random order every point is a cache miss; fetch a few points ahead.
+        constexpr std::size_t kAhead = 24;
+        if (b + kAhead < n) {
+          const std::uint32_t ahead = index_at(b + kAhead);
+          __builtin_prefetch(&cloud.points[ahead]);
+          if (cloud.has_colors()) __builtin_prefetch(&cloud.colors[ahead]);
         }
-        // Means of bytes are in [0, 255]: adding 0.5 and truncating rounds them.
-        out.colors[o] = {static_cast<std::uint8_t>(c[0] / count + 0.5),
-                         static_cast<std::uint8_t>(c[1] / count + 0.5),
-                         static_cast<std::uint8_t>(c[2] / count + 0.5)};
-      }
-      if (cloud.has_intensity()) {
-        double s = 0.0;
-        for (std::size_t j = a; j < b; ++j) s += cloud.intensity[index_at(j)];
-        out.intensity[o] = static_cast<std::uint16_t>(s / count + 0.5);
-      }
-      if (cloud.has_classification()) {
-        // The most frequent class; ties go to the smaller code, so the result is deterministic.
-        for (std::size_t j = a; j < b; ++j) ++class_count[cloud.classification[index_at(j)]];
-        std::uint8_t best = 0;
-        for (std::size_t j = a; j < b; ++j) {
-          const std::uint8_t c = cloud.classification[index_at(j)];
-          if (class_count[c] > class_count[best] ||
-              (class_count[c] == class_count[best] && c < best)) {
-            best = c;
+        const double count = static_cast<double>(b - a);
+        Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+        for (std::size_t j = a; j < b; ++j) sum += cloud.points[index_at(j)].cast<double>();
+        out.points[o] = (sum / count).cast<float>();
+        const std::uint32_t first = index_at(a);
+        if (cloud.has_normals()) {
+          Eigen::Vector3f normal = Eigen::Vector3f::Zero();
+          for (std::size_t j = a; j < b; ++j) normal += cloud.normals[index_at(j)];
+          const float norm = normal.norm();
+          out.normals[o] = norm > 0.0f ? Eigen::Vector3f(normal / norm) : Eigen::Vector3f::Zero();
+        }
+        if (cloud.has_colors()) {
+          std::array<double, 3> c{};
+          for (std::size_t j = a; j < b; ++j) {
+            const Rgb8& rgb = cloud.colors[index_at(j)];
+            c[0] += rgb.r;
+            c[1] += rgb.g;
+            c[2] += rgb.b;
           }
+          // Means of bytes are in [0, 255]: adding 0.5 and truncating rounds them.
+          out.colors[o] = {static_cast<std::uint8_t>(c[0] / count + 0.5),
+                           static_cast<std::uint8_t>(c[1] / count + 0.5),
+                           static_cast<std::uint8_t>(c[2] / count + 0.5)};
         }
-        out.classification[o] = best;
-        for (std::size_t j = a; j < b; ++j) class_count[cloud.classification[index_at(j)]] = 0;
-      }
-      if (!cloud.return_number.empty()) out.return_number[o] = cloud.return_number[first];
-      if (!cloud.number_of_returns.empty())
-        out.number_of_returns[o] = cloud.number_of_returns[first];
-      for (std::size_t f = 0; f < cloud.scalar_fields.size(); ++f) {
-        double s = 0.0;
-        for (std::size_t j = a; j < b; ++j) s += cloud.scalar_fields[f].values[index_at(j)];
-        out.scalar_fields[f].values[o] = s / count;
-      }
+        if (cloud.has_intensity()) {
+          double s = 0.0;
+          for (std::size_t j = a; j < b; ++j) s += cloud.intensity[index_at(j)];
+          out.intensity[o] = static_cast<std::uint16_t>(s / count + 0.5);
+        }
+        if (cloud.has_classification()) {
+          // The most frequent class; ties go to the smaller code, so the result is deterministic.
+          for (std::size_t j = a; j < b; ++j) ++class_count[cloud.classification[index_at(j)]];
+          std::uint8_t best = 0;
+          for (std::size_t j = a; j < b; ++j) {
+            const std::uint8_t c = cloud.classification[index_at(j)];
+            if (class_count[c] > class_count[best] ||
+                (class_count[c] == class_count[best] && c < best)) {
+              best = c;
+            }
+          }
+          out.classification[o] = best;
+          for (std::size_t j = a; j < b; ++j) class_count[cloud.classification[index_at(j)]] = 0;
+        }
+        if (!cloud.return_number.empty()) out.return_number[o] = cloud.return_number[first];
+        if (!cloud.number_of_returns.empty())
+          out.number_of_returns[o] = cloud.number_of_returns[first];
+        for (std::size_t f = 0; f < cloud.scalar_fields.size(); ++f) {
+          double s = 0.0;
+          for (std::size_t j = a; j < b; ++j) s += cloud.scalar_fields[f].values[index_at(j)];
+          out.scalar_fields[f].values[o] = s / count;
+        }
+        ++o;
+      });
     }
   });
   progress.finish();

@@ -84,6 +84,35 @@ TEST(VoxelGrid, CountMatchesAnIndependentCount) {
   EXPECT_EQ(sparse.dropped_voxels, cells.size() - dense);
 }
 
+TEST(VoxelGrid, VoxelsOfManyThousandPointsSpanningThePartsOfTheWalk) {
+  // Two voxels of 30,000 points each (the sorted words are walked in parts, so each voxel's run
+  // crosses several), and one lone point a voxel too few for min_points 2.
+  std::mt19937 rng(21);
+  std::uniform_real_distribution<float> u(0.0f, 0.999f);
+  PointCloud cloud;
+  Eigen::Vector3d sum[2] = {Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero()};
+  for (int i = 0; i < 60000; ++i) {
+    const int v = i % 2;
+    cloud.points.emplace_back(static_cast<float>(v) + u(rng), u(rng), u(rng));
+    sum[v] += cloud.points.back().cast<double>();
+  }
+  cloud.points.emplace_back(5.5f, 0.5f, 0.5f);
+  const auto all = voxel_grid(cloud, voxel(1.0));
+  ASSERT_EQ(all.cloud.size(), 3u);
+  const auto dense = voxel_grid(cloud, voxel(1.0, 2));
+  ASSERT_EQ(dense.cloud.size(), 2u);
+  EXPECT_EQ(dense.voxels, 3u);
+  EXPECT_EQ(dense.dropped_voxels, 1u);
+  for (int v = 0; v < 2; ++v) {
+    EXPECT_LT((dense.cloud.points[static_cast<std::size_t>(v)].cast<double>() - sum[v] / 30000.0).norm(), 1e-5);
+  }
+  PointCloud bad = cloud;  // a non-finite point deep inside, where one core checks it
+  bad.points[41234].z() = std::numeric_limits<float>::quiet_NaN();
+  EXPECT_THROW(voxel_grid(bad, voxel(1.0)), std::invalid_argument);
+  bad.points[41234].z() = std::numeric_limits<float>::infinity();
+  EXPECT_THROW(voxel_grid(bad, voxel(1.0)), std::invalid_argument);
+}
+
 TEST(VoxelGrid, DegenerateInputs) {
   EXPECT_TRUE(voxel_grid(PointCloud{}, voxel(0.1)).cloud.empty());
   PointCloud one;
