@@ -6,6 +6,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "common/grid_knn.hpp"
 #include "verdant/common/kdtree.hpp"
 #include "verdant/common/parallel.hpp"
 #include "verdant/common/spatial_order.hpp"
@@ -61,26 +62,18 @@ FilterResult statistical_outliers(const PointCloud& cloud, const StatisticalOutl
     count(result);
     return result;  // too few points to tell an outlier from the rest
   }
-  const std::vector<std::uint32_t> order = morton_order(cloud.points);
-  ScratchVector<Eigen::Vector3f> sorted(n);
-  for (std::size_t s = 0; s < n; ++s) sorted[s] = cloud.points[order[s]];
-  const KdTree tree(sorted, 32);
   std::vector<double> mean_distance(n);
-  const std::size_t k = options.k_neighbours + 1;  // the point itself comes first
+  const std::size_t k = options.k_neighbours + 1;  // the point itself is among them
+  GridKnn knn(cloud.points.data(), n, k);
   ProgressReporter progress(progress_callback);
-  parallel_for(
-      n, 4096,
-      [&](std::size_t begin, std::size_t end) {
-        std::vector<std::uint32_t> idx(k);
-        std::vector<float> dist(k);
-        for (std::size_t s = begin; s < end; ++s) {
-          const std::size_t found = tree.knn(sorted[s], k, idx.data(), dist.data());
-          double sum = 0.0;
-          for (std::size_t j = 1; j < found; ++j) sum += std::sqrt(static_cast<double>(dist[j]));
-          mean_distance[order[s]] = found > 1 ? sum / static_cast<double>(found - 1) : 0.0;
-        }
+  knn.for_each(
+      [&](std::size_t s, const std::uint32_t*, const float* dist, std::size_t found) {
+        // One of the distances is the point's own zero, so the sum is over its neighbours.
+        double sum = 0.0;
+        for (std::size_t j = 0; j < found; ++j) sum += std::sqrt(static_cast<double>(dist[j]));
+        mean_distance[knn.order()[s]] = found > 1 ? sum / static_cast<double>(found - 1) : 0.0;
       },
-      &progress);
+      /*sorted=*/false, &progress);
   double mu = 0.0;
   for (double d : mean_distance) mu += d;
   mu /= static_cast<double>(n);
