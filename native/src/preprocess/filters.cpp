@@ -1,15 +1,14 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include "verdant/preprocess/filters.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <stdexcept>
 #include <string>
 
 #include "common/grid_knn.hpp"
-#include "verdant/common/kdtree.hpp"
 #include "verdant/common/parallel.hpp"
-#include "verdant/common/spatial_order.hpp"
 
 namespace verdant::preprocess {
 namespace {
@@ -99,26 +98,17 @@ FilterResult radius_outliers(const PointCloud& cloud, const RadiusOutlierOptions
   const std::size_t n = cloud.size();
   result.keep.assign(n, 0);
   if (n == 0) return result;
-  const std::vector<std::uint32_t> order = morton_order(cloud.points);
-  ScratchVector<Eigen::Vector3f> sorted(n);
-  for (std::size_t s = 0; s < n; ++s) sorted[s] = cloud.points[order[s]];
-  const KdTree tree(sorted, 32);
   // k nearest with k = min_neighbours + 1 decides as well as a full radius search, and costs a
   // fixed amount however dense the cloud is.
   const std::size_t k = options.min_neighbours + 1;
   const float r2 = static_cast<float>(options.radius_m * options.radius_m);
+  GridKnn knn(cloud.points.data(), n, k);
   ProgressReporter progress(progress_callback);
-  parallel_for(
-      n, 4096,
-      [&](std::size_t begin, std::size_t end) {
-        std::vector<std::uint32_t> idx(k);
-        std::vector<float> dist(k);
-        for (std::size_t s = begin; s < end; ++s) {
-          const std::size_t found = tree.knn(sorted[s], k, idx.data(), dist.data());
-          result.keep[order[s]] = found == k && dist[k - 1] <= r2 ? 1 : 0;
-        }
+  knn.for_each(
+      [&](std::size_t s, const std::uint32_t*, const float* dist, std::size_t found) {
+        result.keep[knn.order()[s]] = found == k && *std::max_element(dist, dist + found) <= r2;
       },
-      &progress);
+      /*sorted=*/false, &progress);
   if (options.min_neighbours == 0) std::fill(result.keep.begin(), result.keep.end(), 1);
   count(result);
   progress.finish();
