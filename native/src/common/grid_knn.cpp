@@ -22,7 +22,12 @@ std::uint32_t scramble(std::uint32_t x) {
 
 // The radius that holds k points round a typical point: the median distance from sampled
 // points to their nearest neighbour in a 1/k subsample of the cloud (a k-th neighbour in the
-// whole cloud is, on average, a first neighbour in a 1/k thinning, in any dimension).
+// whole cloud is, on average, a first neighbour in a 1/k thinning, in any dimension). Zero when
+// the density varies too much for one cell size to suit most points: the 90th percentile of the
+// 4th-neighbour distance in the thinning over its 10th is about 2 on a uniform surface, 2 to 3.5
+// on airborne LiDAR and Kinect frames, and 20 or more on a terrestrial scan, whose density falls
+// with the square of the range (there the grid scanned far too many points near the scanner and
+// searched far too wide away from it: 5.4 s against the tree's 1 s on a million points).
 float typical_knn_radius(const Eigen::Vector3f* points, std::size_t n, std::size_t k) {
   std::vector<Eigen::Vector3f> subsample, queries;
   for (std::size_t i = 0; i < n; ++i) {
@@ -35,8 +40,18 @@ float typical_knn_radius(const Eigen::Vector3f* points, std::size_t n, std::size
   }
   if (subsample.size() < 8 || queries.size() < 8) return 0.0f;
   const KdTree tree(subsample);
-  std::vector<float> d(queries.size());
-  for (std::size_t q = 0; q < queries.size(); ++q) d[q] = std::sqrt(tree.nearest(queries[q]).second);
+  std::vector<float> d(queries.size()), d4(queries.size());
+  for (std::size_t q = 0; q < queries.size(); ++q) {
+    std::uint32_t idx[4];
+    float dist[4];
+    const std::size_t found = tree.knn(queries[q], 4, idx, dist);
+    d[q] = std::sqrt(dist[0]);
+    d4[q] = std::sqrt(dist[found - 1]);
+  }
+  std::sort(d4.begin(), d4.end());
+  constexpr float kMaxSpread = 6.0f;
+  const float low = d4[d4.size() / 10], high = d4[d4.size() * 9 / 10];
+  if (!(high <= kMaxSpread * low)) return 0.0f;
   std::nth_element(d.begin(), d.begin() + static_cast<long>(d.size() / 2), d.end());
   return d[d.size() / 2];
 }

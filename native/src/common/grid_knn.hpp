@@ -4,11 +4,12 @@
 // gathers the candidates of its 27 neighbouring cells once, and every point in it picks its k
 // nearest among them. A result is exact when the k-th distance does not exceed the distance from
 // the point to the border of the searched block (nothing outside can be closer). A point that
-// fails the test (a sparse patch) searches blocks of 5, 9, 17 and 33 cells a side, and one that
-// fails them all (an outlier far from everything) is answered by a KD-tree, built only if some
-// point needs it. So the answer is a KD-tree's on any
-// cloud (up to the order of equal distances); the grid only decides how fast it comes, and the
-// cell is set from the cloud's own spacing so that nearly every point passes the first test.
+// fails the test (a sparse patch) searches blocks of 5, 9, 17 and 33 cells a side; one that fails
+// them all (an outlier far from everything), or whose block holds far more points than the cell
+// was sized for (the near field of a terrestrial scan), is answered by a KD-tree, built only if
+// some point needs it. So the answer is a KD-tree's on any cloud (up to the order of equal
+// distances); the grid only decides how fast it comes, and the cell is set from the cloud's own
+// spacing so that nearly every point passes the first test.
 #pragma once
 
 #include <Eigen/Core>
@@ -108,6 +109,8 @@ void GridKnn::for_each(Visit&& visit, bool sorted, ProgressReporter* progress) {
     return;
   }
   std::atomic<std::size_t> wide{0}, by_tree{0};
+  // Where scanning a block costs about what a KD-tree descent does (measured on k = 16).
+  const std::size_t max_candidates = 64 * k;
   parallel_for(
       cells_.size(), 256,
       [&](std::size_t begin, std::size_t end) {
@@ -120,7 +123,11 @@ void GridKnn::for_each(Visit&& visit, bool sorted, ProgressReporter* progress) {
           const Cell& cell = cells_[c];
           gather(cell, 1, near);
           missed.clear();
-          for (std::uint32_t s = cell.begin; s < cell.end; ++s) {
+          // Far denser than the cell was sized for (the near field of a terrestrial scan):
+          // scanning the block would cost more than descending the tree.
+          const bool crowded = near.count > max_candidates;
+          for (std::uint32_t s = cell.begin; s < cell.end && crowded; ++s) missed.push_back(s);
+          for (std::uint32_t s = cell.begin; s < cell.end && !crowded; ++s) {
             // Neighbouring points see about the same density: the last k-th distance, a
             // little widened, is the first guess at this one's.
             if (select(sorted_[s], 1.44f * guess2, near, sorted, idx.data(), dist.data())) {
@@ -131,8 +138,9 @@ void GridKnn::for_each(Visit&& visit, bool sorted, ProgressReporter* progress) {
             }
           }
           // Sparser surroundings: blocks of 5, 9, 17 and 33 cells a side, then the tree.
-          for (int ring = 2; ring <= 16 && !missed.empty(); ring *= 2) {
+          for (int ring = 2; ring <= 16 && !missed.empty() && !crowded; ring *= 2) {
             gather(cell, ring, far);
+            if (far.count > 4 * max_candidates) break;
             std::size_t still = 0;
             for (const std::uint32_t s : missed) {
               if (select(sorted_[s], std::numeric_limits<float>::infinity(), far, sorted,

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <random>
 #include <vector>
@@ -27,7 +28,7 @@ std::size_t expect_same_as_tree(const Points& points, std::size_t k, bool sorted
   const KdTree tree(points);
   const std::size_t kk = std::min(k, points.size());
   std::vector<std::size_t> seen(points.size(), 0);
-  std::size_t bad = 0;
+  std::atomic<std::size_t> bad{0};  // the visitor runs on every core
   grid.for_each(
       [&](std::size_t s, const std::uint32_t* idx, const float* dist, std::size_t found) {
         const std::uint32_t i = grid.order()[s];
@@ -50,7 +51,7 @@ std::size_t expect_same_as_tree(const Points& points, std::size_t k, bool sorted
         if (!same || !self) ++bad;
       },
       sorted);
-  EXPECT_EQ(bad, 0u);
+  EXPECT_EQ(bad.load(), 0u);
   for (std::size_t c : seen) EXPECT_EQ(c, 1u);
   return points.size();
 }
@@ -100,6 +101,39 @@ TEST(GridKnn, OutliersFarFromEverythingAreAnsweredExactly) {
   expect_same_as_tree(points, 10);
 }
 
+TEST(GridKnn, TerrestrialScanWhoseDensityFallsWithRangeGoesToTheTree) {
+  // A scanner on a tripod sees the ground with a density falling as 1 / r^2 from 0.5 to 30 m:
+  // no one cell suits it, so the tree answers every point.
+  std::mt19937 rng(6);
+  std::uniform_real_distribution<float> u(0.0f, 1.0f);
+  Points points;
+  for (int i = 0; i < 60000; ++i) {
+    const float r = 0.5f * std::pow(60.0f, u(rng)), a = 6.2831853f * u(rng);
+    points.emplace_back(r * std::cos(a), r * std::sin(a), 0.002f * u(rng));
+  }
+  GridKnn grid(points.data(), points.size(), 16);
+  grid.for_each([&](std::size_t, const std::uint32_t*, const float*, std::size_t) {});
+  EXPECT_EQ(grid.cell(), 0.0f);
+  EXPECT_EQ(grid.tree_searches(), points.size());
+  expect_same_as_tree(points, 16);
+}
+
+TEST(GridKnn, CrowdedCellsGoToTheTree) {
+  // A uniform lawn with a dense clump (a shrub scanned close up, 100 times denser) on 5 % of
+  // the points: the cell suits the lawn; the clump's blocks are too full to scan.
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> u(0.0f, 1.0f);
+  Points points;
+  for (int i = 0; i < 57000; ++i) points.emplace_back(40 * u(rng), 40 * u(rng), 0.01f * u(rng));
+  for (int i = 0; i < 3000; ++i) points.emplace_back(20 + 0.8f * u(rng), 20 + 0.8f * u(rng), u(rng));
+  GridKnn grid(points.data(), points.size(), 16);
+  grid.for_each([&](std::size_t, const std::uint32_t*, const float*, std::size_t) {});
+  EXPECT_GT(grid.cell(), 0.0f);
+  EXPECT_GT(grid.tree_searches(), 1000u);
+  EXPECT_LT(grid.tree_searches(), 10000u);
+  expect_same_as_tree(points, 16);
+}
+
 TEST(GridKnn, DuplicatedPointsTieWithoutLosingAny) {
   // Every point four times over: the distances still match, zeros first.
   std::mt19937 rng(4);
@@ -117,13 +151,13 @@ TEST(GridKnn, SmallCoincidentOrShortCloudsUseTheTree) {
   EXPECT_EQ(expect_same_as_tree(few, 16), 3u);  // k larger than the cloud: all three
   Points same(10000, Eigen::Vector3f(1, 2, 3));  // no spacing to size a cell from
   GridKnn grid(same.data(), same.size(), 4);
-  std::size_t calls = 0;
+  std::atomic<std::size_t> calls{0};  // the visitor runs on every core
   grid.for_each([&](std::size_t, const std::uint32_t*, const float* dist, std::size_t found) {
     ++calls;
     EXPECT_EQ(found, 4u);
     EXPECT_EQ(dist[3], 0.0f);
   });
-  EXPECT_EQ(calls, same.size());
+  EXPECT_EQ(calls.load(), same.size());
   EXPECT_EQ(grid.tree_searches(), same.size());
   Points none;
   GridKnn empty(none.data(), 0, 8);
