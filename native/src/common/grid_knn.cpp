@@ -74,9 +74,11 @@ GridKnn::GridKnn(const Eigen::Vector3f* points, std::size_t n, std::size_t k) : 
   // Cell coordinates must fit the hash's 20 bits per axis with a ring to spare.
   grid_ = radius > 0.0f && std::isfinite(radius) && extent / radius < float((1 << 20) - 4);
   if (!grid_) {
-    resize_huge(order_, n);
-    for (std::size_t i = 0; i < n; ++i) order_[i] = static_cast<std::uint32_t>(i);
-    sorted_.assign(points, points + n);
+    // The tree alone, over the points in Morton order: its leaves and consecutive queries then
+    // touch nearby memory, which more than halves the time on clouds in scan or random order.
+    order_ = morton_order(points, n);
+    resize_huge(sorted_, n);
+    for (std::size_t s = 0; s < n; ++s) sorted_[s] = points[order_[s]];
     return;
   }
   // With the cell at 1.6 typical k-th neighbour distances the 27-cell block holds the k nearest
