@@ -92,8 +92,22 @@ def _million_points(tmp: Path, quick: bool) -> list[tuple[str, Path]]:
     path = tmp / "million_shuffled.ply"
     _native.write_ply(shuffled, str(path))
     n = len(cloud) // 1000
+    # A terrestrial scan's density falls with the square of the range: no single grid cell suits
+    # it (the neighbour search then takes its KD-tree path). Ground from 0.5 to 30 m round a
+    # tripod and a 3 m wall 10 m away, in random order as a registered scan is stored.
+    rng = np.random.default_rng(5)
+    m = 200_000 if quick else 1_000_000
+    r, a = 0.5 * 60.0 ** rng.random(m), 2 * np.pi * rng.random(m)
+    tls = np.c_[r * np.cos(a), r * np.sin(a), 0.003 * rng.random(m)]
+    wall = rng.random(m) < 0.2
+    tls[wall, 0] = 10.0 + 0.003 * rng.random(wall.sum())
+    tls[wall, 2] = 3.0 * rng.random(wall.sum())
+    tls_path = tmp / "terrestrial_like.ply"
+    _native.write_ply(_native.PointCloud(tls.astype(np.float32),
+                                         colors=np.full((m, 3), 128, dtype=np.uint8)), str(tls_path))
     return [(f"demo survey {n}k points, scan order", Path(survey["lidar"])),
-            (f"demo survey {n}k points, shuffled", path)]
+            (f"demo survey {n}k points, shuffled", path),
+            (f"terrestrial-like scan {m // 1000}k points, density 1/r^2", tls_path)]
 
 
 def _preprocess(bench: Bench, tmp: Path) -> None:
