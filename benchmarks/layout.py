@@ -131,6 +131,8 @@ def _site_recall(bench: Bench, tmp: Path) -> None:
         recall = {"ground (class 2)": r["ground_recall"]}
         if "water_recall" in r:
             recall["water (class 9)"] = r["water_recall"]
+            if r.get("water_precision") is not None:
+                recall["precision of water"] = r["water_precision"]
         rows.append({"site": f"{relative} (its classes hidden)", "ms": r["ms"], "recall": recall,
                      "trees_found": r["trees_found"], "trees_true": None})
     lines = ["| scan | recall per class | existing trees found | ms |", "| --- | --- | ---: | ---: |"]
