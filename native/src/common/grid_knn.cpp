@@ -82,8 +82,8 @@ GridKnn::GridKnn(const Eigen::Vector3f* points, std::size_t n, std::size_t k) : 
     return;
   }
   // With the cell at 1.6 typical k-th neighbour distances the 27-cell block holds the k nearest
-  // of about 97 % of the points of a drone survey and a Kinect frame (measured from 1.0 to 2.5:
-  // smaller cells miss more, larger ones scan more).
+  // of 96 % of the points of the 990k-point drone survey, and that was the fastest of 1.0 to 2.5
+  // (smaller cells miss more, larger ones scan more).
   radius_ = radius;
   cell_ = 1.6f * radius;
   origin_ = lo;

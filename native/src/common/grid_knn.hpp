@@ -109,7 +109,9 @@ void GridKnn::for_each(Visit&& visit, bool sorted, ProgressReporter* progress) {
     return;
   }
   std::atomic<std::size_t> wide{0}, by_tree{0};
-  // Where scanning a block costs about what a KD-tree descent does (measured on k = 16).
+  // A block this full means a cell far too small for the density there: the tree bounds the
+  // cost. (On a lawn with dense clumps on a tenth of its points, 8 k to no limit at all made no
+  // measurable difference; the guard is for clumps far denser still.)
   const std::size_t max_candidates = 64 * k;
   parallel_for(
       cells_.size(), 256,
