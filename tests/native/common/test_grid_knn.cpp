@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <memory>
 #include <random>
 #include <vector>
 
@@ -56,6 +57,13 @@ std::size_t expect_same_as_tree(const Points& points, std::size_t k, bool sorted
   return points.size();
 }
 
+// The grid after one walk over every point, for its counters.
+std::unique_ptr<GridKnn> walked(const Points& points, std::size_t k) {
+  auto grid = std::make_unique<GridKnn>(points.data(), points.size(), k);
+  grid->for_each([](std::size_t, const std::uint32_t*, const float*, std::size_t) {});
+  return grid;
+}
+
 TEST(GridKnn, MatchesTheTreeOnAVolume) {
   std::mt19937 rng(1);
   std::uniform_real_distribution<float> u(0.0f, 1.0f);
@@ -63,11 +71,10 @@ TEST(GridKnn, MatchesTheTreeOnAVolume) {
   for (auto& p : points) p = {u(rng), u(rng), u(rng)};
   expect_same_as_tree(points, 16);
   expect_same_as_tree(points, 8, /*sorted=*/false);
-  GridKnn grid(points.data(), points.size(), 16);
-  grid.for_each([&](std::size_t, const std::uint32_t*, const float*, std::size_t) {});
-  EXPECT_GT(grid.cell(), 0.0f);  // the grid, not the tree, answered
-  EXPECT_EQ(grid.tree_searches(), 0u);
-  EXPECT_LT(grid.wide_searches(), points.size() / 5);
+  const auto grid = walked(points, 16);
+  EXPECT_GT(grid->cell(), 0.0f);  // the grid, not the tree, answered
+  EXPECT_EQ(grid->tree_searches(), 0u);
+  EXPECT_LT(grid->wide_searches(), points.size() / 5);
 }
 
 TEST(GridKnn, MatchesTheTreeOnASurfaceWhoseDensityChanges) {
@@ -81,11 +88,8 @@ TEST(GridKnn, MatchesTheTreeOnASurfaceWhoseDensityChanges) {
     if (u(rng) > std::pow(0.01f, x / 20.0f)) continue;
     points.emplace_back(x, y, 0.3f * std::sin(x) * std::cos(0.5f * y));
   }
-  GridKnn grid(points.data(), points.size(), 12);
-  std::size_t wide = 0;
-  grid.for_each([&](std::size_t, const std::uint32_t*, const float*, std::size_t) {});
-  wide = grid.wide_searches();
-  EXPECT_GT(wide, 0u);
+  const auto grid = walked(points, 12);
+  EXPECT_GT(grid->wide_searches(), 0u);
   expect_same_as_tree(points, 12);
 }
 
@@ -95,9 +99,8 @@ TEST(GridKnn, OutliersFarFromEverythingAreAnsweredExactly) {
   Points points(20000);
   for (auto& p : points) p = {u(rng), u(rng), 0.01f * u(rng)};
   for (int i = 0; i < 20; ++i) points.emplace_back(50.0f + 10 * u(rng), -40.0f, 30.0f * u(rng));
-  GridKnn grid(points.data(), points.size(), 10);
-  grid.for_each([&](std::size_t, const std::uint32_t*, const float*, std::size_t) {});
-  EXPECT_GE(grid.tree_searches(), 1u);  // beyond every block the grid searches
+  const auto grid = walked(points, 10);
+  EXPECT_GE(grid->tree_searches(), 1u);  // beyond every block the grid searches
   expect_same_as_tree(points, 10);
 }
 
@@ -111,10 +114,9 @@ TEST(GridKnn, TerrestrialScanWhoseDensityFallsWithRangeGoesToTheTree) {
     const float r = 0.5f * std::pow(60.0f, u(rng)), a = 6.2831853f * u(rng);
     points.emplace_back(r * std::cos(a), r * std::sin(a), 0.002f * u(rng));
   }
-  GridKnn grid(points.data(), points.size(), 16);
-  grid.for_each([&](std::size_t, const std::uint32_t*, const float*, std::size_t) {});
-  EXPECT_EQ(grid.cell(), 0.0f);
-  EXPECT_EQ(grid.tree_searches(), points.size());
+  const auto grid = walked(points, 16);
+  EXPECT_EQ(grid->cell(), 0.0f);
+  EXPECT_EQ(grid->tree_searches(), points.size());
   expect_same_as_tree(points, 16);
 }
 
@@ -126,11 +128,10 @@ TEST(GridKnn, CrowdedCellsGoToTheTree) {
   Points points;
   for (int i = 0; i < 57000; ++i) points.emplace_back(40 * u(rng), 40 * u(rng), 0.01f * u(rng));
   for (int i = 0; i < 3000; ++i) points.emplace_back(20 + 0.8f * u(rng), 20 + 0.8f * u(rng), u(rng));
-  GridKnn grid(points.data(), points.size(), 16);
-  grid.for_each([&](std::size_t, const std::uint32_t*, const float*, std::size_t) {});
-  EXPECT_GT(grid.cell(), 0.0f);
-  EXPECT_GT(grid.tree_searches(), 1000u);
-  EXPECT_LT(grid.tree_searches(), 10000u);
+  const auto grid = walked(points, 16);
+  EXPECT_GT(grid->cell(), 0.0f);
+  EXPECT_GT(grid->tree_searches(), 1000u);
+  EXPECT_LT(grid->tree_searches(), 10000u);
   expect_same_as_tree(points, 16);
 }
 
