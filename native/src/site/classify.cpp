@@ -11,6 +11,8 @@
 #include <limits>
 #include <stdexcept>
 
+#include "verdant/common/parallel.hpp"
+
 namespace verdant::site {
 
 namespace {
@@ -325,45 +327,46 @@ ClassifyResult classify_site(const PointCloud& cloud, const ClassifyOptions& opt
       for (int dr = -reach; dr <= reach; ++dr) {
         for (int dc = -reach; dc <= reach; ++dc) {
           const int cc = c + dc, rr = r + dr;
-          if (cc < 0 || rr < 0 || cc >= w || rr >= h || dc * dc + dr * dr > reach * reach)
-            continue;
+          if (cc < 0 || rr < 0 || cc >= w || rr >= h || dc * dc + dr * dr > reach * reach) continue;
           const std::size_t j = static_cast<std::size_t>(rr) * w + cc;
           if (cells[j].ground > 0) f(dc, dr, j);
         }
       }
     };
     std::vector<std::uint8_t> level(n, 0);
-    for (int r = 0; r < h; ++r) {
-      for (int c = 0; c < w; ++c) {
-        const std::size_t i = static_cast<std::size_t>(r) * w + c;
-        if (cells[i].ground == 0 || label[i] != static_cast<std::uint8_t>(Zone::Lawn) ||
-            paved[i] || object[i])
-          continue;
-        if (out.colour_used) {
-          const Cell& k = cells[i];
-          const double red = k.r / k.ground, green = k.g / k.ground, blue = k.b / k.ground;
-          if ((2 * green - red - blue) / (red + green + blue + 1e-9) > opt.green_index) continue;
+    parallel_for(static_cast<std::size_t>(h), 16, [&](std::size_t row_begin, std::size_t row_end) {
+      for (int r = static_cast<int>(row_begin); r < static_cast<int>(row_end); ++r) {
+        for (int c = 0; c < w; ++c) {
+          const std::size_t i = static_cast<std::size_t>(r) * w + c;
+          if (cells[i].ground == 0 || label[i] != static_cast<std::uint8_t>(Zone::Lawn) ||
+              paved[i] || object[i])
+            continue;
+          if (out.colour_used) {
+            const Cell& k = cells[i];
+            const double red = k.r / k.ground, green = k.g / k.ground, blue = k.b / k.ground;
+            if ((2 * green - red - blue) / (red + green + blue + 1e-9) > opt.green_index) continue;
+          }
+          Eigen::Matrix3d A = Eigen::Matrix3d::Zero();
+          Eigen::Vector3d bvec = Eigen::Vector3d::Zero();
+          int used = 0;
+          window(c, r, [&](int dc, int dr, std::size_t j) {
+            const Eigen::Vector3d row(dc * cell, dr * cell, 1.0);
+            A += row * row.transpose();
+            bvec += row * dtm[j];
+            ++used;
+          });
+          if (used < 8) continue;
+          const Eigen::Vector3d plane = A.ldlt().solve(bvec);
+          if (std::hypot(plane[0], plane[1]) > opt.water_slope) continue;
+          double sum = 0;
+          window(c, r, [&](int dc, int dr, std::size_t j) {
+            const double e = dtm[j] - (plane[0] * dc * cell + plane[1] * dr * cell + plane[2]);
+            sum += e * e;
+          });
+          level[i] = std::sqrt(sum / used) <= opt.water_rms_m;
         }
-        Eigen::Matrix3d A = Eigen::Matrix3d::Zero();
-        Eigen::Vector3d bvec = Eigen::Vector3d::Zero();
-        int used = 0;
-        window(c, r, [&](int dc, int dr, std::size_t j) {
-          const Eigen::Vector3d row(dc * cell, dr * cell, 1.0);
-          A += row * row.transpose();
-          bvec += row * dtm[j];
-          ++used;
-        });
-        if (used < 8) continue;
-        const Eigen::Vector3d plane = A.ldlt().solve(bvec);
-        if (std::hypot(plane[0], plane[1]) > opt.water_slope) continue;
-        double sum = 0;
-        window(c, r, [&](int dc, int dr, std::size_t j) {
-          const double e = dtm[j] - (plane[0] * dc * cell + plane[1] * dr * cell + plane[2]);
-          sum += e * e;
-        });
-        level[i] = std::sqrt(sum / used) <= opt.water_rms_m;
       }
-    }
+    });
     for (const auto& comp : components(w, h, level)) {
       if (static_cast<double>(comp.size()) * cell * cell < opt.min_open_water_m2) continue;
       std::vector<double> z;
