@@ -3,6 +3,9 @@
 #include <pybind11/eigen.h>
 #include <pybind11/stl.h>
 
+#include <memory>
+#include <mutex>
+
 #include "bindings.hpp"
 #include "verdant/registration/pipeline.hpp"
 #include "verdant/registration/pose_graph.hpp"
@@ -11,6 +14,18 @@
 namespace py = pybind11;
 
 namespace verdant::bindings {
+
+namespace {
+
+// The normals a prepared target fills in are not to be written by two registrations at once:
+// Python threads take turns on it.
+struct SharedTarget {
+  SharedTarget(const PointCloud& cloud, const registration::PipelineOptions& options) : target(cloud, options) {}
+  registration::PreparedTarget target;
+  std::mutex busy;
+};
+
+}  // namespace
 
 py::dict result_dict(const registration::RegistrationResult& r) {
   py::dict d;
@@ -85,6 +100,7 @@ void bind_registration(py::module_& m) {
       .def_readwrite("voxel_size_m", &PipelineOptions::voxel_size_m)
       .def_readwrite("fine_voxel_size_m", &PipelineOptions::fine_voxel_size_m)
       .def_readwrite("fine_on_full_source", &PipelineOptions::fine_on_full_source)
+      .def_readwrite("fine_max_points", &PipelineOptions::fine_max_points)
       .def_readwrite("reduce_target", &PipelineOptions::reduce_target)
       .def_readwrite("initial", &PipelineOptions::initial)
       .def_readwrite("ndt", &PipelineOptions::ndt)
@@ -94,7 +110,8 @@ void bind_registration(py::module_& m) {
       .def_readwrite("min_fitness", &PipelineOptions::min_fitness)
       .def_readwrite("global_search", &PipelineOptions::global_search)
       .def_readwrite("global_candidates", &PipelineOptions::global_candidates)
-      .def_readwrite("tolerance_voxels", &PipelineOptions::tolerance_voxels);
+      .def_readwrite("tolerance_voxels", &PipelineOptions::tolerance_voxels)
+      .def_readwrite("coarse_tolerance_voxels", &PipelineOptions::coarse_tolerance_voxels);
 
   m.def(
       "point_spacing",
@@ -107,6 +124,32 @@ void bind_registration(py::module_& m) {
   m.attr("REGISTRATION_METHODS") =
       py::make_tuple("ndt-trimmed-icp", "ndt-icp", "icp", "ndt", "sacia-fpfh-icp", "sacia-shot-icp", "sacia-3dsc-icp");
 
+  py::class_<SharedTarget>(m, "RegistrationTarget",
+                           "A target reduced and indexed once for several registrations onto it; "
+                           "keeps the normals they estimate. One registration onto it at a time.")
+      .def(py::init([](const PointCloud& cloud, const PipelineOptions& options) {
+             py::gil_scoped_release release;
+             return std::make_unique<SharedTarget>(cloud, options);
+           }),
+           py::arg("cloud"), py::arg("options") = PipelineOptions(), py::keep_alive<1, 2>())
+      .def_property_readonly("voxel_size_m", [](const SharedTarget& t) { return t.target.voxel_m(); })
+      .def_property_readonly("fine_voxel_size_m", [](const SharedTarget& t) { return t.target.fine_voxel_m(); })
+      .def("__len__", [](const SharedTarget& t) { return t.target.index().size(); });
+  m.def(
+      "register_clouds",
+      [](const PointCloud& source, SharedTarget& target, const PipelineOptions& options,
+         const py::object& progress) {
+        const ProgressCallback callback = wrap_progress(progress);
+        RegistrationResult r;
+        {
+          py::gil_scoped_release release;
+          const std::lock_guard<std::mutex> lock(target.busy);
+          r = register_clouds(source, target.target, options, callback);
+        }
+        return result_dict(r);
+      },
+      py::arg("source"), py::arg("target"), py::arg("options") = PipelineOptions(),
+      py::arg("progress") = py::none(), "Registers source onto a prepared RegistrationTarget.");
   m.def(
       "register_clouds",
       [](const PointCloud& source, const PointCloud& target, const PipelineOptions& options,

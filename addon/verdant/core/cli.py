@@ -99,6 +99,7 @@ def _registration_options(args: argparse.Namespace) -> dict[str, Any]:
         "voxel_size_m": args.voxel_size,
         "fine_voxel_size_m": args.fine_voxel_size,
         "fine_on_full_source": args.fine_full_source,
+        "fine_max_points": args.fine_max_points,
         "icp_metric": args.icp_metric,
         "overlap": args.overlap,
         "auto_overlap": args.auto_overlap,
@@ -488,6 +489,9 @@ def build_parser() -> argparse.ArgumentParser:
                           default=reg_defaults["fine_voxel_size_m"], metavar="M",
                           help="voxel grid of the fine stage's source; 0: half the coarse voxel "
                           "(default: %(default)s)")
+    register.add_argument("--fine-max-points", type=int, default=reg_defaults["fine_max_points"],
+                          metavar="N", help="thin the fine stage's voxel grid uniformly to at most "
+                          "N points; 0: every point (default: %(default)s)")
     register.add_argument("--fine-full-source", action="store_true",
                           help="run the fine stage on every source point (the paper's Fig. 1)")
     register.add_argument("--icp-metric", choices=registration_stage.ICP_METRICS,

@@ -42,6 +42,7 @@ def default_options() -> dict[str, Any]:
         "voxel_size_m": o.voxel_size_m,  # 0: three times the target's point spacing
         "fine_voxel_size_m": o.fine_voxel_size_m,  # 0: half the coarse voxel
         "fine_on_full_source": o.fine_on_full_source,
+        "fine_max_points": o.fine_max_points,  # 0: every point of the fine voxel grid
         "icp_metric": o.icp.metric.name.replace("_", "-"),
         "overlap": o.icp.overlap,
         "auto_overlap": o.icp.auto_overlap,
@@ -58,6 +59,8 @@ def default_options() -> dict[str, Any]:
         # The fine stage stops when a step moves less than this many voxels (0: absolute
         # tolerances of the native IcpOptions).
         "tolerance_voxels": o.tolerance_voxels,
+        # The same for NDT when ICP follows (0: NDT's own, far tighter, tolerances).
+        "coarse_tolerance_voxels": o.coarse_tolerance_voxels,
     }
 
 
@@ -115,6 +118,8 @@ def check_options(options: dict[str, Any] | None) -> dict[str, Any]:
     _number(effective, "inlier_distance_m", 0.0)
     _number(effective, "min_fitness", 0.0, 1.0)
     _number(effective, "tolerance_voxels", 0.0, 1.0)
+    _number(effective, "coarse_tolerance_voxels", 0.0, 10.0)
+    _integer(effective, "fine_max_points", 0)
     _integer(effective, "max_iterations", 1)
     _integer(effective, "ndt_max_iterations", 1)
     _integer(effective, "sacia_iterations", 1)
@@ -140,6 +145,7 @@ def native_options(effective: dict[str, Any]) -> Any:
     o.voxel_size_m = effective["voxel_size_m"]
     o.fine_voxel_size_m = effective["fine_voxel_size_m"]
     o.fine_on_full_source = effective["fine_on_full_source"]
+    o.fine_max_points = effective["fine_max_points"]
     o.inlier_distance_m = effective["inlier_distance_m"]
     o.min_fitness = effective["min_fitness"]
     icp = o.icp
@@ -163,6 +169,7 @@ def native_options(effective: dict[str, Any]) -> Any:
     o.sacia = sacia
     o.global_search = effective["global_search"]
     o.tolerance_voxels = effective["tolerance_voxels"]
+    o.coarse_tolerance_voxels = effective["coarse_tolerance_voxels"]
     if effective["initial"] is not None:
         import numpy as np
 
@@ -196,16 +203,23 @@ def result_report(result: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def register(source: PointCloud, target: PointCloud, options: dict[str, Any] | None = None,
+def register(source: PointCloud, target: Any, options: dict[str, Any] | None = None,
              progress: Progress | None = None) -> dict[str, Any]:
-    """Register ``source`` onto ``target`` (clouds in metres). Returns the report; check
-    ``converged`` before using ``T_target_source``."""
+    """Register ``source`` onto ``target`` (clouds in metres; the target may be a
+    :func:`prepare_target` made for these options). Returns the report; check ``converged``
+    before using ``T_target_source``."""
     effective = check_options(options)
     result = _native.register_clouds(source, target, native_options(effective), progress)
     report = result_report(result)
     report["method"] = effective["method"]
     report["options"] = effective
     return report
+
+
+def prepare_target(cloud: PointCloud, options: dict[str, Any] | None = None) -> Any:
+    """``cloud`` reduced and indexed once for several :func:`register` calls onto it with these
+    options (their voxel sizes): the normals the first registration estimates serve the rest."""
+    return _native.RegistrationTarget(cloud, native_options(check_options(options)))
 
 
 def load(path: str | os.PathLike[str], units: str = "auto") -> tuple[PointCloud, dict[str, Any]]:
@@ -355,6 +369,17 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
     pairs: list[dict[str, Any]] = []
     edges = []
 
+    # Each frame is the target of its successor and of loop closures: its index and normals are
+    # made once per run of pairs onto it (the loops go in target order), one frame at a time so
+    # that a long sequence does not hold them all.
+    prepared: dict[int, Any] = {}
+
+    def target_of(k: int) -> Any:
+        if k not in prepared:
+            prepared.clear()
+            prepared[k] = _native.RegistrationTarget(clouds[k], native_options(base))
+        return prepared[k]
+
     def attempt(source: int, target: int, guess: Any, global_search: bool, kind: str) -> dict[str, Any]:
         opts = dict(base, initial=guess.tolist(), global_search=global_search,
                     auto_overlap=base["auto_overlap"] or kind != "sequential")
@@ -362,7 +387,7 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
             # A loop starts at the poses found so far: one that needs many steps is drifting
             # toward a wrong match, and would be rejected anyway.
             opts["max_iterations"] = min(opts["max_iterations"], seq["loop_max_iterations"])
-        report = register(clouds[source], clouds[target], opts)
+        report = register(clouds[source], target_of(target), opts)
         report.update({"source": source, "target": target, "kind": kind,
                        "global_search": global_search})
         pairs.append(report)
@@ -414,7 +439,7 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
             picks = np.linspace(0, len(near) - 1, seq["loops_per_frame"]).round().astype(int)
             near = [near[k] for k in sorted(set(picks.tolist()))]
         candidates += [(j, i) for j in near]
-    for j, i in candidates:
+    for j, i in sorted(candidates):
         predicted = np.linalg.inv(poses[j]) @ poses[i]
         report = attempt(i, j, predicted, False, "loop closure")
         correction = np.linalg.inv(predicted) @ np.array(report["T_target_source"])

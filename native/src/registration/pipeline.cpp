@@ -97,6 +97,10 @@ RegistrationResult run_stages(const Prepared& p, const PipelineOptions& options,
   if (uses_ndt) {
     NdtOptions ndt_options = options.ndt;
     if (ndt_options.resolutions_m.empty()) ndt_options.resolutions_m = default_resolutions(p.index, 4.0 * p.voxel, &p.reduced.points);
+    if (options.coarse_tolerance_voxels > 0 && options.method != Method::kNdt) {
+      ndt_options.convergence.translation_eps_m = options.coarse_tolerance_voxels * p.voxel;
+      ndt_options.convergence.rotation_eps_rad = ndt_options.convergence.translation_eps_m / p.radius;
+    }
     const RegistrationResult coarse = ndt(p.reduced.points, p.index, T, ndt_options, progress);
     T = coarse.T_target_source;
     result.converged = coarse.converged;
@@ -248,14 +252,14 @@ RegistrationResult global_search(const Prepared& p, const PipelineOptions& optio
 
 }  // namespace
 
-RegistrationResult register_clouds(const PointCloud& source, const PointCloud& target,
-                                   const PipelineOptions& options, const ProgressCallback& progress) {
-  const auto start = std::chrono::steady_clock::now();
-  require_points(source, "source", 10);
-  require_points(target, "target", 10);
-  check_rigid(options.initial, "the initial guess");
+namespace {
+
+void check_options(const PipelineOptions& options) {
   if (!(std::isfinite(options.voxel_size_m) && options.voxel_size_m >= 0)) {
     throw std::invalid_argument("voxel_size_m must be 0 (automatic) or positive");
+  }
+  if (!(std::isfinite(options.coarse_tolerance_voxels) && options.coarse_tolerance_voxels >= 0)) {
+    throw std::invalid_argument("coarse_tolerance_voxels must be 0 (NDT's own tolerances) or positive");
   }
   if (!(std::isfinite(options.fine_voxel_size_m) && options.fine_voxel_size_m >= 0)) {
     throw std::invalid_argument("fine_voxel_size_m must be 0 (half the coarse voxel) or positive");
@@ -263,33 +267,79 @@ RegistrationResult register_clouds(const PointCloud& source, const PointCloud& t
   if (options.global_search && feature_based(options.method)) {
     throw std::invalid_argument("global_search is for the NDT and ICP methods; SAC-IA is already global");
   }
+}
+
+RegistrationResult register_prepared(const PointCloud& source, const PreparedTarget& target,
+                                     const PipelineOptions& options, const ProgressCallback& progress,
+                                     std::chrono::steady_clock::time_point start);
+
+}  // namespace
+
+PreparedTarget::PreparedTarget(const PointCloud& cloud, const PipelineOptions& options) : cloud_(&cloud) {
+  require_points(cloud, "target", 10);
+  check_options(options);
   // The target at the fine stage's resolution: finer detail than the fine source has is never
   // used, and a Kinect frame of 300,000 points shrinks to a few tens of thousands. With an
   // automatic voxel the full target is indexed first, for its spacing.
-  std::unique_ptr<Target> full;
-  double voxel = options.voxel_size_m;
-  if (!(voxel > 0)) {
-    full = std::make_unique<Target>(target);
-    voxel = 3.0 * full->spacing();
-    if (!(voxel > 0)) throw std::invalid_argument("the target's points all coincide: nothing to align to");
+  voxel_ = options.voxel_size_m;
+  if (!(voxel_ > 0)) {
+    index_ = std::make_unique<Target>(cloud);
+    voxel_ = 3.0 * index_->spacing();
+    if (!(voxel_ > 0)) throw std::invalid_argument("the target's points all coincide: nothing to align to");
   }
-  const double fine_voxel = options.fine_voxel_size_m > 0 ? options.fine_voxel_size_m : 0.5 * voxel;
-  PointCloud reduced_target;
-  const PointCloud* target_used = &target;
+  fine_voxel_ = options.fine_voxel_size_m > 0 ? options.fine_voxel_size_m : 0.5 * voxel_;
   if (options.reduce_target && !options.fine_on_full_source) {
     preprocess::VoxelGridOptions grid;
-    grid.voxel_size_m = fine_voxel;
-    reduced_target = preprocess::voxel_grid(target, grid).cloud;
-    if (reduced_target.size() >= 10 && reduced_target.size() < target.size() * 9 / 10) {
-      target_used = &reduced_target;
-      full.reset();
+    grid.voxel_size_m = fine_voxel_;
+    PointCloud reduced = preprocess::voxel_grid(cloud, grid).cloud;
+    if (reduced.size() >= 10 && reduced.size() < cloud.size() * 9 / 10) {
+      reduced_ = std::move(reduced);
+      index_.reset();
     }
   }
-  if (!full) full = std::make_unique<Target>(*target_used);
-  const Target& index = *full;
-  if (!(index.spacing() > 0) && index.size() > 1) {
+  if (!index_) index_ = std::make_unique<Target>(this->cloud());
+  if (!(index_->spacing() > 0) && index_->size() > 1) {
     throw std::invalid_argument("the target's points all coincide: nothing to align to");
   }
+  const Bounds tb = cloud.bounds();
+  radius_ = std::max(0.5 * (tb.max - tb.min).norm(), voxel_);
+}
+
+RegistrationResult register_clouds(const PointCloud& source, const PointCloud& target,
+                                   const PipelineOptions& options, const ProgressCallback& progress) {
+  const auto start = std::chrono::steady_clock::now();
+  require_points(source, "source", 10);
+  check_rigid(options.initial, "the initial guess");
+  const PreparedTarget prepared(target, options);
+  return register_prepared(source, prepared, options, progress, start);
+}
+
+RegistrationResult register_clouds(const PointCloud& source, const PreparedTarget& target,
+                                   const PipelineOptions& options, const ProgressCallback& progress) {
+  const auto start = std::chrono::steady_clock::now();
+  require_points(source, "source", 10);
+  check_rigid(options.initial, "the initial guess");
+  check_options(options);
+  const auto differs = [](double asked, double prepared) {
+    return asked > 0 && std::abs(asked - prepared) > 1e-9 * prepared;
+  };
+  if (differs(options.voxel_size_m, target.voxel_m()) || differs(options.fine_voxel_size_m, target.fine_voxel_m()) ||
+      (target.reduced() && (options.fine_on_full_source || !options.reduce_target))) {
+    throw std::invalid_argument("the target was prepared for a voxel of " + std::to_string(target.voxel_m()) +
+                                " m and a fine stage at " + std::to_string(target.fine_voxel_m()) +
+                                " m; prepare it again with these options (or leave the voxel sizes 0)");
+  }
+  return register_prepared(source, target, options, progress, start);
+}
+
+namespace {
+
+RegistrationResult register_prepared(const PointCloud& source, const PreparedTarget& target,
+                                     const PipelineOptions& options, const ProgressCallback& progress,
+                                     std::chrono::steady_clock::time_point start) {
+  const Target& index = target.index();
+  const double voxel = target.voxel_m();
+  const double fine_voxel = target.fine_voxel_m();
   {
     // A voxel larger than the whole source leaves one point: nothing to register.
     const Bounds b = source.bounds();
@@ -298,12 +348,11 @@ RegistrationResult register_clouds(const PointCloud& source, const PointCloud& t
                                   std::to_string((b.max - b.min).maxCoeff()) + " m across); use a smaller voxel");
     }
   }
-  const Bounds tb = target.bounds();
-  const double radius = std::max(0.5 * (tb.max - tb.min).norm(), voxel);
+  const double radius = target.radius_m();
   // The source starts where the guess puts it (a global search ignores the guess): the stages
   // run from the identity and their result is composed with the guess at the end.
   const Eigen::Matrix4d guess = options.global_search ? Eigen::Matrix4d::Identity() : options.initial;
-  Prepared p{index, *target_used, voxel, radius, to_target_frame(source, index.origin(), guess), {}, {}};
+  Prepared p{index, target.cloud(), voxel, radius, to_target_frame(source, index.origin(), guess), {}, {}};
   const double prepare_ms = ms_since(start);
 
   // The paper's downsampling: a voxel grid of the source for the coarse stage, and a finer one
@@ -319,6 +368,12 @@ RegistrationResult register_clouds(const PointCloud& source, const PointCloud& t
     if (!options.fine_on_full_source) {
       grid.voxel_size_m = fine_voxel;
       p.fine = preprocess::voxel_grid(local_source, grid).cloud;
+      const std::size_t cap = options.fine_max_points;
+      if (cap > 0 && p.fine.size() > cap) {
+        Buffer<Eigen::Vector3f> kept(cap);
+        for (std::size_t k = 0; k < cap; ++k) kept[k] = p.fine.points[k * p.fine.size() / cap];
+        p.fine.points = std::move(kept);
+      }
     }
   }
   const double grid_ms = ms_since(stage);
@@ -339,5 +394,7 @@ RegistrationResult register_clouds(const PointCloud& source, const PointCloud& t
   result.timings_ms["total"] = ms_since(start);
   return result;
 }
+
+}  // namespace
 
 }  // namespace verdant::registration

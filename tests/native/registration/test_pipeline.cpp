@@ -152,6 +152,106 @@ TEST(Pipeline, CloudsInDifferentUnitsAreNotConverged) {
   EXPECT_FALSE(r.converged) << r.stop_reason;
 }
 
+// The fine stage on a thinned grid: the stage log names the points it ran on, and the pose is
+// that of the whole grid's to within the data's noise.
+TEST(Pipeline, FineStageThinnedToItsCapKeepsThePose) {
+  const PointCloud target = terrain(15000, 21, -1.0f, 1.0f, 0.001f);
+  const Eigen::Matrix4d truth = pose(8.0, {0.2, -0.4, 1.0}, {0.06, 0.04, -0.02});
+  const PointCloud source = transformed(terrain(15000, 22, -1.0f, 1.0f, 0.001f), truth.inverse());
+  const auto fine_points = [](const RegistrationResult& r) {
+    for (const std::string& stage : r.stages) {
+      const auto at = stage.find(" on ");
+      if (stage.rfind("trimmed ICP", 0) == 0 && at != std::string::npos) return std::stoul(stage.substr(at + 4));
+    }
+    return 0ul;
+  };
+  PipelineOptions all;
+  all.fine_max_points = 0;
+  const auto whole = register_clouds(source, target, all);
+  PipelineOptions capped;
+  capped.fine_max_points = 4000;
+  const auto thinned = register_clouds(source, target, capped);
+  ASSERT_GT(fine_points(whole), 4000u) << ::testing::PrintToString(whole.stages);
+  EXPECT_EQ(fine_points(thinned), 4000u) << ::testing::PrintToString(thinned.stages);
+  EXPECT_TRUE(thinned.converged) << thinned.stop_reason;
+  EXPECT_LT(rotation_error_deg(truth, thinned.T_target_source), 0.1);
+  EXPECT_LT(translation_error_m(truth, thinned.T_target_source), 2e-3);
+  EXPECT_LT(rotation_error_deg(whole.T_target_source, thinned.T_target_source), 0.05);
+  EXPECT_GT(thinned.fitness, 0.95);
+}
+
+// NDT handing over to ICP at a loose tolerance: fewer NDT iterations, the same final pose.
+TEST(Pipeline, LooseCoarseToleranceSavesNdtIterationsNotAccuracy) {
+  const PointCloud target = terrain(15000, 23, -1.0f, 1.0f, 0.001f);
+  const Eigen::Matrix4d truth = pose(6.0, {-0.3, 0.5, 1.0}, {-0.05, 0.03, 0.01});
+  const PointCloud source = transformed(terrain(15000, 24, -1.0f, 1.0f, 0.001f), truth.inverse());
+  const auto ndt_iterations = [](const RegistrationResult& r) {
+    int total = 0;
+    for (const std::string& stage : r.stages) {
+      if (stage.rfind("NDT at ", 0) == 0 && stage.find(" iterations") != std::string::npos) {
+        total += std::stoi(stage.substr(stage.find(": ") + 2));
+      }
+    }
+    return total;
+  };
+  PipelineOptions tight;
+  tight.coarse_tolerance_voxels = 0.0;  // NDT's own tolerances
+  PipelineOptions loose;
+  loose.coarse_tolerance_voxels = 0.2;
+  const auto a = register_clouds(source, target, tight);
+  const auto b = register_clouds(source, target, loose);
+  EXPECT_TRUE(a.converged && b.converged) << a.stop_reason << " / " << b.stop_reason;
+  EXPECT_LT(ndt_iterations(b), ndt_iterations(a)) << ::testing::PrintToString(a.stages)
+                                                  << ::testing::PrintToString(b.stages);
+  EXPECT_LT(rotation_error_deg(truth, b.T_target_source), 0.1);
+  EXPECT_LT(translation_error_m(truth, b.T_target_source), 2e-3);
+  // NDT alone keeps its own tolerances: the option does not touch it.
+  tight.method = loose.method = Method::kNdt;
+  EXPECT_EQ(ndt_iterations(register_clouds(source, target, tight)),
+            ndt_iterations(register_clouds(source, target, loose)));
+}
+
+// A prepared target gives exactly what registering onto the cloud gives, however often it is
+// used (its normals, estimated by the first registration, serve the next unchanged).
+TEST(Pipeline, APreparedTargetGivesTheSameResultEachTime) {
+  const PointCloud target = terrain(15000, 25, -1.0f, 1.0f, 0.001f);
+  const Eigen::Matrix4d truth = pose(5.0, {0.1, 0.3, 1.0}, {0.04, -0.03, 0.01});
+  const PointCloud source = transformed(terrain(15000, 26, -1.0f, 1.0f, 0.001f), truth.inverse());
+  PipelineOptions o;
+  o.voxel_size_m = 0.04;
+  const auto direct = register_clouds(source, target, o);
+  const PreparedTarget prepared(target, o);
+  EXPECT_TRUE(prepared.reduced());
+  EXPECT_DOUBLE_EQ(prepared.voxel_m(), 0.04);
+  EXPECT_DOUBLE_EQ(prepared.fine_voxel_m(), 0.02);
+  for (int run = 0; run < 2; ++run) {
+    const auto again = register_clouds(source, prepared, o);
+    EXPECT_TRUE(again.converged) << again.stop_reason;
+    EXPECT_EQ((again.T_target_source - direct.T_target_source).cwiseAbs().maxCoeff(), 0.0) << "run " << run;
+    EXPECT_EQ(again.fitness, direct.fitness);
+    EXPECT_EQ(again.inlier_rmse_m, direct.inlier_rmse_m);
+  }
+  // Automatic voxel sizes take the prepared target's; others are refused with what it was made for.
+  PipelineOptions automatic;
+  EXPECT_NO_THROW(register_clouds(source, prepared, automatic));
+  PipelineOptions other = o;
+  other.voxel_size_m = 0.05;
+  EXPECT_THROW(
+      {
+        try {
+          register_clouds(source, prepared, other);
+        } catch (const std::invalid_argument& e) {
+          EXPECT_NE(std::string(e.what()).find("prepared for a voxel of 0.04"), std::string::npos) << e.what();
+          throw;
+        }
+      },
+      std::invalid_argument);
+  other = o;
+  other.fine_on_full_source = true;  // would index the full target, not the reduced one
+  EXPECT_THROW(register_clouds(source, prepared, other), std::invalid_argument);
+  EXPECT_THROW(PreparedTarget(PointCloud(), o), std::invalid_argument);
+}
+
 TEST(Pipeline, BadInputGetsAClearError) {
   const PointCloud good = terrain(2000, 30);
   EXPECT_NE(error_of(PointCloud(), good).find("source cloud has 0 points"), std::string::npos);
@@ -171,6 +271,9 @@ TEST(Pipeline, BadInputGetsAClearError) {
   PipelineOptions negative;
   negative.voxel_size_m = -1.0;
   EXPECT_NE(error_of(good, good, negative).find("voxel_size_m"), std::string::npos);
+  PipelineOptions tolerance;
+  tolerance.coarse_tolerance_voxels = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_NE(error_of(good, good, tolerance).find("coarse_tolerance_voxels"), std::string::npos);
   PointCloud coincident;
   for (int i = 0; i < 50; ++i) coincident.points.emplace_back(1.0f, 2.0f, 3.0f);
   EXPECT_NE(error_of(good, coincident).find("coincide"), std::string::npos);

@@ -88,6 +88,9 @@ def test_defaults_are_the_papers_pipeline():
     ("voxel_size_m", float("nan"), "must be a number"),
     ("max_iterations", 0, "integer of at least 1"),
     ("icp_metric", "point-to-line", "not one of"),
+    ("fine_max_points", -5, "fine_max_points must be an integer of at least 0"),
+    ("fine_max_points", 2.5, "fine_max_points must be an integer"),
+    ("coarse_tolerance_voxels", -0.1, "coarse_tolerance_voxels must be at least 0"),
     ("colour", 1, "unknown registration option"),
 ])
 def test_bad_options_name_the_key(key, value, words):
@@ -122,6 +125,23 @@ def test_known_pose_is_recovered_and_its_inverse_is_the_inverse():
     for key in ("fitness", "inlier_rmse_m", "rmse_xyz_m", "stop_reason", "degenerate",
                 "timings_ms", "iterations"):
         assert key in forward, key
+
+
+def test_a_prepared_target_serves_several_registrations_with_the_same_answer():
+    points = terrain()
+    T = rigid((0.2, 0.3, 1.0), 12.0, (0.25, -0.15, 0.05))
+    target, source = cloud(points), cloud(points, np.linalg.inv(T))
+    options = {"voxel_size_m": 0.08}
+    direct = registration.register(source, target, options)
+    prepared = registration.prepare_target(target, options)
+    assert prepared.voxel_size_m == pytest.approx(0.08)
+    assert prepared.fine_voxel_size_m == pytest.approx(0.04) and 0 < len(prepared) <= len(target)
+    for _ in range(2):
+        again = registration.register(source, prepared, options)
+        assert again["T_target_source"] == direct["T_target_source"]
+        assert again["fitness"] == direct["fitness"]
+    with pytest.raises(ValueError, match="prepared for a voxel of 0.08"):
+        registration.register(source, prepared, {"voxel_size_m": 0.1})
 
 
 def test_survey_coordinates_keep_their_precision():

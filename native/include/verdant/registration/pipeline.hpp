@@ -2,12 +2,14 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <memory>
 #include <string>
 
 #include "verdant/common/point_cloud.hpp"
 #include "verdant/common/progress.hpp"
 #include "verdant/registration/icp.hpp"
 #include "verdant/registration/ndt.hpp"
+#include "verdant/registration/target.hpp"
 #include "verdant/registration/types.hpp"
 
 namespace verdant::registration {
@@ -46,6 +48,14 @@ struct PipelineOptions {
   // correspondences. 0 chooses voxel_size / 2.
   double fine_voxel_size_m = 0.0;
   bool fine_on_full_source = false;
+  // The fine stage's voxel grid thinned uniformly (every n-th point: the grid is in cell order)
+  // to at most this many points, when it has more. Beyond a few ten thousand the pose gains
+  // nothing measurable while the cost grows with every point: a Kinect frame's 5 mm grid has
+  // 68,000 points, and thinned to 20,000 the grabber pairs' inlier RMSE moved by 0.001 and
+  // 0.02 mm for a third of the fine stage's and the evaluation's time (the bunny's 20,749 points
+  // barely change: 0.080 degrees from the truth against 0.079). 0: no cap. The full source
+  // (fine_on_full_source) is never thinned.
+  std::size_t fine_max_points = 20000;
   // Index the target on the fine stage's voxel grid rather than at full resolution (unless the
   // fine stage runs on the full source).
   bool reduce_target = true;
@@ -67,12 +77,47 @@ struct PipelineOptions {
   // data: microns on a 2 mm bunny grid, a tenth of a millimetre on 2 cm RGB-D. 0 uses the
   // absolute icp.convergence tolerances instead.
   double tolerance_voxels = 5e-3;
+  // The same for NDT where a fine stage follows (ndt-trimmed-icp, ndt-icp): it only has to hand
+  // ICP a pose inside ICP's basin, and converging further to ndt.convergence's microns took 10 of
+  // NDT's 12 finest-level iterations on a Kinect pair (more than the whole fine stage). 0 keeps
+  // ndt.convergence; NDT alone (ndt) always does.
+  double coarse_tolerance_voxels = 0.05;
+};
+
+// A target made ready once for several registrations onto it, as a sequence's frames are each
+// the target of their successor and of loop closures: reduced to the fine stage's grid and
+// indexed, as register_clouds would, and keeping the normals the registrations estimate (on a
+// Kinect frame those cost more than the rest of a registration). It refers to `cloud`, which
+// must outlive it, unless it keeps a reduced copy. Registrations onto one PreparedTarget must
+// not run at the same time (the normals are filled in as they are needed).
+class PreparedTarget {
+ public:
+  // Resolves the voxel sizes of `options` (an automatic voxel from this cloud's spacing) and
+  // throws std::invalid_argument for an empty, non-finite or degenerate cloud or bad sizes.
+  PreparedTarget(const PointCloud& cloud, const PipelineOptions& options);
+  const PointCloud& cloud() const { return reduced_.empty() ? *cloud_ : reduced_; }  // as indexed
+  const Target& index() const { return *index_; }
+  double voxel_m() const { return voxel_; }
+  double fine_voxel_m() const { return fine_voxel_; }
+  double radius_m() const { return radius_; }  // half the full cloud's bounding-box diagonal
+  bool reduced() const { return !reduced_.empty(); }
+
+ private:
+  const PointCloud* cloud_;
+  PointCloud reduced_;
+  std::unique_ptr<Target> index_;
+  double voxel_ = 0.0, fine_voxel_ = 0.0, radius_ = 0.0;
 };
 
 // Registers `source` onto `target`. The transform is absolute (maps absolute source coordinates
 // to absolute target coordinates). Throws std::invalid_argument for empty or non-finite clouds,
 // too few points, bad options and initial guesses that are not rigid.
 RegistrationResult register_clouds(const PointCloud& source, const PointCloud& target,
+                                   const PipelineOptions& options = {},
+                                   const ProgressCallback& progress = {});
+// The same onto a prepared target. Its voxel sizes must be those `options` resolve to (voxel
+// and fine voxel 0 take the target's); otherwise std::invalid_argument.
+RegistrationResult register_clouds(const PointCloud& source, const PreparedTarget& target,
                                    const PipelineOptions& options = {},
                                    const ProgressCallback& progress = {});
 
