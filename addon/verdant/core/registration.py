@@ -614,7 +614,6 @@ def register_sequence_files(inputs: Sequence[str | os.PathLike[str]], out: str |
                             log: Callable[[str], Any] | None = None) -> dict[str, Any]:
     """``bin/verdant register --sequence``: register, write the merged cloud, report the poses
     (and the trajectory error when the input carries ground truth)."""
-    np = _np()
     started = time.perf_counter()
     clouds, names, truth = load_sequence(inputs, units, log)
     if len(clouds) < 2:
