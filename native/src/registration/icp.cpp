@@ -34,10 +34,18 @@ void correspond(const Buffer<Eigen::Vector3f>& source, const Target& target, con
   const Eigen::Matrix3f R = T.block<3, 3>(0, 0).cast<float>();
   const Eigen::Vector3f t = T.block<3, 1>(0, 3).cast<float>();
   parallel_for(source.size(), 2048, [&](std::size_t begin, std::size_t end) {
+    // Without a last match, the previous point's match stands in: the sources are voxel grids in
+    // cell order, so consecutive points lie close and so do their matches. Either way the hint
+    // only bounds the search; the answer is the nearest point (half the time of a search from
+    // the root on Kinect frames).
+    std::uint32_t previous = std::numeric_limits<std::uint32_t>::max();
     for (std::size_t i = begin; i < end; ++i) {
       const Eigen::Vector3f x = R * source[i] + t;
-      const auto [j, d] = hints != nullptr ? target.tree().nearest(x, (*hints)[i]) : target.tree().nearest(x);
+      std::uint32_t hint = hints != nullptr ? (*hints)[i] : previous;
+      if (hint >= target.size()) hint = previous;
+      const auto [j, d] = target.tree().nearest(x, hint);
       pairs[i] = {static_cast<std::uint32_t>(i), j, d};
+      previous = j;
       if (hints != nullptr) (*hints)[i] = j;
     }
   });
@@ -230,11 +238,10 @@ RegistrationResult icp(const Buffer<Eigen::Vector3f>& source, const Target& targ
   return result;
 }
 
-double alignment_score(const Buffer<Eigen::Vector3f>& source, const Target& target, const Eigen::Matrix4d& T,
-                       double tau_m) {
-  if (source.empty() || !(tau_m > 0)) return 0.0;
-  std::vector<Pair> pairs;
-  correspond(source, target, T, pairs);
+namespace {
+
+double score_of(const Buffer<Eigen::Vector3f>& source, const Target& target, const Eigen::Matrix4d& T,
+                double tau_m, const std::vector<Pair>& pairs) {
   const float limit = static_cast<float>(tau_m * tau_m);
   require_normals(target, pairs, pairs.size(), limit);
   const Eigen::Matrix3f R = T.block<3, 3>(0, 0).cast<float>();
@@ -251,10 +258,24 @@ double alignment_score(const Buffer<Eigen::Vector3f>& source, const Target& targ
   return sum / static_cast<double>(source.size());
 }
 
+}  // namespace
+
+double alignment_score(const Buffer<Eigen::Vector3f>& source, const Target& target, const Eigen::Matrix4d& T,
+                       double tau_m) {
+  if (source.empty() || !(tau_m > 0)) return 0.0;
+  std::vector<Pair> pairs;
+  correspond(source, target, T, pairs);
+  return score_of(source, target, T, tau_m, pairs);
+}
+
 void evaluate(const Buffer<Eigen::Vector3f>& source, const Target& target, double inlier_distance_m,
-              RegistrationResult& result) {
+              RegistrationResult& result, double score_tau_m) {
   std::vector<Pair> pairs;
   correspond(source, target, result.T_target_source, pairs);
+  // The score from the same correspondences: one nearest-neighbour pass instead of two.
+  if (score_tau_m > 0 && !source.empty()) {
+    result.alignment_score = score_of(source, target, result.T_target_source, score_tau_m, pairs);
+  }
   const double limit = inlier_distance_m * inlier_distance_m;
   double all = 0.0;
   Eigen::Vector3d axes = Eigen::Vector3d::Zero();

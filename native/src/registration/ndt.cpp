@@ -8,6 +8,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <mutex>
 #include <stdexcept>
 #include <string>
@@ -110,8 +111,15 @@ struct Derivatives {
 // Score, gradient and Hessian (Magnusson 2009, eqs. 6.12-6.13) over the source at pose T,
 // perturbing on the left about `pivot`: a transformed point x moves to R(w) (x - c) + c + v.
 // Turning about the source's centroid rather than the frame origin keeps rotation and
-// translation decoupled, whatever the origin. With y = x - c, dx/dw = -[y]x and dx/dv = I, so
-// the Hessian's blocks come from 3x3 products instead of a dense 6x6 J^T C J.
+// translation decoupled, whatever the origin. With y = x - c, dx/dw = -[y]x and dx/dv = I.
+//
+// For one point and a cell with inverse covariance C, q = x - mean, weight f = -d1 d2 e:
+//   gradient  f (y x Cq, Cq)
+//   H_vv      f (C - d2 Cq Cq^T)                                  =: f A_c
+//   H_wv      [y]x f A_c
+//   H_ww      -[y]x f A_c [y]x + f (1/2 (Cq y^T + y Cq^T) - (y . Cq) I)
+// Every term is linear in f A_c and f Cq, so they are summed over the point's cells first and
+// the products with [y]x taken once per point: the same Hessian for a third of the arithmetic.
 Derivatives derivatives(const Buffer<Eigen::Vector3f>& source, const VoxelGaussians& grid,
                         const Gauss& gauss, const Eigen::Matrix4d& T, const Eigen::Vector3d& pivot,
                         bool need_hessian) {
@@ -123,45 +131,66 @@ Derivatives derivatives(const Buffer<Eigen::Vector3f>& source, const VoxelGaussi
                                                  {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
   parallel_for(source.size(), 1024, [&](std::size_t begin, std::size_t end) {
     Derivatives local;
+    Eigen::Matrix3d Hww = Eigen::Matrix3d::Zero(), Hwv = Eigen::Matrix3d::Zero(), Hvv = Eigen::Matrix3d::Zero();
+    // The grids NDT sees are in cell order: consecutive points mostly share their cell, and so
+    // its six neighbours' lookups.
+    Eigen::Vector3i cached_key(std::numeric_limits<int>::min(), 0, 0);
+    const Cell* cells[7];
+    int found = 0;
     for (std::size_t i = begin; i < end; ++i) {
       const Eigen::Vector3d x = R * source[i].cast<double>() + t;
       const Eigen::Vector3d y = x - pivot;
       const Eigen::Vector3i k = grid.key(x);
-      // The point's voxel and its six face neighbours (DIRECT7), as in ndt_omp.
-      for (const auto& offset : kNeighbours) {
-        const Cell* cell = grid.find(k + offset);
-        if (cell == nullptr) continue;
-        const Eigen::Matrix3d& C = cell->inverse_covariance;
-        const Eigen::Vector3d q = x - cell->mean;
+      if (k != cached_key) {
+        // The point's voxel and its six face neighbours (DIRECT7), as in ndt_omp.
+        cached_key = k;
+        found = 0;
+        for (const auto& offset : kNeighbours) {
+          if (const Cell* cell = grid.find(k + offset)) cells[found++] = cell;
+        }
+      }
+      Eigen::Matrix3d A = Eigen::Matrix3d::Zero();  // sum of f A_c
+      Eigen::Vector3d b = Eigen::Vector3d::Zero();  // sum of f Cq
+      bool matched = false;
+      for (int c = 0; c < found; ++c) {
+        const Cell& cell = *cells[c];
+        const Eigen::Matrix3d& C = cell.inverse_covariance;
+        const Eigen::Vector3d q = x - cell.mean;
         const Eigen::Vector3d Cq = C * q;
         const double exponent = 0.5 * gauss.d2 * q.dot(Cq);
         if (!(exponent < 28.0)) continue;  // exp(-28) < 1e-12: no pull, skip the exp
         const double e = std::exp(-exponent);
         ++local.matched;
+        matched = true;
         local.score += gauss.d1 * e;
-        Vector6d g;  // J^T C q
-        g << y.cross(Cq), Cq;
-        const double factor = -gauss.d1 * gauss.d2 * e;  // > 0
-        local.gradient.noalias() += factor * g;
+        const double f = -gauss.d1 * gauss.d2 * e;  // > 0
+        b.noalias() += f * Cq;
         if (need_hessian) {
-          // M = Jw^T C Jv = [y]x C; Jw^T C Jw = -M [y]x, whose rows are y x M.row(i).
-          Eigen::Matrix3d M;
-          for (int j = 0; j < 3; ++j) M.col(j) = y.cross(C.col(j));
-          Matrix6d h;
-          for (int r = 0; r < 3; ++r) {
-            h.block<1, 3>(r, 0) = y.cross(Eigen::Vector3d(M.row(r).transpose())).transpose();
-          }
-          // Second derivative of the rotation, contracted with C q:
-          // 1/2 (Cq_a y_b + Cq_b y_a) - delta_ab (y . Cq).
-          h.topLeftCorner<3, 3>().noalias() += 0.5 * (Cq * y.transpose() + y * Cq.transpose());
-          h.topLeftCorner<3, 3>().diagonal().array() -= y.dot(Cq);
-          h.topRightCorner<3, 3>() = M;
-          h.bottomLeftCorner<3, 3>() = M.transpose();
-          h.bottomRightCorner<3, 3>() = C;
-          h.noalias() -= gauss.d2 * g * g.transpose();
-          local.hessian.noalias() += factor * h;
+          A.noalias() += f * C;
+          A.noalias() -= (f * gauss.d2) * Cq * Cq.transpose();
         }
       }
+      if (!matched) continue;
+      local.gradient.head<3>() += y.cross(b);
+      local.gradient.tail<3>() += b;
+      if (need_hessian) {
+        // [y]x A, column by column, and -[y]x A [y]x = -([y]x A) [y]x, row by row (u [y]x = -(y x u^T)^T).
+        Eigen::Matrix3d yA;
+        for (int j = 0; j < 3; ++j) yA.col(j) = y.cross(A.col(j));
+        Eigen::Matrix3d ww;
+        for (int r = 0; r < 3; ++r) ww.row(r) = y.cross(Eigen::Vector3d(yA.row(r).transpose())).transpose();
+        ww.noalias() += 0.5 * (b * y.transpose() + y * b.transpose());
+        ww.diagonal().array() -= y.dot(b);
+        Hww += ww;
+        Hwv += yA;
+        Hvv += A;
+      }
+    }
+    if (need_hessian) {
+      local.hessian.topLeftCorner<3, 3>() = Hww;
+      local.hessian.topRightCorner<3, 3>() = Hwv;
+      local.hessian.bottomLeftCorner<3, 3>() = Hwv.transpose();
+      local.hessian.bottomRightCorner<3, 3>() = Hvv;
     }
     const std::lock_guard<std::mutex> lock(mutex);
     total.score += local.score;

@@ -150,8 +150,7 @@ RegistrationResult run_stages(const Prepared& p, const PipelineOptions& options,
 
   stage = std::chrono::steady_clock::now();
   const double inlier = options.inlier_distance_m > 0 ? options.inlier_distance_m : 3.0 * p.voxel;
-  evaluate(fine_source, p.index, inlier, result);
-  result.alignment_score = alignment_score(fine_source, p.index, result.T_target_source, p.voxel);
+  evaluate(fine_source, p.index, inlier, result, p.voxel);
   result.timings_ms["evaluate"] = ms_since(stage);
   if (result.fitness < options.min_fitness) {
     result.converged = false;

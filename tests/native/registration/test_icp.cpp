@@ -147,6 +147,25 @@ TEST(Evaluate, CurvedGroundIsNotDegenerate) {
   EXPECT_DOUBLE_EQ(r.fitness, 1.0);
 }
 
+// The score evaluate() fills in comes from its own correspondences; it must be the one
+// alignment_score() computes on its own, at the identity and at a pose off it.
+TEST(Evaluate, ScoresAsAlignmentScoreDoes) {
+  const PointCloud target = terrain(5000, 8);
+  const PointCloud source = terrain(5000, 9);
+  const Target index(target);
+  const auto local = to_target_frame(source, index.origin());
+  for (const Eigen::Matrix4d& T : {Eigen::Matrix4d(Eigen::Matrix4d::Identity()), pose(2.0, {0, 0, 1}, {0.01, 0.0, 0.0})}) {
+    RegistrationResult r;
+    r.T_target_source = T;
+    evaluate(local, index, 0.03, r, 0.01);
+    EXPECT_GT(r.alignment_score, 0.0);
+    EXPECT_DOUBLE_EQ(r.alignment_score, alignment_score(local, index, T, 0.01));
+  }
+  RegistrationResult unscored;
+  evaluate(local, index, 0.03, unscored);
+  EXPECT_EQ(unscored.alignment_score, RegistrationResult().alignment_score);
+}
+
 TEST(TrimmedIcp, RejectsBadOptions) {
   const PointCloud target = terrain(500, 9);
   const Target index(target);

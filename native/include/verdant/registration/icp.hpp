@@ -36,9 +36,10 @@ RegistrationResult icp(const Buffer<Eigen::Vector3f>& source, const Target& targ
                        const ProgressCallback& progress = {});
 
 // Fills fitness, RMSE per axis, PCL-style mean squared distance and the degeneracy test of a
-// result, for pairs within `inlier_distance_m`.
+// result, for pairs within `inlier_distance_m`; with `score_tau_m` > 0 also its
+// alignment_score (below) from the same correspondences.
 void evaluate(const Buffer<Eigen::Vector3f>& source, const Target& target, double inlier_distance_m,
-              RegistrationResult& result);
+              RegistrationResult& result, double score_tau_m = 0.0);
 
 // How well `T` (local frame) lays the source on the target: the truncated-quadratic (MSAC,
 // Torr & Zisserman 2000) score, the mean over the source of max(0, 1 - (r / tau)^2) with r the
