@@ -2,6 +2,8 @@
 #include "verdant/common/kdtree.hpp"
 
 #include <nanoflann.hpp>
+
+#include <cmath>
 #include <stdexcept>
 
 namespace verdant {
@@ -50,6 +52,20 @@ std::size_t KdTree::knn(const Eigen::Vector3f& query, std::size_t k, std::uint32
   return result.size();
 }
 
+std::size_t KdTree::knn(const Eigen::Vector3f& query, std::size_t k, std::uint32_t* indices,
+                        float* squared_distances, float bound) const {
+  if (k == 0 || size() == 0) return 0;
+  if (k <= size() && bound > 0 && std::isfinite(bound)) {
+    nanoflann::KNNResultSet<float, std::uint32_t> result(k);
+    result.init(indices, squared_distances);
+    // Until k points are found the last slot is the bound: only closer points enter.
+    squared_distances[k - 1] = bound;
+    impl_->index.findNeighbors(result, query.data(), nanoflann::SearchParams());
+    if (result.size() == k) return k;
+  }
+  return knn(query, k, indices, squared_distances);
+}
+
 void KdTree::radius(const Eigen::Vector3f& query, float radius,
                     std::vector<std::pair<std::uint32_t, float>>& out, bool sorted) const {
   out.clear();
@@ -64,11 +80,18 @@ std::pair<std::uint32_t, float> KdTree::nearest(const Eigen::Vector3f& query, st
   if (hint >= size()) return nearest(query);
   std::uint32_t index = hint;
   const Eigen::Vector3f& p = impl_->adaptor.points[hint];
-  float distance = (p - query).squaredNorm();
+  // Summed as nanoflann's L2 metric sums, so that the hint's distance is the one the tree would
+  // give it, and the answer does not depend on the hint to the last bit.
+  float hint_distance = 0.0f;
+  for (int d = 0; d < 3; ++d) {
+    const float diff = query[d] - p[d];
+    hint_distance += diff * diff;
+  }
+  float distance = hint_distance;
   // The hint's distance bounds the search from the start, so the tree prunes most branches.
   nanoflann::KNNResultSet<float, std::uint32_t> result(1);
   result.init(&index, &distance);
-  result.addPoint((p - query).squaredNorm(), hint);
+  result.addPoint(hint_distance, hint);
   impl_->index.findNeighbors(result, query.data(), nanoflann::SearchParams());
   return {index, distance};
 }

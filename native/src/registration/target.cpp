@@ -4,6 +4,7 @@
 #include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 #include <string>
 
@@ -66,9 +67,13 @@ void Target::require_normals(const std::vector<std::uint32_t>& indices) const {
     std::vector<std::uint32_t> idx(k);
     std::vector<float> dist(k);
     const auto point_at = [&](std::uint32_t j) -> const Eigen::Vector3f& { return points_[j]; };
+    // The points come in the order of the queries that matched them, so neighbours follow one
+    // another: the last k-th distance, widened by a fifth, bounds the next search.
+    float bound = std::numeric_limits<float>::infinity();
     for (std::size_t m = begin; m < end; ++m) {
       const std::uint32_t i = missing[m];
-      const std::size_t found = tree_->knn(points_[i], k, idx.data(), dist.data());
+      const std::size_t found = tree_->knn(points_[i], k, idx.data(), dist.data(), bound);
+      if (found == k) bound = 1.44f * dist[k - 1];
       Eigen::Vector3f normal;
       normals_[i] = preprocess::pca_normal(point_at, idx.data(), found, points_[i],
                                            preprocess::PcaCentre::kCentroid, normal)

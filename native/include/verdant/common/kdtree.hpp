@@ -29,6 +29,11 @@ class KdTree {
   // by distance. Writes min(k, size()) entries and returns how many.
   std::size_t knn(const Eigen::Vector3f& query, std::size_t k, std::uint32_t* indices,
                   float* squared_distances) const;
+  // The same, searching first within `bound` (squared): when k points lie that close (a guess
+  // from a neighbouring query's k-th distance) the tree prunes far more; when fewer do, the
+  // search runs again unbounded. The answer is knn()'s either way.
+  std::size_t knn(const Eigen::Vector3f& query, std::size_t k, std::uint32_t* indices,
+                  float* squared_distances, float bound) const;
 
   // Every point within `radius` of `query`, sorted by distance when `sorted`.
   void radius(const Eigen::Vector3f& query, float radius,
