@@ -276,6 +276,15 @@ def _tum(bench: Bench, o3d) -> dict[str, Any]:
     bench.add(case, BASELINE, sum(len(c) for c in clouds), samples)
     ours_ate = registration.absolute_trajectory_error(held["r"]["poses"], truth)
 
+    # Consecutive pairs only (--loops-per-frame 0): the same task as the chained odometry below.
+    def odometry_only():
+        held["odometry"] = registration.register_sequence(clouds, names, {"voxel_size_m": 0.02},
+                                                          {"loops_per_frame": 0})
+
+    odometry_samples = time_python(odometry_only, repeat)
+    bench.add(case, f"{BASELINE}, consecutive pairs only", sum(len(c) for c in clouds), odometry_samples)
+    odometry_ate = registration.absolute_trajectory_error(held["odometry"]["poses"], truth)
+
     # Open3D's RGB-D odometry (Steinbruecker 2011 / Park 2017 hybrid term), chained.
     intrinsic = o3d.camera.PinholeCameraIntrinsic(640, 480, 517.3, 516.5, 318.6, 255.3)
     images = []
@@ -301,6 +310,9 @@ def _tum(bench: Bench, o3d) -> dict[str, Any]:
     return {"case": case, "frames": n,
             "verdant": {"ate_rmse_cm": ours_ate["ate_rmse_m"] * 100, "ms_per_frame": per_frame(samples),
                         "pose_graph_edges": held["r"]["pose_graph"]["edges"]},
+            "verdant_consecutive": {"ate_rmse_cm": odometry_ate["ate_rmse_m"] * 100,
+                                    "ms_per_frame": per_frame(odometry_samples),
+                                    "pose_graph_edges": held["odometry"]["pose_graph"]["edges"]},
             "open3d": {"ate_rmse_cm": o3d_ate["ate_rmse_m"] * 100, "ms_per_frame": per_frame(o3d_samples)}}
 
 
@@ -420,7 +432,9 @@ def run(bench: Bench) -> None:
     for p in bunny["poses"]:
         bench.log(f"  {p['scan']}: {p['rotation_error_deg']:.3f} deg, {p['translation_error_mm']:.3f} mm")
     bench.log(f"\nTUM fr1_rpy, {tum['frames']} frames: Verdant ATE {tum['verdant']['ate_rmse_cm']:.2f} cm, "
-              f"{tum['verdant']['ms_per_frame']:.0f} ms/frame; Open3D odometry ATE "
+              f"{tum['verdant']['ms_per_frame']:.0f} ms/frame (consecutive pairs only: "
+              f"{tum['verdant_consecutive']['ate_rmse_cm']:.2f} cm, "
+              f"{tum['verdant_consecutive']['ms_per_frame']:.0f} ms/frame); Open3D odometry ATE "
               f"{tum['open3d']['ate_rmse_cm']:.2f} cm, {tum['open3d']['ms_per_frame']:.0f} ms/frame")
     bench.log("\nThe paper's comparison (Section III):\n")
     bench.log(paper_table(paper))

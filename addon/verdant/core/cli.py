@@ -139,7 +139,8 @@ def _cmd_register(args: argparse.Namespace) -> int:
         if "initial" in options:
             raise UsageError("--initial is for one pair; a sequence needs no initial guesses")
         report = registration_stage.register_sequence_files(
-            args.inputs, args.out, options, {"merged_voxel_size_m": args.merged_voxel_size},
+            args.inputs, args.out, options, {"merged_voxel_size_m": args.merged_voxel_size,
+                                             "loops_per_frame": args.loops_per_frame},
             units=args.units, log=print)
         _write_report(args, report)
         for warning in report["warnings"]:
@@ -528,6 +529,11 @@ def build_parser() -> argparse.ArgumentParser:
     register.add_argument("--merged-voxel-size", type=float, default=0.0, metavar="M",
                           help="with --sequence: voxel grid of the merged cloud; 0 keeps every "
                           "point (default: %(default)s)")
+    register.add_argument("--loops-per-frame", type=int,
+                          default=registration_stage.default_sequence_options()["loops_per_frame"],
+                          metavar="N", help="with --sequence: loop closures tried per frame, onto "
+                          "earlier frames it overlaps; 0 registers consecutive frames only, as "
+                          "odometry does (default: %(default)s)")
     register.set_defaults(command_parser=register, handler=_cmd_register)
 
     mesh_defaults = surface_stage.default_options()

@@ -351,6 +351,8 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
         raise UsageError("one name per cloud")
     effective = check_options(options)
     seq = with_defaults(default_sequence_options(), sequence_options, "sequence")
+    _integer(seq, "loops_per_frame", 0)
+    _integer(seq, "loop_max_iterations", 1)
     started = time.perf_counter()
     # One voxel size for every pair (from the first cloud unless given), and every cloud reduced
     # once to the fine stage's grid: each cloud is a source once and a target several times.

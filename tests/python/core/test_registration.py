@@ -257,6 +257,20 @@ def test_cli_sequence_of_overlapping_windows(tmp_path):
         rot, shift = pose_error(estimated, expected)
         assert rot < 0.1 and shift < 0.01, (rot, shift)
     assert (tmp_path / "merged.ply").is_file()
+    # Windows 0 and 2 overlap: one loop closure, unless asked for consecutive pairs only.
+    assert any(p["kind"] == "loop closure" for p in report["pairs"])
+    result = verdant("register", "--sequence", *files, "--voxel-size", "0.08", "--loops-per-frame",
+                     "0", "--out", tmp_path / "odometry.ply", "--json", tmp_path / "o.json")
+    assert result.returncode == 0, result.stderr
+    odometry = json.loads((tmp_path / "o.json").read_text())
+    assert odometry["pairs"] and all(p["kind"].startswith("sequential") for p in odometry["pairs"])
+    for estimated, expected in zip(odometry["poses"], truth):
+        rot, shift = pose_error(estimated, expected)
+        assert rot < 0.1 and shift < 0.01, (rot, shift)
+    result = verdant("register", "--sequence", *files, "--loops-per-frame", "-1",
+                     "--out", tmp_path / "bad.ply")
+    assert result.returncode == 2 and "loops_per_frame must be an integer of at least 0" in result.stderr
+    assert not (tmp_path / "bad.ply").exists()
 
 
 def test_sequence_needs_two_clouds_and_no_initial(tmp_path):
