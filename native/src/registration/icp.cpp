@@ -43,7 +43,7 @@ void correspond(const Buffer<Eigen::Vector3f>& source, const Target& target, con
       const Eigen::Vector3f x = R * source[i] + t;
       std::uint32_t hint = hints != nullptr ? (*hints)[i] : previous;
       if (hint >= target.size()) hint = previous;
-      const auto [j, d] = target.tree().nearest(x, hint);
+      const auto [j, d] = target.nearest(x, hint);
       pairs[i] = {static_cast<std::uint32_t>(i), j, d};
       previous = j;
       if (hints != nullptr) (*hints)[i] = j;

@@ -9,9 +9,9 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
-#include <mutex>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include "common/voxel_hash.hpp"
 #include "verdant/common/parallel.hpp"
@@ -123,14 +123,16 @@ struct Derivatives {
 Derivatives derivatives(const Buffer<Eigen::Vector3f>& source, const VoxelGaussians& grid,
                         const Gauss& gauss, const Eigen::Matrix4d& T, const Eigen::Vector3d& pivot,
                         bool need_hessian) {
-  Derivatives total;
-  std::mutex mutex;
+  // One partial sum per chunk, added in chunk order afterwards: the same sums in the same order
+  // whichever core finished first, so a registration gives the same bits every time.
+  constexpr std::size_t kGrain = 1024;
+  std::vector<Derivatives> partial((source.size() + kGrain - 1) / kGrain);
   const Eigen::Matrix3d R = T.block<3, 3>(0, 0);
   const Eigen::Vector3d t = T.block<3, 1>(0, 3);
   static const Eigen::Vector3i kNeighbours[7] = {{0, 0, 0}, {1, 0, 0}, {-1, 0, 0}, {0, 1, 0},
                                                  {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
-  parallel_for(source.size(), 1024, [&](std::size_t begin, std::size_t end) {
-    Derivatives local;
+  parallel_for(source.size(), kGrain, [&](std::size_t begin, std::size_t end) {
+    Derivatives& local = partial[begin / kGrain];
     Eigen::Matrix3d Hww = Eigen::Matrix3d::Zero(), Hwv = Eigen::Matrix3d::Zero(), Hvv = Eigen::Matrix3d::Zero();
     // The grids NDT sees are in cell order: consecutive points mostly share their cell, and so
     // its six neighbours' lookups.
@@ -192,12 +194,14 @@ Derivatives derivatives(const Buffer<Eigen::Vector3f>& source, const VoxelGaussi
       local.hessian.bottomLeftCorner<3, 3>() = Hwv.transpose();
       local.hessian.bottomRightCorner<3, 3>() = Hvv;
     }
-    const std::lock_guard<std::mutex> lock(mutex);
+  });
+  Derivatives total;
+  for (const Derivatives& local : partial) {
     total.score += local.score;
     total.gradient += local.gradient;
     total.hessian += local.hessian;
     total.matched += local.matched;
-  });
+  }
   return total;
 }
 

@@ -63,6 +63,10 @@ void Target::require_normals(const std::vector<std::uint32_t>& indices) const {
     }
   }
   const std::size_t k = std::min(normal_neighbours_, points_.size());
+  if (neighbours_.empty() && !missing.empty()) {
+    neighbours_.assign(points_.size() * k, 0);
+    kth_.assign(points_.size(), 0.0f);
+  }
   parallel_for(missing.size(), 512, [&](std::size_t begin, std::size_t end) {
     std::vector<std::uint32_t> idx(k);
     std::vector<float> dist(k);
@@ -73,7 +77,11 @@ void Target::require_normals(const std::vector<std::uint32_t>& indices) const {
     for (std::size_t m = begin; m < end; ++m) {
       const std::uint32_t i = missing[m];
       const std::size_t found = tree_->knn(points_[i], k, idx.data(), dist.data(), bound);
-      if (found == k) bound = 1.44f * dist[k - 1];
+      if (found == k) {
+        bound = 1.44f * dist[k - 1];
+        std::copy(idx.begin(), idx.end(), neighbours_.begin() + static_cast<std::ptrdiff_t>(i * k));
+        kth_[i] = dist[k - 1];
+      }
       Eigen::Vector3f normal;
       normals_[i] = preprocess::pca_normal(point_at, idx.data(), found, points_[i],
                                            preprocess::PcaCentre::kCentroid, normal)
@@ -81,6 +89,45 @@ void Target::require_normals(const std::vector<std::uint32_t>& indices) const {
                         : Eigen::Vector3f::Zero();
     }
   });
+}
+
+std::pair<std::uint32_t, float> Target::nearest(const Eigen::Vector3f& query, std::uint32_t hint) const {
+  if (hint >= points_.size() || kth_.empty() || !(kth_[hint] > 0.0f)) return tree_->nearest(query, hint);
+  // Summed as the KD-tree sums, so that either path gives the same distance to the bit.
+  const auto squared = [&](std::uint32_t j) {
+    float sum = 0.0f;
+    for (int d = 0; d < 3; ++d) {
+      const float diff = query[d] - points_[j][d];
+      sum += diff * diff;
+    }
+    return sum;
+  };
+  const std::size_t k = kth_.size() == points_.size() ? neighbours_.size() / points_.size() : 0;
+  std::uint32_t best = hint;
+  float distance = squared(hint);
+  // A few steps suffice between ICP iterations; a query that needs more has moved far, and the
+  // tree is the quicker way there.
+  for (int step = 0; step < 8; ++step) {
+    const std::uint32_t* listed = neighbours_.data() + static_cast<std::size_t>(best) * k;
+    const float from = distance;  // the query's squared distance to `best`, whose list this is
+    std::uint32_t next = best;
+    for (std::size_t j = 0; j < k; ++j) {
+      const float d = squared(listed[j]);
+      if (d < distance) {
+        distance = d;
+        next = listed[j];
+      }
+    }
+    // A point nearer to the query than `next` lies within sqrt(distance) + sqrt(from) of
+    // `best`; inside best's k-th-neighbour distance it is listed, and none listed is nearer.
+    // (Two per cent of margin for the rounding of the distances.)
+    const float reach = std::sqrt(distance) + std::sqrt(from);
+    if (reach * reach < 0.98f * kth_[best]) return {next, distance};
+    if (next == best) break;  // the nearest of the list, but not certainly the nearest of all
+    best = next;
+    if (!(kth_[best] > 0.0f)) break;  // not listed: no certificate from here
+  }
+  return tree_->nearest(query, best);
 }
 
 Buffer<Eigen::Vector3f> to_target_frame(const PointCloud& source, const Eigen::Vector3d& target_origin,

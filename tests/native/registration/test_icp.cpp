@@ -3,6 +3,9 @@
 
 #include <gtest/gtest.h>
 
+#include <limits>
+#include <random>
+
 #include <algorithm>
 #include <stdexcept>
 
@@ -164,6 +167,41 @@ TEST(Evaluate, ScoresAsAlignmentScoreDoes) {
   RegistrationResult unscored;
   evaluate(local, index, 0.03, unscored);
   EXPECT_EQ(unscored.alignment_score, RegistrationResult().alignment_score);
+}
+
+// The target's walk over the neighbour lists the normals left must give the tree's nearest
+// point for every query, from hints that are right, near, far, unlisted or out of range.
+TEST(TargetNearest, WalkAgreesWithTheTree) {
+  const PointCloud target = terrain(20000, 12);
+  const Target index(target);
+  // Lists for two thirds of the points (a fine stage touches part of the target).
+  std::vector<std::uint32_t> some;
+  for (std::uint32_t i = 0; i < index.size(); ++i) {
+    if (i % 3 != 0) some.push_back(i);
+  }
+  index.require_normals(some);
+  std::mt19937 rng(13);
+  std::uniform_int_distribution<std::uint32_t> any(0, static_cast<std::uint32_t>(index.size() - 1));
+  std::size_t checked = 0;
+  for (std::uint32_t i = 0; i < index.size(); i += 7) {
+    // Queries a fraction of the spacing (1.4 cm) off the surface, where the walk answers, and
+    // farther, where it must hand over to the tree.
+    std::normal_distribution<float> jitter(0.0f, i % 2 == 0 ? 0.002f : 0.02f);
+    const Eigen::Vector3f q = index.points()[i] + Eigen::Vector3f(jitter(rng), jitter(rng), 5.0f * jitter(rng));
+    const auto truth = index.tree().nearest(q);
+    for (const std::uint32_t hint : {i, truth.first, any(rng), static_cast<std::uint32_t>(i + 1 < index.size() ? i + 1 : 0),
+                                     std::numeric_limits<std::uint32_t>::max()}) {
+      const auto walked = index.nearest(q, hint);
+      ASSERT_EQ(walked.second, truth.second) << "query " << i << ", hint " << hint;
+      EXPECT_EQ((index.points()[walked.first] - q).squaredNorm(), (index.points()[truth.first] - q).squaredNorm());
+      ++checked;
+    }
+  }
+  EXPECT_GT(checked, 10000u);
+  // Before any normals there are no lists: the tree answers.
+  const Target fresh(target);
+  const Eigen::Vector3f q = fresh.points()[5] + Eigen::Vector3f(0.002f, 0.0f, 0.001f);
+  EXPECT_EQ(fresh.nearest(q, 5).second, fresh.tree().nearest(q).second);
 }
 
 TEST(TrimmedIcp, RejectsBadOptions) {

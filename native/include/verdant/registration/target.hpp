@@ -4,6 +4,7 @@
 #include <Eigen/Core>
 #include <cstdint>
 #include <memory>
+#include <utility>
 #include <vector>
 
 #include "verdant/common/kdtree.hpp"
@@ -39,6 +40,14 @@ class Target {
   // Zero vectors where unknown or degenerate.
   const Buffer<Eigen::Vector3f>& normals() const { return normals_; }
 
+  // The nearest point to `query` (index, squared distance), as tree().nearest(query, hint)
+  // gives it, faster when `hint` is near the answer (the last match of a query that moved a
+  // little). From a point whose neighbours the normals' estimation listed, it walks to the
+  // nearest of them until none is nearer; the walk's end p is the answer when the query lies
+  // within half p's k-th-neighbour distance of it (anything nearer to the query would be nearer
+  // to p than that, so among p's neighbours); otherwise the tree answers, bounded by p.
+  std::pair<std::uint32_t, float> nearest(const Eigen::Vector3f& query, std::uint32_t hint) const;
+
  private:
   Eigen::Vector3d origin_;
   Buffer<Eigen::Vector3f> points_;
@@ -47,6 +56,10 @@ class Target {
   std::size_t normal_neighbours_;
   mutable Buffer<Eigen::Vector3f> normals_;
   mutable std::vector<std::uint8_t> known_;  // 1 once normals_[i] holds its estimate
+  // Each point's k nearest (itself first) and its squared k-th distance, where the normals'
+  // estimation found k of them; 0 where not (yet) listed.
+  mutable std::vector<std::uint32_t> neighbours_;
+  mutable std::vector<float> kth_;
 };
 
 // The source's points moved by `moved` (absolute, e.g. the initial guess) into the target's
