@@ -260,6 +260,16 @@ double score_of(const Buffer<Eigen::Vector3f>& source, const Target& target, con
 
 }  // namespace
 
+double fitness_at(const Buffer<Eigen::Vector3f>& source, const Target& target, const Eigen::Matrix4d& T,
+                  double distance_m) {
+  if (source.empty()) return 0.0;
+  std::vector<Pair> pairs;
+  correspond(source, target, T, pairs);
+  const double limit = distance_m * distance_m;
+  const auto inside = std::count_if(pairs.begin(), pairs.end(), [&](const Pair& p) { return p.squared <= limit; });
+  return static_cast<double>(inside) / static_cast<double>(source.size());
+}
+
 double alignment_score(const Buffer<Eigen::Vector3f>& source, const Target& target, const Eigen::Matrix4d& T,
                        double tau_m) {
   if (source.empty() || !(tau_m > 0)) return 0.0;

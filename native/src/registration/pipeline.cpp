@@ -202,8 +202,9 @@ RegistrationResult global_search(const Prepared& p, const PipelineOptions& optio
       T.block<3, 3>(0, 0) = rotations[k];
       T.block<3, 1>(0, 3) = ct - rotations[k] * cs;
       RegistrationResult r = ndt(p.reduced.points, p.index, T, coarse_options);
-      if (!r.no_overlap) evaluate(p.reduced.points, p.index, 2.0 * p.voxel, r);
-      scored[k] = {r.no_overlap ? -1.0 : r.fitness, r.T_target_source};
+      // Fitness alone: the full evaluation estimates normals, which must not run on two cores.
+      scored[k] = {r.no_overlap ? -1.0 : fitness_at(p.reduced.points, p.index, r.T_target_source, 2.0 * p.voxel),
+                   r.T_target_source};
     }
   });
   std::sort(scored.begin(), scored.end(), [](const auto& a, const auto& b) { return a.first > b.first; });

@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <limits>
 #include <random>
 
@@ -202,6 +203,23 @@ TEST(TargetNearest, WalkAgreesWithTheTree) {
   const Target fresh(target);
   const Eigen::Vector3f q = fresh.points()[5] + Eigen::Vector3f(0.002f, 0.0f, 0.001f);
   EXPECT_EQ(fresh.nearest(q, 5).second, fresh.tree().nearest(q).second);
+}
+
+// The global search ranks its starts by fitness_at on several cores; it must be the fitness the
+// full evaluation reports.
+TEST(Evaluate, FitnessAtIsTheEvaluatedFitness) {
+  const PointCloud target = terrain(5000, 8);
+  const PointCloud source = terrain(5000, 9);
+  const Target index(target);
+  const auto local = to_target_frame(source, index.origin());
+  for (const Eigen::Matrix4d& T : {Eigen::Matrix4d(Eigen::Matrix4d::Identity()), pose(3.0, {0, 1, 1}, {0.05, 0.0, 0.01})}) {
+    RegistrationResult r;
+    r.T_target_source = T;
+    evaluate(local, index, 0.02, r);
+    EXPECT_GT(r.fitness, 0.0);
+    EXPECT_DOUBLE_EQ(fitness_at(local, index, T, 0.02), r.fitness);
+  }
+  EXPECT_EQ(fitness_at({}, index, Eigen::Matrix4d::Identity(), 0.02), 0.0);
 }
 
 TEST(TrimmedIcp, RejectsBadOptions) {

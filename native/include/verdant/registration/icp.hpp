@@ -41,6 +41,11 @@ RegistrationResult icp(const Buffer<Eigen::Vector3f>& source, const Target& targ
 void evaluate(const Buffer<Eigen::Vector3f>& source, const Target& target, double inlier_distance_m,
               RegistrationResult& result, double score_tau_m = 0.0);
 
+// The share of the source within `distance_m` of the target at `T` (local frame). Reads the
+// target only (no normals are estimated), so it may run on several cores at once.
+double fitness_at(const Buffer<Eigen::Vector3f>& source, const Target& target, const Eigen::Matrix4d& T,
+                  double distance_m);
+
 // How well `T` (local frame) lays the source on the target: the truncated-quadratic (MSAC,
 // Torr & Zisserman 2000) score, the mean over the source of max(0, 1 - (r / tau)^2) with r the
 // point-to-plane residual of pairs closer than tau. 1 is a perfect fit of the whole source.
