@@ -35,9 +35,9 @@ void correspond(const Buffer<Eigen::Vector3f>& source, const Target& target, con
   const Eigen::Vector3f t = T.block<3, 1>(0, 3).cast<float>();
   parallel_for(source.size(), 2048, [&](std::size_t begin, std::size_t end) {
     // Without a last match, the previous point's match stands in: the sources are voxel grids in
-    // cell order, so consecutive points lie close and so do their matches. Either way the hint
-    // only bounds the search; the answer is the nearest point (half the time of a search from
-    // the root on Kinect frames).
+    // cell order, so consecutive points lie close and so do their matches, and the target's
+    // walk starts there. Either way the hint only speeds the search; the answer is the nearest
+    // point.
     std::uint32_t previous = std::numeric_limits<std::uint32_t>::max();
     for (std::size_t i = begin; i < end; ++i) {
       const Eigen::Vector3f x = R * source[i] + t;

@@ -42,10 +42,11 @@ class Target {
 
   // The nearest point to `query` (index, squared distance), as tree().nearest(query, hint)
   // gives it, faster when `hint` is near the answer (the last match of a query that moved a
-  // little). From a point whose neighbours the normals' estimation listed, it walks to the
-  // nearest of them until none is nearer; the walk's end p is the answer when the query lies
-  // within half p's k-th-neighbour distance of it (anything nearer to the query would be nearer
-  // to p than that, so among p's neighbours); otherwise the tree answers, bounded by p.
+  // little). From a point p whose k nearest the normals' estimation listed, it steps to the
+  // nearest of them, n; n is the answer when sqrt(|q - n|^2) + sqrt(|q - p|^2) is inside p's
+  // k-th-neighbour distance (anything nearer to the query than n would then be among p's
+  // neighbours, none of which is). Otherwise it walks on from n while n is listed, and the tree
+  // answers where the walk cannot be sure, bounded by its best so far.
   std::pair<std::uint32_t, float> nearest(const Eigen::Vector3f& query, std::uint32_t hint) const;
 
  private:
