@@ -151,23 +151,28 @@ TEST(Evaluate, CurvedGroundIsNotDegenerate) {
   EXPECT_DOUBLE_EQ(r.fitness, 1.0);
 }
 
-// The score evaluate() fills in comes from its own correspondences; it must be the one
-// alignment_score() computes on its own, at the identity and at a pose off it.
-TEST(Evaluate, ScoresAsAlignmentScoreDoes) {
+// evaluate() fills in the score from its own correspondences, and the global search ranks its
+// starts by fitness_at on several cores: each must be what the standalone form, or the full
+// evaluation, gives, at the identity and at poses off it.
+TEST(Evaluate, ScoreAndFitnessAreTheStandaloneOnes) {
   const PointCloud target = terrain(5000, 8);
   const PointCloud source = terrain(5000, 9);
   const Target index(target);
   const auto local = to_target_frame(source, index.origin());
-  for (const Eigen::Matrix4d& T : {Eigen::Matrix4d(Eigen::Matrix4d::Identity()), pose(2.0, {0, 0, 1}, {0.01, 0.0, 0.0})}) {
+  for (const Eigen::Matrix4d& T : {Eigen::Matrix4d(Eigen::Matrix4d::Identity()), pose(2.0, {0, 0, 1}, {0.01, 0.0, 0.0}),
+                                   pose(3.0, {0, 1, 1}, {0.05, 0.0, 0.01})}) {
     RegistrationResult r;
     r.T_target_source = T;
-    evaluate(local, index, 0.03, r, 0.01);
+    evaluate(local, index, 0.02, r, 0.01);
     EXPECT_GT(r.alignment_score, 0.0);
     EXPECT_DOUBLE_EQ(r.alignment_score, alignment_score(local, index, T, 0.01));
+    EXPECT_GT(r.fitness, 0.0);
+    EXPECT_DOUBLE_EQ(fitness_at(local, index, T, 0.02), r.fitness);
   }
   RegistrationResult unscored;
-  evaluate(local, index, 0.03, unscored);
+  evaluate(local, index, 0.02, unscored);
   EXPECT_EQ(unscored.alignment_score, RegistrationResult().alignment_score);
+  EXPECT_EQ(fitness_at({}, index, Eigen::Matrix4d::Identity(), 0.02), 0.0);
 }
 
 // The target's walk over the neighbour lists the normals left must give the tree's nearest
@@ -203,23 +208,6 @@ TEST(TargetNearest, WalkAgreesWithTheTree) {
   const Target fresh(target);
   const Eigen::Vector3f q = fresh.points()[5] + Eigen::Vector3f(0.002f, 0.0f, 0.001f);
   EXPECT_EQ(fresh.nearest(q, 5).second, fresh.tree().nearest(q).second);
-}
-
-// The global search ranks its starts by fitness_at on several cores; it must be the fitness the
-// full evaluation reports.
-TEST(Evaluate, FitnessAtIsTheEvaluatedFitness) {
-  const PointCloud target = terrain(5000, 8);
-  const PointCloud source = terrain(5000, 9);
-  const Target index(target);
-  const auto local = to_target_frame(source, index.origin());
-  for (const Eigen::Matrix4d& T : {Eigen::Matrix4d(Eigen::Matrix4d::Identity()), pose(3.0, {0, 1, 1}, {0.05, 0.0, 0.01})}) {
-    RegistrationResult r;
-    r.T_target_source = T;
-    evaluate(local, index, 0.02, r);
-    EXPECT_GT(r.fitness, 0.0);
-    EXPECT_DOUBLE_EQ(fitness_at(local, index, T, 0.02), r.fitness);
-  }
-  EXPECT_EQ(fitness_at({}, index, Eigen::Matrix4d::Identity(), 0.02), 0.0);
 }
 
 TEST(TrimmedIcp, RejectsBadOptions) {
