@@ -80,13 +80,8 @@ std::pair<std::uint32_t, float> KdTree::nearest(const Eigen::Vector3f& query, st
   if (hint >= size()) return nearest(query);
   std::uint32_t index = hint;
   const Eigen::Vector3f& p = impl_->adaptor.points[hint];
-  // Summed as nanoflann's L2 metric sums, so that the hint's distance is the one the tree would
-  // give it, and the answer does not depend on the hint to the last bit.
-  float hint_distance = 0.0f;
-  for (int d = 0; d < 3; ++d) {
-    const float diff = query[d] - p[d];
-    hint_distance += diff * diff;
-  }
+  // The tree's own sum, so that the answer does not depend on the hint to the last bit.
+  const float hint_distance = tree_squared_distance(query, p);
   float distance = hint_distance;
   // The hint's distance bounds the search from the start, so the tree prunes most branches.
   nanoflann::KNNResultSet<float, std::uint32_t> result(1);

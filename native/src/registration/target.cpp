@@ -93,16 +93,9 @@ void Target::require_normals(const std::vector<std::uint32_t>& indices) const {
 
 std::pair<std::uint32_t, float> Target::nearest(const Eigen::Vector3f& query, std::uint32_t hint) const {
   if (hint >= points_.size() || kth_.empty() || !(kth_[hint] > 0.0f)) return tree_->nearest(query, hint);
-  // Summed as the KD-tree sums, so that either path gives the same distance to the bit.
-  const auto squared = [&](std::uint32_t j) {
-    float sum = 0.0f;
-    for (int d = 0; d < 3; ++d) {
-      const float diff = query[d] - points_[j][d];
-      sum += diff * diff;
-    }
-    return sum;
-  };
-  const std::size_t k = kth_.size() == points_.size() ? neighbours_.size() / points_.size() : 0;
+  // The tree's own sum, so that either path gives the same distance to the bit.
+  const auto squared = [&](std::uint32_t j) { return tree_squared_distance(query, points_[j]); };
+  const std::size_t k = std::min(normal_neighbours_, points_.size());  // as require_normals lists
   std::uint32_t best = hint;
   float distance = squared(hint);
   // A few steps suffice between ICP iterations; a query that needs more has moved far, and the

@@ -10,6 +10,17 @@
 
 namespace verdant {
 
+// |a - b|^2 summed in the order the KD-tree's metric sums it, so that a distance computed outside
+// the tree (a hint's, a walk's) equals the tree's own to the last bit.
+inline float tree_squared_distance(const Eigen::Vector3f& a, const Eigen::Vector3f& b) {
+  float sum = 0.0f;
+  for (int d = 0; d < 3; ++d) {
+    const float diff = a[d] - b[d];
+    sum += diff * diff;
+  }
+  return sum;
+}
+
 // A static 3-D KD-tree over float points (nanoflann underneath; the header keeps it out of the
 // public API). The tree refers to `points` and must not outlive them. Queries are const and
 // safe from many threads at once.
