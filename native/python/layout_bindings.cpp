@@ -233,7 +233,8 @@ void bind_layout(py::module_& m) {
       .def_readwrite("social", &LayoutOptions::social)
       .def_readwrite("lambda1", &LayoutOptions::lambda1)
       .def_readwrite("lambda2", &LayoutOptions::lambda2)
-      .def_readwrite("max_shift_m", &LayoutOptions::max_shift_m);
+      .def_readwrite("max_shift_m", &LayoutOptions::max_shift_m)
+      .def_readwrite("priority_range", &LayoutOptions::priority_range);
 
   py::class_<site::ClassifyOptions>(m, "ClassifyOptions", "Options of the site classifier.")
       .def(py::init<>())

@@ -45,7 +45,7 @@ def _native_defaults() -> dict[str, Any]:
         "tree_spacing": o.tree_spacing, "shrub_spacing": o.shrub_spacing,
         "optimise": o.optimise, "particles": o.particles, "max_iterations": o.max_iterations,
         "patience": o.patience, "tolerance": o.tolerance, "lambda1": o.lambda1,
-        "lambda2": o.lambda2,
+        "lambda2": o.lambda2, "priority_range": o.priority_range,
     }
 
 

@@ -592,9 +592,9 @@ struct Problem {
   int shrunk = 0;               // polygons the heuristic shrank to find room
   int added = 0;                // reserve polygons placed to make up the fill
 
-  const std::vector<std::pair<double, int>>& candidates_for(int drawn, int community) const {
-    return candidates[static_cast<std::size_t>(drawn) * (communities + 1) +
-                      static_cast<std::size_t>(community + 1)];
+  std::size_t list_index(int drawn, int community) const {
+    return static_cast<std::size_t>(drawn) * static_cast<std::size_t>(communities + 1) +
+           static_cast<std::size_t>(community + 1);
   }
 };
 
@@ -614,6 +614,8 @@ struct Workspace {
   std::vector<int> remaining;
   Buckets buckets;
   std::vector<double> f;
+  // The candidate lists re-sorted by static cost plus the state's species priorities.
+  std::vector<std::vector<std::pair<double, int>>> lists;
 };
 
 // Eqs. 8-9: a point of a polygon's own frame, turned with it and moved to its centre.
@@ -680,7 +682,8 @@ double stddev(const std::vector<double>& x, double mean) {
 // whose proposed pose would cover non-layout cells or another polygon goes back to its heuristic
 // pose (a repair, so the swarm explores feasible layouts); only when that fails too does the
 // state pay the penalty. The repaired poses are left in ws.poses.
-ObjectiveParts evaluate(const Problem& p, const std::vector<Pose>& proposed, Workspace& ws,
+ObjectiveParts evaluate(const Problem& p, const std::vector<Pose>& proposed,
+                        const std::vector<double>& priority, Workspace& ws,
                         int* over_quota = nullptr) {
   const Grid& g = *p.grid;
   const LayoutOptions& opt = *p.options;
@@ -758,6 +761,18 @@ ObjectiveParts evaluate(const Problem& p, const std::vector<Pose>& proposed, Wor
       if (other.layer == slot.layer && dist(ws.world[j], ws.world[k]) <= 3.0 * slot.radius) f(k);
     });
   };
+  // The order in which the greedy assignment prefers species is q2 + q3 + q4 plus a priority
+  // per species (0 in the heuristic): the outer PSO moves the priorities so that the best
+  // species are not used up in the first rooms of the sequence, clumped together, while the
+  // plants' own T_scores (Eq. 11) stay as they are.
+  ws.lists.resize(p.candidates.size());
+  for (std::size_t l = 0; l < p.candidates.size(); ++l) {
+    auto& list = ws.lists[l];
+    list = p.candidates[l];
+    if (priority.empty()) continue;
+    for (auto& [cost, s] : list) cost += priority[static_cast<std::size_t>(s)];
+    std::stable_sort(list.begin(), list.end());
+  }
   ws.assigned.assign(n, -1);
   ws.q.assign(n, 0.0);
   ws.remaining = p.target;
@@ -830,8 +845,8 @@ ObjectiveParts evaluate(const Problem& p, const std::vector<Pose>& proposed, Wor
       const std::size_t pos = static_cast<std::size_t>(p.crown_rank[static_cast<std::size_t>(s)]);
       return ws.slack_prefix_min[pos] >= 0 && ws.slack_suffix_min[pos] >= -1;
     };
-    // q1 (monotony) >= 0, so the walk along the statically sorted list can stop early.
-    const auto& list = p.candidates_for(slot.drawn, community);
+    // q1 (monotony) >= 0, so the walk along the list sorted by its static cost can stop early.
+    const auto& list = ws.lists[p.list_index(slot.drawn, community)];
     int best = -1;
     double best_cost = kInf;
     for (const auto& [fixed, s] : list) {
@@ -1224,6 +1239,10 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
         "PSO needs at least 2 particles, a patience of at least 1 and a "
         "non-negative tolerance");
   }
+  if (!(opt.priority_range >= 0.0)) {
+    throw std::invalid_argument(
+        "the species priority range must be >= 0 (0 keeps the heuristic's species order)");
+  }
   if (opt.communities < 0) throw std::invalid_argument("communities must be >= 0");
   if (!(opt.max_species_share > 0.0 && opt.max_species_share <= 1.0)) {
     throw std::invalid_argument("max species share must be in (0, 1]");
@@ -1536,12 +1555,16 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
   const auto t_pso = Clock::now();
   const int threads = std::max(1, omp_get_max_threads());
   std::vector<Workspace> spaces(static_cast<std::size_t>(threads));
-  result.heuristic = evaluate(problem, poses, spaces[0]);
+  const std::vector<double> no_priority;
+  result.heuristic = evaluate(problem, poses, no_priority, spaces[0]);
   result.final = result.heuristic;
   std::vector<Pose> best_poses = poses;
+  std::vector<double> best_priority;
   const int dims_per = opt.communities > 0 ? 4 : 3;
-  const std::size_t dims = kept * static_cast<std::size_t>(dims_per);
-  std::vector<double> lo(dims), hi(dims);
+  const std::size_t pose_dims = kept * static_cast<std::size_t>(dims_per);
+  // After the poses, one priority per species (Eq. 12's sequence), when the PSO may move them.
+  const std::size_t dims = pose_dims + (opt.priority_range > 0 ? species.size() : 0);
+  std::vector<double> lo(dims, -opt.priority_range), hi(dims, opt.priority_range);
   for (std::size_t i = 0; i < kept; ++i) {
     const double shift = opt.max_shift_m > 0 ? opt.max_shift_m : problem.shapes[i].r_out / 3.0;
     const std::size_t b = i * static_cast<std::size_t>(dims_per);
@@ -1569,6 +1592,9 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
     }
     return out;
   };
+  const auto priorities = [&](const std::vector<double>& x) {
+    return std::vector<double>(x.begin() + static_cast<std::ptrdiff_t>(pose_dims), x.end());
+  };
   if (opt.optimise && opt.max_iterations > 0 && !problem.order.empty()) {
     const int P = opt.particles;
     std::vector<std::vector<double>> x(static_cast<std::size_t>(P), std::vector<double>(dims, 0.0));
@@ -1583,9 +1609,9 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
     // iterations on layouts that the repair sends straight back.
     for (int k = 1; k < P; ++k) {
       for (std::size_t d = 0; d < dims; ++d) {
-        const bool community = dims_per == 4 && d % 4 == 3;
+        const bool anywhere = d >= pose_dims || (dims_per == 4 && d % 4 == 3);
         x[static_cast<std::size_t>(k)][d] =
-            community
+            anywhere
                 ? lo[d] + u(rng) * (hi[d] - lo[d])
                 : std::clamp(x[0][d] + 0.3 * (2 * u(rng) - 1) * (hi[d] - lo[d]), lo[d], hi[d]);
       }
@@ -1604,7 +1630,9 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
       for (int k = 0; k < P; ++k) {
         Workspace& ws = spaces[static_cast<std::size_t>(omp_get_thread_num())];
         j[static_cast<std::size_t>(k)] =
-            evaluate(problem, decode(x[static_cast<std::size_t>(k)]), ws).objective;
+            evaluate(problem, decode(x[static_cast<std::size_t>(k)]),
+                     priorities(x[static_cast<std::size_t>(k)]), ws)
+                .objective;
       }
       result.evaluations += P;
       for (int k = 0; k < P; ++k) {
@@ -1643,7 +1671,10 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
         }
       }
     }
-    if (gbest_j < result.heuristic.objective) best_poses = decode(gbest);
+    if (gbest_j < result.heuristic.objective) {
+      best_poses = decode(gbest);
+      best_priority = priorities(gbest);
+    }
   } else {
     result.stop_reason = opt.optimise ? "nothing to optimise" : "optimisation off";
     result.converged = !opt.optimise ? false : true;
@@ -1652,7 +1683,7 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
 
   // The chosen layout, in site coordinates.
   Workspace& ws = spaces[0];
-  result.final = evaluate(problem, best_poses, ws, &result.over_quota);
+  result.final = evaluate(problem, best_poses, best_priority, ws, &result.over_quota);
   for (std::size_t i = 0; i < kept; ++i) {
     const Pose& pose = ws.poses[i];
     PlacedPolygon out;

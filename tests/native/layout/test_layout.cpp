@@ -124,6 +124,34 @@ TEST(Layout, PsoIsNeverWorseThanTheHeuristicAndReportsWhyItStopped) {
   }
 }
 
+// The greedy plant sequence uses up the best-scored species in the first rooms it visits, side
+// by side; the swarm's species priorities spread them out. The mix must stay what it was and the
+// plants' T_scores must stay Eq. 11's (the priorities only order the greedy choice).
+TEST(Layout, PsoPrioritiesSpreadTheBestSpeciesAndKeepTheMix) {
+  auto species = palette();
+  for (std::size_t s = 0; s < species.size(); ++s) {
+    species[s].score = s % 2 ? 0.95 : 0.45;
+    species[s].communities = {0, 1};
+  }
+  LayoutOptions o = options(4, true);
+  o.max_iterations = 80;
+  o.priority_range = 0.0;
+  const LayoutResult poses_only = plan_layout(park(), species, o);
+  o.priority_range = 0.5;
+  const LayoutResult both = plan_layout(park(), species, o);
+  EXPECT_DOUBLE_EQ(both.heuristic.objective, poses_only.heuristic.objective);
+  EXPECT_LT(both.final.objective, poses_only.final.objective);
+  EXPECT_LT(both.final.objective, 0.99 * both.heuristic.objective);
+  std::map<int, int> a, b;
+  for (const auto& plant : poses_only.plants) ++a[plant.species];
+  for (const auto& plant : both.plants) ++b[plant.species];
+  EXPECT_EQ(a, b);
+  double q = 0;
+  for (const auto& plant : both.plants) q += plant.q;
+  EXPECT_NEAR(q, both.final.seq, 1e-9 * both.final.seq);
+  EXPECT_EQ(both.violations.total(), 0);
+}
+
 TEST(Layout, SpeciesSharesAreKeptAndNoSpeciesExceedsTheCap) {
   auto species = palette();
   species[0].share = 5.0;  // asks for far more of one tree than a 25 % cap allows
@@ -245,6 +273,9 @@ TEST(Layout, BadOptionsAndSpeciesAreRefused) {
   species = palette();
   species[1].communities = {7};
   EXPECT_THROW(plan_layout(z, species, options(1, false)), std::invalid_argument);
+  o = options(1, true);
+  o.priority_range = -0.1;
+  EXPECT_THROW(plan_layout(z, palette(), o), std::invalid_argument);
 }
 
 }  // namespace

@@ -131,6 +131,9 @@ struct LayoutOptions {
   double lambda1 = 1.0;      // Eq. 13 weight of the spread of the plant scores
   double lambda2 = 1.0;      // Eq. 13 weight of the spread of the polygon scores
   double max_shift_m = 0.0;  // PSO moves a polygon at most this far; 0: a third of its radius
+  // PSO also moves a priority per species within +-this, added to the static part of T_score
+  // when the plant sequence (Eq. 12) picks species greedily; 0 keeps the heuristic's order.
+  double priority_range = 0.5;
   ProgressCallback progress;
 };
 
