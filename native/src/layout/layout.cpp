@@ -338,6 +338,13 @@ struct Pool {
   // realised mix keeps the shares of Q (and with them the diversity rule) to within a plant.
   std::vector<int> drawn;
   int total = 0;
+  // Species per entry, and the share one species may take (the 10 of 10-20-30): an entry takes
+  // no more rooms than its species can fill under that cap. Otherwise the smallest crowns, which
+  // fit the gaps every broader draw leaves, fill them all (the one palm of a park's mix came to
+  // 17 % of its trees) and no assignment can keep the rule. When the layer has too few species
+  // for the cap to be met at all, it does not bind.
+  std::vector<int> members;
+  double cap = 1.0;
   bool empty() const { return species.empty(); }
   // Draws an entry whose crown is at most `crown_limit`; species.size() when none is. With
   // `behind_only`, only entries still behind their share qualify: in a bed too narrow for the
@@ -350,17 +357,28 @@ struct Pool {
     thread_local std::vector<double> weight;
     weight.resize(species.size());
     std::size_t last = species.size();
+    // The capped entry with the most room under its cap: taken when every entry that fits is
+    // at its cap, as happens when the species can just meet it (ten species at 10 %) and the
+    // caps of the running total sum to less than the next plant.
+    std::size_t roomiest = species.size();
+    double room = -kInf;
     for (std::size_t e = 0; e < species.size(); ++e) {
       // The share, raised for species behind their share and lowered for those ahead: the
       // mix stays close to Q without always drawing the one broad crown that fits nowhere.
       const double expected = share[e] * (total + 1);
       const double behind = std::clamp((expected - drawn[e]) / (expected + 1.0), -0.45, 1.0);
-      const bool eligible = crown[e] <= crown_limit && (!behind_only || drawn[e] < expected);
-      weight[e] = eligible ? share[e] * (1.0 + 2.0 * behind) : 0.0;
+      const bool fits = crown[e] <= crown_limit && (!behind_only || drawn[e] < expected);
+      const double under_cap =
+          std::max(static_cast<double>(members[e]), cap * members[e] * (total + 1)) - drawn[e];
+      if (fits && under_cap < 1.0 && under_cap > room) {
+        room = under_cap;
+        roomiest = e;
+      }
+      weight[e] = fits && under_cap >= 1.0 ? share[e] * (1.0 + 2.0 * behind) : 0.0;
       if (weight[e] > 0) last = e;
       sum += weight[e];
     }
-    if (last == species.size()) return last;
+    if (last == species.size()) return roomiest;
     double x = u(rng) * sum;
     for (std::size_t e = 0; e < species.size(); ++e) {
       x -= weight[e];
@@ -1364,6 +1382,7 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
     pool.species.push_back(static_cast<int>(k));
     pool.crown.push_back(classes[k].room);
     pool.share.push_back(classes[k].share);
+    pool.members.push_back(static_cast<int>(classes[k].members.size()));
     pool.drawn.push_back(0);
     pool.max_crown = std::max(pool.max_crown, classes[k].room);
     problem.max_crown = std::max(problem.max_crown, classes[k].room);
@@ -1372,6 +1391,8 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
     double total = 0;
     for (double x : pool->share) total += x;
     for (double& x : pool->share) x /= total;
+    const int members = std::accumulate(pool->members.begin(), pool->members.end(), 0);
+    if (opt.max_species_share * members >= 1.0) pool->cap = opt.max_species_share;
   }
   const std::size_t kept = poses.size();
   problem.slots.assign(kept, {});

@@ -226,6 +226,34 @@ TEST(Layout, PolygonsTooBroadForTheLawnAreShrunkToFit) {
   EXPECT_LT(open.polygons_shrunk, open.polygons_requested / 2);
 }
 
+TEST(Layout, TheSmallestCrownDoesNotFillEveryGapPastTheSpeciesCap) {
+  // Ten tree species, so a 10 % cap can be met; one has a crown far narrower than the rest and
+  // a size class of its own, and fits the gaps that every broader crown leaves.
+  std::vector<SpeciesSpec> species;
+  for (int i = 0; i < 9; ++i) {
+    species.push_back({"tree" + std::to_string(i), Layer::Tree, 4.0 - 0.2 * i, 0.7, 1.0, {0}});
+  }
+  species.push_back({"palm", Layer::Tree, 1.0, 0.7, 1.0, {0}});
+  species.push_back({"shrub", Layer::Shrub, 0.8, 0.7, 1.0, {0}});
+  LayoutOptions o = options(6, false);
+  o.type_probability = {1.0, 0.0, 0.0, 0.0};
+  const LayoutResult r = plan_layout(park(), species, o);
+  std::map<int, int> trees;
+  int total = 0;
+  for (const auto& p : r.plants) {
+    if (species[static_cast<std::size_t>(p.species)].layer == Layer::Tree) {
+      ++trees[p.species];
+      ++total;
+    }
+  }
+  ASSERT_GT(total, 20);
+  for (const auto& [kind, count] : trees) {
+    EXPECT_LE(count, static_cast<int>(std::floor(0.10 * total)) + 1)
+        << species[static_cast<std::size_t>(kind)].name << " of " << total << " trees";
+  }
+  EXPECT_EQ(r.violations.total(), 0);
+}
+
 TEST(Layout, NarrowBedsDoNotGiveTheMixUpToTheNarrowCrowns) {
   // Strips 7 m wide: beds there hold the narrowest of the six tree species at most.
   LayoutOptions o = options(5, false);
