@@ -212,13 +212,14 @@ def run(bench: Bench) -> None:
     bench.extra["scaling"] = scaling
     bench.extra["scaling_markdown"] = "\n".join(lines)
     lines = ["| site | objective: heuristic | after PSO | improvement | iterations | stop | PSO ms | "
-             "trees | shrubs | violations |",
-             "| --- | ---: | ---: | ---: | ---: | --- | ---: | ---: | ---: | ---: |"]
+             "trees | shrubs | violations | 10-20-30 and native share |",
+             "| --- | ---: | ---: | ---: | ---: | --- | ---: | ---: | ---: | ---: | --- |"]
     for r in pso_rows:
         lines.append(f"| {r['site']} | {r['heuristic_objective']:.4f} | {r['final_objective']:.4f} | "
                      f"{r['improvement'] * 100:.1f} % | {r['iterations']} | "
                      f"{'converged' if r['converged'] else 'cap'} | {r['pso_ms']:.0f} | {r['trees']:,} | "
-                     f"{r['shrubs']:,} | {r['violations']} |")
+                     f"{r['shrubs']:,} | {r['violations']} | "
+                     f"{'met' if r['rules_met'] else 'NOT met'} |")
     bench.extra["pso"] = pso_rows
     bench.extra["pso_markdown"] = "\n".join(lines)
     bench.log("\nScaling (heuristic and plant placement, PSO off):\n")
