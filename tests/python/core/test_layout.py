@@ -85,10 +85,23 @@ def test_layout_json_contract_and_rules_recounted_from_the_file(tmp_path):
     assert m["violations"]["total"] == 0
     assert m["trees"] == sum(1 for p in doc["plants"] if p["form"] in ("tree", "palm"))
     assert sum(m["trees_per_species"].values()) == m["trees"]
+    assert m["rules_met"]
     assert m["objective"]["final"]["objective"] <= m["objective"]["heuristic"]["objective"]
     assert doc["pso"]["history"] == sorted(doc["pso"]["history"], reverse=True)
     png = out.with_suffix(".png").read_bytes()
     assert png.startswith(b"\x89PNG")
+
+
+def test_no_tree_species_takes_more_than_its_cap(tmp_path):
+    # 4 ha: the palm of this mix, the narrowest tree crown, used to fill the gaps the broad
+    # crowns left until it was more than a tenth of the trees (5 of 47 on this site).
+    out, _ = run_layout(tmp_path, park_zones(tmp_path, side=200.0), optimise=False)
+    doc = json.loads(out.read_text())
+    trees = [p["species"] for p in doc["plants"] if p["form"] in ("tree", "palm")]
+    assert len(trees) > 30
+    counts = {name: trees.count(name) for name in set(trees)}
+    assert max(counts.values()) <= 0.10 * len(trees), counts
+    assert doc["metrics"]["rules_met"]
 
 
 def inside_ring(ring, points):
