@@ -180,6 +180,21 @@ TEST(Pipeline, FineStageThinnedToItsCapKeepsThePose) {
   EXPECT_GT(thinned.fitness, 0.95);
 }
 
+// A source ten times denser than the target: its coarse grid is made from the fine grid's
+// centroids (a quarter of the points or fewer), and the pose is the one the points give.
+TEST(Pipeline, DenseSourceCoarseGridFromTheFineOneKeepsThePose) {
+  const PointCloud target = terrain(15000, 25, -1.0f, 1.0f, 0.001f);
+  const Eigen::Matrix4d truth = pose(7.0, {0.4, 0.2, 1.0}, {0.05, -0.03, 0.02});
+  const PointCloud source = transformed(terrain(150000, 26, -1.0f, 1.0f, 0.001f), truth.inverse());
+  PipelineOptions o;
+  o.voxel_size_m = 0.05;  // the fine grid at 2.5 cm keeps about 6,400 of the 150,000 points
+  const auto r = register_clouds(source, target, o);
+  EXPECT_TRUE(r.converged) << r.stop_reason << " " << ::testing::PrintToString(r.stages);
+  EXPECT_LT(rotation_error_deg(truth, r.T_target_source), 0.1);
+  EXPECT_LT(translation_error_m(truth, r.T_target_source), 2e-3);
+  EXPECT_GT(r.fitness, 0.95);
+}
+
 // NDT handing over to ICP at a loose tolerance: fewer NDT iterations, the same final pose.
 TEST(Pipeline, LooseCoarseToleranceSavesNdtIterationsNotAccuracy) {
   const PointCloud target = terrain(15000, 23, -1.0f, 1.0f, 0.001f);
