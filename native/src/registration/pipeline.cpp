@@ -370,8 +370,8 @@ RegistrationResult register_prepared(const PointCloud& source, const PreparedTar
     }
     // The coarse grid from the fine one's centroids rather than from every point again, where the
     // coarse stage is NDT and the fine grid is much smaller than the source: a Kinect frame's
-    // 271,000 points against its 68,000 at 5 mm, 119 M fewer instructions a registration (of
-    // about 820 M), and NDT only hands ICP a pose inside its basin. A source already near the
+    // 271,000 points against its 68,000 at 5 mm: 777 M -> 717 M instructions a registration
+    // (callgrind, one thread), and NDT only hands ICP a pose inside its basin. A source near the
     // fine grid's size (a sequence's frames are reduced to it first) gains nothing, and the
     // bunny sequence's 180 and 270 degree scans came out 0.05-0.08 degrees further from the
     // truth through it. SAC-IA's descriptors keep the grid made from the points (a centroid of
