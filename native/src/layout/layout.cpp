@@ -338,13 +338,6 @@ struct Pool {
   // realised mix keeps the shares of Q (and with them the diversity rule) to within a plant.
   std::vector<int> drawn;
   int total = 0;
-  // Species per entry, and the share one species may take (the 10 of 10-20-30): an entry takes
-  // no more rooms than its species can fill under that cap. Otherwise the smallest crowns, which
-  // fit the gaps every broader draw leaves, fill them all (the one palm of a park's mix came to
-  // 17 % of its trees) and no assignment can keep the rule. When the layer has too few species
-  // for the cap to be met at all, it does not bind.
-  std::vector<int> members;
-  double cap = 1.0;
   bool empty() const { return species.empty(); }
   // Draws an entry whose crown is at most `crown_limit`; species.size() when none is. With
   // `behind_only`, only entries still behind their share qualify: in a bed too narrow for the
@@ -357,28 +350,17 @@ struct Pool {
     thread_local std::vector<double> weight;
     weight.resize(species.size());
     std::size_t last = species.size();
-    // The capped entry with the most room under its cap: taken when every entry that fits is
-    // at its cap, as happens when the species can just meet it (ten species at 10 %) and the
-    // caps of the running total sum to less than the next plant.
-    std::size_t roomiest = species.size();
-    double room = -kInf;
     for (std::size_t e = 0; e < species.size(); ++e) {
       // The share, raised for species behind their share and lowered for those ahead: the
       // mix stays close to Q without always drawing the one broad crown that fits nowhere.
       const double expected = share[e] * (total + 1);
       const double behind = std::clamp((expected - drawn[e]) / (expected + 1.0), -0.45, 1.0);
-      const bool fits = crown[e] <= crown_limit && (!behind_only || drawn[e] < expected);
-      const double under_cap =
-          std::max(static_cast<double>(members[e]), cap * members[e] * (total + 1)) - drawn[e];
-      if (fits && under_cap < 1.0 && under_cap > room) {
-        room = under_cap;
-        roomiest = e;
-      }
-      weight[e] = fits && under_cap >= 1.0 ? share[e] * (1.0 + 2.0 * behind) : 0.0;
+      const bool eligible = crown[e] <= crown_limit && (!behind_only || drawn[e] < expected);
+      weight[e] = eligible ? share[e] * (1.0 + 2.0 * behind) : 0.0;
       if (weight[e] > 0) last = e;
       sum += weight[e];
     }
-    if (last == species.size()) return roomiest;
+    if (last == species.size()) return last;
     double x = u(rng) * sum;
     for (std::size_t e = 0; e < species.size(); ++e) {
       x -= weight[e];
@@ -1382,7 +1364,6 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
     pool.species.push_back(static_cast<int>(k));
     pool.crown.push_back(classes[k].room);
     pool.share.push_back(classes[k].share);
-    pool.members.push_back(static_cast<int>(classes[k].members.size()));
     pool.drawn.push_back(0);
     pool.max_crown = std::max(pool.max_crown, classes[k].room);
     problem.max_crown = std::max(problem.max_crown, classes[k].room);
@@ -1391,8 +1372,6 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
     double total = 0;
     for (double x : pool->share) total += x;
     for (double& x : pool->share) x /= total;
-    const int members = std::accumulate(pool->members.begin(), pool->members.end(), 0);
-    if (opt.max_species_share * members >= 1.0) pool->cap = opt.max_species_share;
   }
   const std::size_t kept = poses.size();
   problem.slots.assign(kept, {});
@@ -1428,6 +1407,70 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
       }
       case PolygonType::Blank:
         break;
+    }
+  }
+  // The 10 of 10-20-30, where the layer has species enough to meet it: no class keeps more rooms
+  // than its species may fill, max(1, share x the layer's plants) each. The smallest crowns fit
+  // the gaps every broader draw leaves, and no assignment can move their excess to a smaller
+  // species (a park's one palm came to 17 % of its trees). The last rooms drawn go first, and
+  // the layer's total falls with them, so the count is settled again until it holds. Counting
+  // against the finished layer, not while drawing, keeps every room the rule allows (a cap on
+  // the running count cost a 4 ha park 8 of its 28 trees, where none broke the rule).
+  {
+    std::vector<std::vector<std::uint8_t>> drop(kept);
+    for (std::size_t i = 0; i < kept; ++i) drop[i].assign(problem.slots[i].size(), 0);
+    for (const Layer layer : {Layer::Tree, Layer::Shrub}) {
+      int layer_species = 0;
+      for (const SpeciesSpec& sp : species) layer_species += sp.layer == layer ? 1 : 0;
+      if (opt.max_species_share * layer_species < 1.0) continue;
+      std::vector<std::vector<std::pair<std::size_t, std::size_t>>> rooms(classes.size());
+      int total = 0;
+      for (std::size_t i = 0; i < kept; ++i) {
+        for (std::size_t k = 0; k < problem.slots[i].size(); ++k) {
+          const Slot& slot = problem.slots[i][k];
+          if (slot.layer != layer) continue;
+          rooms[static_cast<std::size_t>(slot.drawn)].emplace_back(i, k);
+          ++total;
+        }
+      }
+      for (bool trimmed = true; trimmed;) {
+        trimmed = false;
+        const int each =
+            std::max(1, static_cast<int>(std::floor(opt.max_species_share * total + 1e-9)));
+        for (std::size_t c = 0; c < classes.size(); ++c) {
+          if (classes[c].layer != layer) continue;
+          const std::size_t allowed =
+              static_cast<std::size_t>(each) * classes[c].members.size();
+          while (rooms[c].size() > allowed) {
+            const auto [i, k] = rooms[c].back();
+            rooms[c].pop_back();
+            drop[i][k] = 1;
+            --total;
+            trimmed = true;
+          }
+        }
+      }
+    }
+    for (std::size_t i = 0; i < kept; ++i) {
+      std::vector<Slot>& out = problem.slots[i];
+      std::size_t w = 0;
+      for (std::size_t k = 0; k < out.size(); ++k) {
+        if (!drop[i][k]) out[w++] = out[k];
+      }
+      if (w == out.size()) continue;
+      out.resize(w);
+      Shape& shape = problem.shapes[i];
+      const bool has_tree = std::any_of(out.begin(), out.end(),
+                                        [](const Slot& sl) { return sl.layer == Layer::Tree; });
+      if (shape.type == PolygonType::Tree && out.empty()) {
+        // A tree bed the rule left without a tree holds shrubs, as one no tree fits does.
+        std::mt19937_64 local(opt.seed ^ (0xc2b2ae3d27d4eb4fULL * (i + 1)));
+        shape.type = PolygonType::Shrub;
+        fill_layer(shape.local, shape.r_out, shrubs, Layer::Shrub, opt.shrub_spacing, {}, out,
+                   local);
+      } else if (shape.type == PolygonType::Mixed && !has_tree) {
+        shape.type = PolygonType::Shrub;
+      }
     }
   }
   // The plant sequence: largest rooms first, so the broad crowns find rooms that fit them.

@@ -227,30 +227,45 @@ TEST(Layout, PolygonsTooBroadForTheLawnAreShrunkToFit) {
 }
 
 TEST(Layout, TheSmallestCrownDoesNotFillEveryGapPastTheSpeciesCap) {
-  // Ten tree species, so a 10 % cap can be met; one has a crown far narrower than the rest and
-  // a size class of its own, and fits the gaps that every broader crown leaves.
+  // Twelve tree species, so a 10 % cap can be met; one has a crown far narrower than the rest
+  // and a size class of its own, and fits the gaps that every broader crown leaves.
   std::vector<SpeciesSpec> species;
-  for (int i = 0; i < 9; ++i) {
-    species.push_back({"tree" + std::to_string(i), Layer::Tree, 4.0 - 0.2 * i, 0.7, 1.0, {0}});
+  for (int i = 0; i < 11; ++i) {
+    species.push_back({"tree" + std::to_string(i), Layer::Tree, 4.0 - 0.15 * i, 0.7, 1.0, {0}});
   }
   species.push_back({"palm", Layer::Tree, 1.0, 0.7, 1.0, {0}});
   species.push_back({"shrub", Layer::Shrub, 0.8, 0.7, 1.0, {0}});
+  const std::size_t palm = 11;
   LayoutOptions o = options(6, false);
   o.type_probability = {1.0, 0.0, 0.0, 0.0};
-  const LayoutResult r = plan_layout(park(), species, o);
-  std::map<int, int> trees;
-  int total = 0;
-  for (const auto& p : r.plants) {
-    if (species[static_cast<std::size_t>(p.species)].layer == Layer::Tree) {
-      ++trees[p.species];
-      ++total;
+  const auto count_trees = [&](const LayoutResult& r) {
+    std::map<int, int> trees;
+    for (const auto& p : r.plants) {
+      if (species[static_cast<std::size_t>(p.species)].layer == Layer::Tree) ++trees[p.species];
     }
-  }
+    return trees;
+  };
+  const auto sum = [&](const std::map<int, int>& trees, bool with_palm) {
+    int n = 0;
+    for (const auto& [kind, count] : trees) n += with_palm || kind != static_cast<int>(palm) ? count : 0;
+    return n;
+  };
+  o.max_species_share = 1.0;
+  const auto uncapped = count_trees(plan_layout(park(), species, o));
+  o.max_species_share = 0.10;
+  const LayoutResult r = plan_layout(park(), species, o);
+  const auto capped = count_trees(r);
+  const int total = sum(capped, true);
+  ASSERT_GT(uncapped.count(static_cast<int>(palm)) ? uncapped.at(static_cast<int>(palm)) : 0,
+            static_cast<int>(0.10 * sum(uncapped, true)))
+      << "without the cap the palm should take more than its tenth, or this case tests nothing";
   ASSERT_GT(total, 20);
-  for (const auto& [kind, count] : trees) {
-    EXPECT_LE(count, static_cast<int>(std::floor(0.10 * total)) + 1)
+  for (const auto& [kind, n] : capped) {
+    EXPECT_LE(n, std::max(1, static_cast<int>(std::floor(0.10 * total + 1e-9))))
         << species[static_cast<std::size_t>(kind)].name << " of " << total << " trees";
   }
+  // Only the palm's excess goes: every broader tree of the uncapped layout is kept.
+  EXPECT_EQ(sum(capped, false), sum(uncapped, false));
   EXPECT_EQ(r.violations.total(), 0);
 }
 
