@@ -379,7 +379,12 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
     def target_of(k: int) -> Any:
         if k not in prepared:
             prepared.clear()
-            prepared[k] = _native.RegistrationTarget(clouds[k], native_options(base))
+            o = native_options(base)
+            # The frames are on the fine grid already (above); gridding them again on a lattice
+            # shifted by their own bounds merged neighbours and thinned every target (TUM
+            # consecutive pairs: ATE 0.81 -> 0.72 cm without it).
+            o.reduce_target = False
+            prepared[k] = _native.RegistrationTarget(clouds[k], o)
         return prepared[k]
 
     def attempt(source: int, target: int, guess: Any, global_search: bool, kind: str) -> dict[str, Any]:
