@@ -93,8 +93,8 @@ def test_layout_json_contract_and_rules_recounted_from_the_file(tmp_path):
 
 
 def test_no_tree_species_takes_more_than_its_cap(tmp_path):
-    # 4 ha: the palm of this mix, the narrowest tree crown, used to fill the gaps the broad
-    # crowns left until it was more than a tenth of the trees (5 of 47 on this site).
+    # 4 ha: the narrowest tree crowns of this mix fill the gaps the broad crowns leave, and
+    # took more than a tenth of the trees here before the cap trimmed them (5 of 47).
     out, _ = run_layout(tmp_path, park_zones(tmp_path, side=200.0), optimise=False)
     doc = json.loads(out.read_text())
     trees = [p["species"] for p in doc["plants"] if p["form"] in ("tree", "palm")]
