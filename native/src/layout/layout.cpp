@@ -765,14 +765,16 @@ ObjectiveParts evaluate(const Problem& p, const std::vector<Pose>& proposed,
   // per species (0 in the heuristic): the outer PSO moves the priorities so that the best
   // species are not used up in the first rooms of the sequence, clumped together, while the
   // plants' own T_scores (Eq. 11) stay as they are.
-  ws.lists.resize(p.candidates.size());
-  for (std::size_t l = 0; l < p.candidates.size(); ++l) {
-    auto& list = ws.lists[l];
-    list = p.candidates[l];
-    if (priority.empty()) continue;
-    for (auto& [cost, s] : list) cost += priority[static_cast<std::size_t>(s)];
-    std::stable_sort(list.begin(), list.end());
+  if (!priority.empty()) {
+    ws.lists.resize(p.candidates.size());
+    for (std::size_t l = 0; l < p.candidates.size(); ++l) {
+      auto& list = ws.lists[l];
+      list = p.candidates[l];
+      for (auto& [cost, s] : list) cost += priority[static_cast<std::size_t>(s)];
+      std::stable_sort(list.begin(), list.end());
+    }
   }
+  const auto& lists = priority.empty() ? p.candidates : ws.lists;
   ws.assigned.assign(n, -1);
   ws.q.assign(n, 0.0);
   ws.remaining = p.target;
@@ -846,7 +848,7 @@ ObjectiveParts evaluate(const Problem& p, const std::vector<Pose>& proposed,
       return ws.slack_prefix_min[pos] >= 0 && ws.slack_suffix_min[pos] >= -1;
     };
     // q1 (monotony) >= 0, so the walk along the list sorted by its static cost can stop early.
-    const auto& list = ws.lists[p.list_index(slot.drawn, community)];
+    const auto& list = lists[p.list_index(slot.drawn, community)];
     int best = -1;
     double best_cost = kInf;
     for (const auto& [fixed, s] : list) {
@@ -1375,6 +1377,12 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
   }
   const std::size_t kept = poses.size();
   problem.slots.assign(kept, {});
+  // A tree bed that ends up with no tree (none the mix still wants fits it, or the species cap
+  // took them) becomes a shrub bed rather than an empty one.
+  const auto as_shrub_bed = [&](Shape& shape, std::vector<Slot>& out, std::mt19937_64& rng) {
+    shape.type = PolygonType::Shrub;
+    fill_layer(shape.local, shape.r_out, shrubs, Layer::Shrub, opt.shrub_spacing, {}, out, rng);
+  };
   // Sequential, so the deficit drawing sees every plant before it (same seed, same plants).
   for (std::size_t i = 0; i < kept; ++i) {
     std::mt19937_64 local(opt.seed ^ (0x9e3779b97f4a7c15ULL * (i + 1)));
@@ -1383,13 +1391,7 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
     switch (shape.type) {
       case PolygonType::Tree:
         fill_layer(shape.local, shape.r_out, trees, Layer::Tree, opt.tree_spacing, {}, out, local);
-        if (out.empty()) {
-          // No tree the mix still wants fits this bed: it becomes a shrub bed rather than an
-          // empty one.
-          shape.type = PolygonType::Shrub;
-          fill_layer(shape.local, shape.r_out, shrubs, Layer::Shrub, opt.shrub_spacing, {}, out,
-                     local);
-        }
+        if (out.empty()) as_shrub_bed(shape, out, local);
         break;
       case PolygonType::Shrub:
         fill_layer(shape.local, shape.r_out, shrubs, Layer::Shrub, opt.shrub_spacing, {}, out,
@@ -1463,11 +1465,8 @@ LayoutResult plan_layout(const ZoneRaster& zones, const std::vector<SpeciesSpec>
       const bool has_tree = std::any_of(out.begin(), out.end(),
                                         [](const Slot& sl) { return sl.layer == Layer::Tree; });
       if (shape.type == PolygonType::Tree && out.empty()) {
-        // A tree bed the rule left without a tree holds shrubs, as one no tree fits does.
         std::mt19937_64 local(opt.seed ^ (0xc2b2ae3d27d4eb4fULL * (i + 1)));
-        shape.type = PolygonType::Shrub;
-        fill_layer(shape.local, shape.r_out, shrubs, Layer::Shrub, opt.shrub_spacing, {}, out,
-                   local);
+        as_shrub_bed(shape, out, local);
       } else if (shape.type == PolygonType::Mixed && !has_tree) {
         shape.type = PolygonType::Shrub;
       }
