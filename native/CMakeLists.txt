@@ -3,6 +3,7 @@ add_library(verdant STATIC
   src/common/file.cpp
   src/common/grid_knn.cpp
   src/common/kdtree.cpp
+  src/common/morton_tree.cpp
   src/common/point_cloud.cpp
   src/common/progress.cpp
   src/common/spatial_order.cpp

@@ -25,7 +25,9 @@ std::uint64_t spread(std::uint64_t v) {
 
 }  // namespace
 
-std::vector<std::uint32_t> morton_order(const Eigen::Vector3f* points, std::size_t n) {
+std::vector<std::uint32_t> morton_order(const Eigen::Vector3f* points, std::size_t n,
+                                        std::vector<std::uint64_t>* sorted_keys) {
+  if (sorted_keys != nullptr) sorted_keys->clear();
   if (n == 0) return {};
   Eigen::Vector3f lo = points[0], hi = lo;
   for (std::size_t i = 0; i < n; ++i) {
@@ -33,7 +35,7 @@ std::vector<std::uint32_t> morton_order(const Eigen::Vector3f* points, std::size
     hi = hi.cwiseMax(points[i]);
   }
   const float extent = std::max((hi - lo).maxCoeff(), 1e-30f);
-  return morton_order(points, n, lo, static_cast<double>((1u << 21) - 1) / extent);
+  return morton_order(points, n, lo, static_cast<double>((1u << 21) - 1) / extent, sorted_keys);
 }
 
 std::vector<std::uint32_t> morton_order(const Eigen::Vector3f* points, std::size_t n,

@@ -8,6 +8,8 @@
 #include <stdexcept>
 #include <string>
 
+#include "common/morton_tree.hpp"
+#include "verdant/common/kdtree.hpp"
 #include "verdant/common/parallel.hpp"
 #include "preprocess/pca.hpp"
 #include "verdant/common/spatial_order.hpp"
@@ -21,7 +23,8 @@ Target::Target(const PointCloud& cloud, std::size_t normal_neighbours)
   for (const auto& p : cloud.points) {
     if (!p.allFinite()) throw std::invalid_argument("the target cloud has non-finite points; remove them first");
   }
-  const std::vector<std::uint32_t> order = morton_order(cloud.points);
+  std::vector<std::uint64_t> keys;
+  const std::vector<std::uint32_t> order = morton_order(cloud.points.data(), cloud.size(), &keys);
   const std::size_t n = cloud.size();
   points_.resize(n);
   for (std::size_t s = 0; s < n; ++s) points_[s] = cloud.points[order[s]];
@@ -37,7 +40,7 @@ Target::Target(const PointCloud& cloud, std::size_t normal_neighbours)
       }
     }
   }
-  tree_ = std::make_unique<KdTree>(points_, 32);
+  tree_ = std::make_unique<MortonTree>(points_.data(), keys.data(), n);
   // Spacing from a sample: enough for a median, cheap on millions of points.
   const std::size_t step = std::max<std::size_t>(1, n / 2000);
   std::vector<float> nearest;
@@ -53,6 +56,11 @@ Target::Target(const PointCloud& cloud, std::size_t normal_neighbours)
 }
 
 Target::~Target() = default;
+
+std::size_t Target::knn(const Eigen::Vector3f& query, std::size_t k, std::uint32_t* indices,
+                        float* squared_distances) const {
+  return tree_->knn(query, k, indices, squared_distances);
+}
 
 void Target::require_normals(const std::vector<std::uint32_t>& indices) const {
   std::vector<std::uint32_t> missing;

@@ -11,6 +11,7 @@
 #include <stdexcept>
 
 #include "registration/clouds.hpp"
+#include "verdant/common/kdtree.hpp"
 
 namespace verdant::registration {
 namespace {
@@ -175,11 +176,13 @@ TEST(Evaluate, ScoreAndFitnessAreTheStandaloneOnes) {
   EXPECT_EQ(fitness_at({}, index, Eigen::Matrix4d::Identity(), 0.02), 0.0);
 }
 
-// The target's walk over the neighbour lists the normals left must give the tree's nearest
-// point for every query, from hints that are right, near, far, unlisted or out of range.
+// The target's walk over the neighbour lists the normals left must give the nearest point for
+// every query, from hints that are right, near, far, unlisted or out of range: nanoflann's
+// KD-tree over the same points is the independent oracle.
 TEST(TargetNearest, WalkAgreesWithTheTree) {
   const PointCloud target = terrain(20000, 12);
   const Target index(target);
+  const KdTree oracle(index.points());
   // Lists for two thirds of the points (a fine stage touches part of the target).
   std::vector<std::uint32_t> some;
   for (std::uint32_t i = 0; i < index.size(); ++i) {
@@ -194,7 +197,7 @@ TEST(TargetNearest, WalkAgreesWithTheTree) {
     // farther, where it must hand over to the tree.
     std::normal_distribution<float> jitter(0.0f, i % 2 == 0 ? 0.002f : 0.02f);
     const Eigen::Vector3f q = index.points()[i] + Eigen::Vector3f(jitter(rng), jitter(rng), 5.0f * jitter(rng));
-    const auto truth = index.tree().nearest(q);
+    const auto truth = oracle.nearest(q);
     for (const std::uint32_t hint : {i, truth.first, any(rng), static_cast<std::uint32_t>(i + 1 < index.size() ? i + 1 : 0),
                                      std::numeric_limits<std::uint32_t>::max()}) {
       const auto walked = index.nearest(q, hint);
@@ -204,10 +207,10 @@ TEST(TargetNearest, WalkAgreesWithTheTree) {
     }
   }
   EXPECT_GT(checked, 10000u);
-  // Before any normals there are no lists: the tree answers.
+  // Before any normals there are no lists: the target's tree answers.
   const Target fresh(target);
   const Eigen::Vector3f q = fresh.points()[5] + Eigen::Vector3f(0.002f, 0.0f, 0.001f);
-  EXPECT_EQ(fresh.nearest(q, 5).second, fresh.tree().nearest(q).second);
+  EXPECT_EQ(fresh.nearest(q, 5).second, oracle.nearest(q).second);
 }
 
 TEST(TrimmedIcp, RejectsBadOptions) {

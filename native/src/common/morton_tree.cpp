@@ -1,0 +1,159 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include "common/morton_tree.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+#include "verdant/common/kdtree.hpp"  // tree_squared_distance: every index sums distances alike
+
+namespace verdant {
+namespace {
+
+// Squared distance from q to the box: per axis the gap outside [lo, hi], summed in the order
+// tree_squared_distance sums a point's. For a point p in the box, fl(lo - q) <= fl(p - q) on an
+// axis where q < lo (rounding is monotonic), and so on for the squares and the sum: the box
+// never claims more than its points' distances, so pruning by it is exact.
+inline float box_distance(const Eigen::Vector3f& lo, const Eigen::Vector3f& hi, const Eigen::Vector3f& q) {
+  float sum = 0.0f;
+  for (int d = 0; d < 3; ++d) {
+    const float gap = std::max(std::max(lo[d] - q[d], q[d] - hi[d]), 0.0f);
+    sum += gap * gap;
+  }
+  return sum;
+}
+
+// Splits on key bits take one of the 63 bits each, midpoint splits of equal keys at most 32
+// levels more (past 64 levels every split is a midpoint, whatever the keys): a descent's stack
+// of deferred siblings never exceeds the depth.
+constexpr int kKeyDepth = 64;
+constexpr int kStack = 128;
+
+}  // namespace
+
+MortonTree::MortonTree(const Eigen::Vector3f* points, const std::uint64_t* keys, std::size_t count,
+                       std::size_t leaf_size)
+    : points_(points), count_(count), leaf_(std::max<std::size_t>(1, leaf_size)) {
+  if (count >= std::numeric_limits<std::uint32_t>::max()) {
+    throw std::invalid_argument("the Morton tree holds at most 4 billion points");
+  }
+  if (count == 0) return;
+  nodes_.reserve(2 * (count / leaf_ + 1));
+  nodes_.emplace_back();
+  nodes_[0].begin = 0;
+  build(0, static_cast<std::uint32_t>(count), keys, 0);
+}
+
+void MortonTree::build(std::uint32_t self, std::uint32_t end, const std::uint64_t* keys, int depth) {
+  // `self` is the node; its range starts where the caller says (nodes_[self].begin).
+  const std::uint32_t begin = nodes_[self].begin;
+  nodes_[self].end = end;
+  if (end - begin <= leaf_) {
+    Eigen::Vector3f lo = points_[begin], hi = lo;
+    for (std::uint32_t i = begin + 1; i < end; ++i) {
+      lo = lo.cwiseMin(points_[i]);
+      hi = hi.cwiseMax(points_[i]);
+    }
+    nodes_[self].lo = lo;
+    nodes_[self].hi = hi;
+    nodes_[self].left = 0;
+    return;
+  }
+  std::uint32_t split = begin + (end - begin) / 2;
+  const std::uint64_t differ = keys[begin] ^ keys[end - 1];
+  if (differ != 0 && depth < kKeyDepth) {
+    // Sorted keys share every bit above the highest one where the first and last differ; the
+    // range's points with that bit clear come first.
+    const std::uint64_t bit = std::uint64_t{1} << (63 - __builtin_clzll(differ));
+    const std::uint64_t* at = std::partition_point(keys + begin, keys + end,
+                                                   [bit](std::uint64_t key) { return (key & bit) == 0; });
+    const auto by_key = static_cast<std::uint32_t>(at - keys);
+    if (by_key > begin && by_key < end) split = by_key;  // unsorted keys cannot empty a side
+  }
+  const auto left = static_cast<std::uint32_t>(nodes_.size());
+  nodes_.emplace_back();
+  nodes_.emplace_back();
+  nodes_[self].left = left;
+  nodes_[left].begin = begin;
+  nodes_[left + 1].begin = split;
+  build(left, split, keys, depth + 1);
+  build(left + 1, end, keys, depth + 1);
+  nodes_[self].lo = nodes_[left].lo.cwiseMin(nodes_[left + 1].lo);
+  nodes_[self].hi = nodes_[left].hi.cwiseMax(nodes_[left + 1].hi);
+}
+
+std::size_t MortonTree::search(const Eigen::Vector3f& query, std::size_t k, std::uint32_t* indices,
+                               float* distances, float bound, std::size_t found) const {
+  // A point enters when strictly closer than the worst kept once k are kept (the first `found`
+  // may be there already: a hint), or than the bound before.
+  float worst = found == k ? distances[k - 1] : bound;
+  struct Deferred {
+    float distance;
+    std::uint32_t node;
+  };
+  Deferred stack[kStack];
+  int top = 0;
+  stack[top++] = {box_distance(nodes_[0].lo, nodes_[0].hi, query), 0};
+  while (top > 0) {
+    const Deferred next = stack[--top];
+    if (!(next.distance < worst)) continue;
+    const Node& node = nodes_[next.node];
+    if (node.left == 0) {
+      for (std::uint32_t i = node.begin; i < node.end; ++i) {
+        const float d = tree_squared_distance(query, points_[i]);
+        if (!(d < worst)) continue;
+        std::size_t j = found < k ? found++ : k - 1;
+        for (; j > 0 && distances[j - 1] > d; --j) {
+          distances[j] = distances[j - 1];
+          indices[j] = indices[j - 1];
+        }
+        distances[j] = d;
+        indices[j] = i;
+        if (found == k) worst = distances[k - 1];
+      }
+      continue;
+    }
+    const Node& a = nodes_[node.left];
+    const Node& b = nodes_[node.left + 1];
+    const float da = box_distance(a.lo, a.hi, query), db = box_distance(b.lo, b.hi, query);
+    // The nearer child is popped first; the farther waits, and is dropped if the kept ones
+    // have come closer by then.
+    const bool a_first = da <= db;
+    const Deferred near_child{a_first ? da : db, a_first ? node.left : node.left + 1};
+    const Deferred far_child{a_first ? db : da, a_first ? node.left + 1 : node.left};
+    if (far_child.distance < worst) stack[top++] = far_child;
+    if (near_child.distance < worst) stack[top++] = near_child;
+  }
+  return found;
+}
+
+std::size_t MortonTree::knn(const Eigen::Vector3f& query, std::size_t k, std::uint32_t* indices,
+                            float* squared_distances, float bound) const {
+  if (k == 0 || count_ == 0) return 0;
+  const std::size_t wanted = std::min(k, count_);
+  if (bound > 0 && std::isfinite(bound) &&
+      search(query, wanted, indices, squared_distances, bound, 0) == wanted) {
+    return wanted;
+  }
+  return search(query, wanted, indices, squared_distances, std::numeric_limits<float>::infinity(), 0);
+}
+
+std::pair<std::uint32_t, float> MortonTree::nearest(const Eigen::Vector3f& query, std::uint32_t hint) const {
+  if (count_ == 0) throw std::logic_error("nearest() on an empty Morton tree");
+  std::uint32_t index = 0;
+  float distance = std::numeric_limits<float>::infinity();
+  std::size_t found = 0;
+  if (hint < count_) {
+    // The search starts with the hint kept, at its distance.
+    index = hint;
+    distance = tree_squared_distance(query, points_[hint]);
+    found = 1;
+  }
+  if (search(query, 1, &index, &distance, std::numeric_limits<float>::infinity(), found) == 0) {
+    // Nothing is nearer than infinity (a query at infinity, or NaN): any point is as near.
+    distance = tree_squared_distance(query, points_[index]);
+  }
+  return {index, distance};
+}
+
+}  // namespace verdant
