@@ -82,18 +82,36 @@ void MortonTree::build(std::uint32_t self, std::uint32_t end, const std::uint64_
   nodes_[self].hi = nodes_[left].hi.cwiseMax(nodes_[left + 1].hi);
 }
 
+int MortonTree::seed(const Eigen::Vector3f& query, std::uint32_t start, float worst, Deferred* stack) const {
+  int top = 0;
+  if (start >= count_) {
+    stack[top++] = {box_distance(nodes_[0].lo, nodes_[0].hi, query), 0};
+    return top;
+  }
+  // From the root down to the leaf holding `start` (a point near the answer: the query itself,
+  // or the last match), deferring each sibling on the way with its box's distance. The leaf is
+  // searched first and the siblings from the deepest up, so the bound is tight before the far
+  // boxes are even looked at: about half the box tests of a descent from the root.
+  std::uint32_t node = 0;
+  while (nodes_[node].left != 0) {
+    const std::uint32_t left = nodes_[node].left;
+    const bool in_left = start < nodes_[left].end;
+    const Node& sibling = nodes_[in_left ? left + 1 : left];
+    const float d = box_distance(sibling.lo, sibling.hi, query);
+    if (d < worst) stack[top++] = {d, in_left ? left + 1 : left};
+    node = in_left ? left : left + 1;
+  }
+  stack[top++] = {box_distance(nodes_[node].lo, nodes_[node].hi, query), node};
+  return top;
+}
+
 std::size_t MortonTree::search(const Eigen::Vector3f& query, std::size_t k, std::uint32_t* indices,
-                               float* distances, float bound, std::size_t found) const {
+                               float* distances, float bound, std::size_t found, std::uint32_t start) const {
   // A point enters when strictly closer than the worst kept once k are kept (the first `found`
   // may be there already: a hint), or than the bound before.
   float worst = found == k ? distances[k - 1] : bound;
-  struct Deferred {
-    float distance;
-    std::uint32_t node;
-  };
   Deferred stack[kStack];
-  int top = 0;
-  stack[top++] = {box_distance(nodes_[0].lo, nodes_[0].hi, query), 0};
+  int top = seed(query, start, worst, stack);
   while (top > 0) {
     const Deferred next = stack[--top];
     if (!(next.distance < worst)) continue;
@@ -128,32 +146,57 @@ std::size_t MortonTree::search(const Eigen::Vector3f& query, std::size_t k, std:
 }
 
 std::size_t MortonTree::knn(const Eigen::Vector3f& query, std::size_t k, std::uint32_t* indices,
-                            float* squared_distances, float bound) const {
+                            float* squared_distances, float bound, std::uint32_t start) const {
   if (k == 0 || count_ == 0) return 0;
   const std::size_t wanted = std::min(k, count_);
   if (bound > 0 && std::isfinite(bound) &&
-      search(query, wanted, indices, squared_distances, bound, 0) == wanted) {
+      search(query, wanted, indices, squared_distances, bound, 0, start) == wanted) {
     return wanted;
   }
-  return search(query, wanted, indices, squared_distances, std::numeric_limits<float>::infinity(), 0);
+  return search(query, wanted, indices, squared_distances, std::numeric_limits<float>::infinity(), 0, start);
 }
 
 std::pair<std::uint32_t, float> MortonTree::nearest(const Eigen::Vector3f& query, std::uint32_t hint) const {
   if (count_ == 0) throw std::logic_error("nearest() on an empty Morton tree");
-  std::uint32_t index = 0;
-  float distance = std::numeric_limits<float>::infinity();
-  std::size_t found = 0;
+  // search() for k = 1 without its insertion: the registration's correspondences call this
+  // more than anything else.
+  std::uint32_t best = 0;
+  float worst = std::numeric_limits<float>::infinity();
+  bool found = false;
   if (hint < count_) {
-    // The search starts with the hint kept, at its distance.
-    index = hint;
-    distance = tree_squared_distance(query, points_[hint]);
-    found = 1;
+    best = hint;  // kept from the start: a tie keeps it
+    worst = tree_squared_distance(query, points_[hint]);
+    found = true;
   }
-  if (search(query, 1, &index, &distance, std::numeric_limits<float>::infinity(), found) == 0) {
-    // Nothing is nearer than infinity (a query at infinity, or NaN): any point is as near.
-    distance = tree_squared_distance(query, points_[index]);
+  Deferred stack[kStack];
+  int top = seed(query, hint, worst, stack);
+  while (top > 0) {
+    const Deferred next = stack[--top];
+    if (!(next.distance < worst)) continue;
+    const Node& node = nodes_[next.node];
+    if (node.left == 0) {
+      for (std::uint32_t i = node.begin; i < node.end; ++i) {
+        const float d = tree_squared_distance(query, points_[i]);
+        if (d < worst) {
+          worst = d;
+          best = i;
+          found = true;
+        }
+      }
+      continue;
+    }
+    const Node& a = nodes_[node.left];
+    const Node& b = nodes_[node.left + 1];
+    const float da = box_distance(a.lo, a.hi, query), db = box_distance(b.lo, b.hi, query);
+    const bool a_first = da <= db;
+    const float far_distance = a_first ? db : da;
+    const float near_distance = a_first ? da : db;
+    if (far_distance < worst) stack[top++] = {far_distance, a_first ? node.left + 1 : node.left};
+    if (near_distance < worst) stack[top++] = {near_distance, a_first ? node.left : node.left + 1};
   }
-  return {index, distance};
+  // Nothing is nearer than infinity (a query at infinity, or NaN): any point is as near.
+  if (!found) worst = tree_squared_distance(query, points_[best]);
+  return {best, worst};
 }
 
 }  // namespace verdant

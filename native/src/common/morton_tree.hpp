@@ -33,10 +33,12 @@ class MortonTree {
 
   // The k nearest points to `query`, nearest first, the query itself included when it is a tree
   // point. Only points closer than `bound` (squared) are searched first; when fewer than k are,
-  // the search runs again without it, so the answer never depends on the bound. Writes
-  // min(k, size()) entries and returns how many.
+  // the search runs again without it, so the answer never depends on the bound. `start`, a
+  // point near the query (the query itself when it is a tree point), only speeds the search.
+  // Writes min(k, size()) entries and returns how many.
   std::size_t knn(const Eigen::Vector3f& query, std::size_t k, std::uint32_t* indices, float* squared_distances,
-                  float bound = std::numeric_limits<float>::infinity()) const;
+                  float bound = std::numeric_limits<float>::infinity(),
+                  std::uint32_t start = std::numeric_limits<std::uint32_t>::max()) const;
 
   // Index and squared distance of the nearest point, starting from `hint` (the last answer of a
   // query that moved a little: its distance prunes most of the tree); an out-of-range hint is
@@ -52,10 +54,17 @@ class MortonTree {
     std::uint32_t end;
     std::uint32_t left;  // the first of two consecutive children; 0 for a leaf (the root is 0)
   };
+  struct Deferred {
+    float distance;  // the node's box's, when it was deferred
+    std::uint32_t node;
+  };
   // Fills node `self`, whose range starts at its `begin`, up to `end`.
   void build(std::uint32_t self, std::uint32_t end, const std::uint64_t* keys, int depth);
+  // Fills the search stack for a descent from the root, or from the leaf holding `start` when
+  // it is a point index; returns its height.
+  int seed(const Eigen::Vector3f& query, std::uint32_t start, float worst, Deferred* stack) const;
   std::size_t search(const Eigen::Vector3f& query, std::size_t k, std::uint32_t* indices, float* distances,
-                     float bound, std::size_t found) const;
+                     float bound, std::size_t found, std::uint32_t start) const;
 
   const Eigen::Vector3f* points_;
   std::size_t count_;

@@ -47,7 +47,7 @@ Target::Target(const PointCloud& cloud, std::size_t normal_neighbours)
   for (std::size_t i = 0; i < n; i += step) {
     std::uint32_t idx[2];
     float d[2];
-    if (tree_->knn(points_[i], 2, idx, d) == 2) nearest.push_back(std::sqrt(d[1]));
+    if (tree_->knn(points_[i], 2, idx, d, std::numeric_limits<float>::infinity(), static_cast<std::uint32_t>(i)) == 2) nearest.push_back(std::sqrt(d[1]));
   }
   if (!nearest.empty()) {
     std::nth_element(nearest.begin(), nearest.begin() + static_cast<std::ptrdiff_t>(nearest.size() / 2), nearest.end());
@@ -84,7 +84,7 @@ void Target::require_normals(const std::vector<std::uint32_t>& indices) const {
     float bound = std::numeric_limits<float>::infinity();
     for (std::size_t m = begin; m < end; ++m) {
       const std::uint32_t i = missing[m];
-      const std::size_t found = tree_->knn(points_[i], k, idx.data(), dist.data(), bound);
+      const std::size_t found = tree_->knn(points_[i], k, idx.data(), dist.data(), bound, i);
       if (found == k) {
         bound = 1.44f * dist[k - 1];
         std::copy(idx.begin(), idx.end(), neighbours_.begin() + static_cast<std::ptrdiff_t>(i * k));

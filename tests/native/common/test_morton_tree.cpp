@@ -125,6 +125,12 @@ TEST(MortonTree, HintsAndBoundsNeverChangeTheAnswer) {
                               std::numeric_limits<float>::quiet_NaN(), 0.0f, -1.0f}) {
       expect_knn_exact(tree, s.points, q, 16, bound);
     }
+    // Starting from the leaf of the query's own point, of a random one, or of none.
+    const std::vector<float> truth16 = brute_force(s.points, q, 16);
+    for (const std::uint32_t start : {static_cast<std::uint32_t>(i), any(rng), std::numeric_limits<std::uint32_t>::max()}) {
+      ASSERT_EQ(tree.knn(q, 16, idx, dist, 2.0f * truth16[15], start), 16u);
+      for (std::size_t j = 0; j < 16; ++j) ASSERT_EQ(dist[j], truth16[j]) << "start " << start << ", neighbour " << j;
+    }
   }
   // A tie keeps the hint: two coincident points, either may be the answer it was given.
   const Points twins = {{0, 0, 0}, {1, 1, 1}, {1, 1, 1}, {2, 2, 2}};
