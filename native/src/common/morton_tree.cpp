@@ -105,11 +105,9 @@ int MortonTree::seed(const Eigen::Vector3f& query, std::uint32_t start, float wo
   return top;
 }
 
-std::size_t MortonTree::search(const Eigen::Vector3f& query, std::size_t k, std::uint32_t* indices,
-                               float* distances, float bound, std::size_t found, std::uint32_t start) const {
-  // A point enters when strictly closer than the worst kept once k are kept (the first `found`
-  // may be there already: a hint), or than the bound before.
-  float worst = found == k ? distances[k - 1] : bound;
+template <typename Leaf>
+void MortonTree::traverse(const Eigen::Vector3f& query, std::uint32_t start, const float& worst, Leaf&& leaf) const {
+  // `worst` is the caller's, tightened by `leaf` as it keeps points.
   Deferred stack[kStack];
   int top = seed(query, start, worst, stack);
   while (top > 0) {
@@ -117,18 +115,7 @@ std::size_t MortonTree::search(const Eigen::Vector3f& query, std::size_t k, std:
     if (!(next.distance < worst)) continue;
     const Node& node = nodes_[next.node];
     if (node.left == 0) {
-      for (std::uint32_t i = node.begin; i < node.end; ++i) {
-        const float d = tree_squared_distance(query, points_[i]);
-        if (!(d < worst)) continue;
-        std::size_t j = found < k ? found++ : k - 1;
-        for (; j > 0 && distances[j - 1] > d; --j) {
-          distances[j] = distances[j - 1];
-          indices[j] = indices[j - 1];
-        }
-        distances[j] = d;
-        indices[j] = i;
-        if (found == k) worst = distances[k - 1];
-      }
+      leaf(node.begin, node.end);
       continue;
     }
     const Node& a = nodes_[node.left];
@@ -137,11 +124,32 @@ std::size_t MortonTree::search(const Eigen::Vector3f& query, std::size_t k, std:
     // The nearer child is popped first; the farther waits, and is dropped if the kept ones
     // have come closer by then.
     const bool a_first = da <= db;
-    const Deferred near_child{a_first ? da : db, a_first ? node.left : node.left + 1};
-    const Deferred far_child{a_first ? db : da, a_first ? node.left + 1 : node.left};
-    if (far_child.distance < worst) stack[top++] = far_child;
-    if (near_child.distance < worst) stack[top++] = near_child;
+    const float far_distance = a_first ? db : da;
+    const float near_distance = a_first ? da : db;
+    if (far_distance < worst) stack[top++] = {far_distance, a_first ? node.left + 1 : node.left};
+    if (near_distance < worst) stack[top++] = {near_distance, a_first ? node.left : node.left + 1};
   }
+}
+
+std::size_t MortonTree::search(const Eigen::Vector3f& query, std::size_t k, std::uint32_t* indices,
+                               float* distances, float bound, std::size_t found, std::uint32_t start) const {
+  // A point enters when strictly closer than the worst kept once k are kept (the first `found`
+  // may be there already: a hint), or than the bound before.
+  float worst = found == k ? distances[k - 1] : bound;
+  traverse(query, start, worst, [&](std::uint32_t begin, std::uint32_t end) {
+    for (std::uint32_t i = begin; i < end; ++i) {
+      const float d = tree_squared_distance(query, points_[i]);
+      if (!(d < worst)) continue;
+      std::size_t j = found < k ? found++ : k - 1;
+      for (; j > 0 && distances[j - 1] > d; --j) {
+        distances[j] = distances[j - 1];
+        indices[j] = indices[j - 1];
+      }
+      distances[j] = d;
+      indices[j] = i;
+      if (found == k) worst = distances[k - 1];
+    }
+  });
   return found;
 }
 
@@ -168,32 +176,16 @@ std::pair<std::uint32_t, float> MortonTree::nearest(const Eigen::Vector3f& query
     worst = tree_squared_distance(query, points_[hint]);
     found = true;
   }
-  Deferred stack[kStack];
-  int top = seed(query, hint, worst, stack);
-  while (top > 0) {
-    const Deferred next = stack[--top];
-    if (!(next.distance < worst)) continue;
-    const Node& node = nodes_[next.node];
-    if (node.left == 0) {
-      for (std::uint32_t i = node.begin; i < node.end; ++i) {
-        const float d = tree_squared_distance(query, points_[i]);
-        if (d < worst) {
-          worst = d;
-          best = i;
-          found = true;
-        }
+  traverse(query, hint, worst, [&](std::uint32_t begin, std::uint32_t end) {
+    for (std::uint32_t i = begin; i < end; ++i) {
+      const float d = tree_squared_distance(query, points_[i]);
+      if (d < worst) {
+        worst = d;
+        best = i;
+        found = true;
       }
-      continue;
     }
-    const Node& a = nodes_[node.left];
-    const Node& b = nodes_[node.left + 1];
-    const float da = box_distance(a.lo, a.hi, query), db = box_distance(b.lo, b.hi, query);
-    const bool a_first = da <= db;
-    const float far_distance = a_first ? db : da;
-    const float near_distance = a_first ? da : db;
-    if (far_distance < worst) stack[top++] = {far_distance, a_first ? node.left + 1 : node.left};
-    if (near_distance < worst) stack[top++] = {near_distance, a_first ? node.left : node.left + 1};
-  }
+  });
   // Nothing is nearer than infinity (a query at infinity, or NaN): any point is as near.
   if (!found) worst = tree_squared_distance(query, points_[best]);
   return {best, worst};

@@ -63,6 +63,10 @@ class MortonTree {
   // Fills the search stack for a descent from the root, or from the leaf holding `start` when
   // it is a point index; returns its height.
   int seed(const Eigen::Vector3f& query, std::uint32_t start, float worst, Deferred* stack) const;
+  // Calls leaf(begin, end) for every leaf whose box is nearer than `worst`, nearest first as
+  // far as the boxes tell; `leaf` may lower `worst`.
+  template <typename Leaf>
+  void traverse(const Eigen::Vector3f& query, std::uint32_t start, const float& worst, Leaf&& leaf) const;
   std::size_t search(const Eigen::Vector3f& query, std::size_t k, std::uint32_t* indices, float* distances,
                      float bound, std::size_t found, std::uint32_t start) const;
 
