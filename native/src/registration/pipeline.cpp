@@ -368,18 +368,11 @@ RegistrationResult register_prepared(const PointCloud& source, const PreparedTar
       grid.voxel_size_m = fine_voxel;
       p.fine = preprocess::voxel_grid(local_source, grid).cloud;
     }
-    // The coarse grid from the fine one's centroids rather than from every point again, where the
-    // coarse stage is NDT and the fine grid is much smaller than the source: a Kinect frame's
-    // 271,000 points against its 68,000 at 5 mm: 777 M -> 717 M instructions a registration
-    // (callgrind, one thread), and NDT only hands ICP a pose inside its basin. A source near the
-    // fine grid's size (a sequence's frames are reduced to it first) gains nothing, and the
-    // bunny sequence's 180 and 270 degree scans came out 0.05-0.08 degrees further from the
-    // truth through it. SAC-IA's descriptors keep the grid made from the points (a centroid of
-    // centroids moved them enough for 3DSC to match a synthetic cloud upside down).
-    const bool nested = !options.fine_on_full_source && fine_voxel < voxel && !feature_based(options.method) &&
-                        2 * p.fine.size() <= local_source.size();
+    // The coarse grid from the points, not from the fine grid's centroids: that saved 60 M of a
+    // Kinect pair's 777 M instructions, but on TUM frame 4 onto 0 it moved NDT into the wrong
+    // basin (37 degrees off, converged, against 1.5 from the points' grid).
     grid.voxel_size_m = voxel;
-    p.reduced = preprocess::voxel_grid(nested ? p.fine : local_source, grid).cloud;
+    p.reduced = preprocess::voxel_grid(local_source, grid).cloud;
     if (!options.fine_on_full_source) {
       const std::size_t cap = options.fine_max_points;
       if (cap > 0 && p.fine.size() > cap) {

@@ -346,3 +346,21 @@ def test_bunny_045_onto_000_from_the_identity():
     assert report["converged"]
     rot, shift = pose_error(report["T_target_source"], truth)
     assert rot < 0.1 and shift < 3e-4, (rot, shift)
+
+
+@pytest.mark.parametrize("method, limit_deg", [("ndt", 3.0), ("ndt-icp", 2.0), ("ndt-trimmed-icp", 3.0)])
+def test_tum_frame_4_onto_0_stays_in_the_right_basin(method, limit_deg):
+    """Frames 4 and 0 of fr1_rpy are 0.13 s apart and overlap partly: NDT from the identity
+    must settle near the truth, not in the basin 35-37 degrees away (where it went once the
+    coarse grid was made from the fine grid's centroids)."""
+    from verdant.core import rgbd
+
+    sequence = rgbd.find_sequence(shared_file("tum-rgbd-fr1-rpy"))
+    calibration, _ = rgbd.calibration_for(sequence)
+    frames = [sequence.frames[0], sequence.frames[4]]
+    target, source = (_native.rgbd_to_cloud(str(f.depth), str(f.color), calibration, _native.RgbdOptions())[0]
+                      for f in frames)
+    report = registration.register(source, target, {"method": method, "voxel_size_m": 0.02})
+    truth = np.linalg.inv(frames[0].T_world_frame) @ frames[1].T_world_frame
+    rot, shift = pose_error(report["T_target_source"], truth)
+    assert rot < limit_deg and shift < 0.05, (method, rot, shift)
