@@ -137,7 +137,7 @@ double trim(std::vector<Pair>& pairs, std::size_t count) {
 
 RegistrationResult icp(const Buffer<Eigen::Vector3f>& source, const Target& target,
                        const Eigen::Matrix4d& initial, const IcpOptions& options,
-                       const ProgressCallback& progress_callback) {
+                       const ProgressCallback& progress_callback, std::vector<std::uint32_t>* matches) {
   const auto start = std::chrono::steady_clock::now();
   check_rigid(initial, "the initial guess");
   if (!(options.overlap > 0.0 && options.overlap <= 1.0)) {
@@ -156,7 +156,9 @@ RegistrationResult icp(const Buffer<Eigen::Vector3f>& source, const Target& targ
                                                          : std::numeric_limits<double>::infinity();
   ProgressReporter progress(progress_callback);
   std::vector<Pair> pairs;
-  std::vector<std::uint32_t> hints;
+  std::vector<std::uint32_t> own_hints;
+  std::vector<std::uint32_t>& hints = matches != nullptr ? *matches : own_hints;
+  hints.clear();
   std::vector<Eigen::Matrix4d> recent;  // the poses of the last iterations but one
   double previous_error = std::numeric_limits<double>::infinity();
   result.stop_reason = "iteration cap (" + std::to_string(options.convergence.max_iterations) + ") reached";
@@ -279,9 +281,9 @@ double alignment_score(const Buffer<Eigen::Vector3f>& source, const Target& targ
 }
 
 void evaluate(const Buffer<Eigen::Vector3f>& source, const Target& target, double inlier_distance_m,
-              RegistrationResult& result, double score_tau_m) {
+              RegistrationResult& result, double score_tau_m, std::vector<std::uint32_t>* hints) {
   std::vector<Pair> pairs;
-  correspond(source, target, result.T_target_source, pairs);
+  correspond(source, target, result.T_target_source, pairs, hints != nullptr && hints->size() == source.size() ? hints : nullptr);
   // The score from the same correspondences: one nearest-neighbour pass instead of two.
   if (score_tau_m > 0 && !source.empty()) {
     result.alignment_score = score_of(source, target, result.T_target_source, score_tau_m, pairs);

@@ -124,6 +124,7 @@ RegistrationResult run_stages(const Prepared& p, const PipelineOptions& options,
   }
 
   const Buffer<Eigen::Vector3f>& fine_source = p.fine_points();
+  std::vector<std::uint32_t> matches;  // ICP's last ones: where the evaluation's searches start
   if (options.method == Method::kNdt) {
     result.T_target_source = T;
   } else {
@@ -137,7 +138,7 @@ RegistrationResult run_stages(const Prepared& p, const PipelineOptions& options,
   if (icp_options.max_correspondence_m <= 0 && options.method != Method::kNdtTrimmedIcp) {
     icp_options.max_correspondence_m = 5.0 * p.voxel;  // plain ICP needs a distance limit
   }
-    const RegistrationResult fine = icp(fine_source, p.index, T, icp_options, progress);
+    const RegistrationResult fine = icp(fine_source, p.index, T, icp_options, progress, &matches);
     result.T_target_source = fine.T_target_source;
     result.iterations += fine.iterations;
     result.converged = fine.converged;
@@ -150,7 +151,7 @@ RegistrationResult run_stages(const Prepared& p, const PipelineOptions& options,
 
   stage = std::chrono::steady_clock::now();
   const double inlier = options.inlier_distance_m > 0 ? options.inlier_distance_m : 3.0 * p.voxel;
-  evaluate(fine_source, p.index, inlier, result, p.voxel);
+  evaluate(fine_source, p.index, inlier, result, p.voxel, &matches);
   result.timings_ms["evaluate"] = ms_since(stage);
   if (result.fitness < options.min_fitness) {
     result.converged = false;
