@@ -283,7 +283,8 @@ double alignment_score(const Buffer<Eigen::Vector3f>& source, const Target& targ
 void evaluate(const Buffer<Eigen::Vector3f>& source, const Target& target, double inlier_distance_m,
               RegistrationResult& result, double score_tau_m, std::vector<std::uint32_t>* hints) {
   std::vector<Pair> pairs;
-  correspond(source, target, result.T_target_source, pairs, hints != nullptr && hints->size() == source.size() ? hints : nullptr);
+  const bool hinted = hints != nullptr && hints->size() == source.size();
+  correspond(source, target, result.T_target_source, pairs, hinted ? hints : nullptr);
   // The score from the same correspondences: one nearest-neighbour pass instead of two.
   if (score_tau_m > 0 && !source.empty()) {
     result.alignment_score = score_of(source, target, result.T_target_source, score_tau_m, pairs);

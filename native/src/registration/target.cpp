@@ -47,7 +47,10 @@ Target::Target(const PointCloud& cloud, std::size_t normal_neighbours)
   for (std::size_t i = 0; i < n; i += step) {
     std::uint32_t idx[2];
     float d[2];
-    if (tree_->knn(points_[i], 2, idx, d, std::numeric_limits<float>::infinity(), static_cast<std::uint32_t>(i)) == 2) nearest.push_back(std::sqrt(d[1]));
+    const auto self = static_cast<std::uint32_t>(i);
+    if (tree_->knn(points_[i], 2, idx, d, std::numeric_limits<float>::infinity(), self) == 2) {
+      nearest.push_back(std::sqrt(d[1]));
+    }
   }
   if (!nearest.empty()) {
     std::nth_element(nearest.begin(), nearest.begin() + static_cast<std::ptrdiff_t>(nearest.size() / 2), nearest.end());
@@ -56,11 +59,6 @@ Target::Target(const PointCloud& cloud, std::size_t normal_neighbours)
 }
 
 Target::~Target() = default;
-
-std::size_t Target::knn(const Eigen::Vector3f& query, std::size_t k, std::uint32_t* indices,
-                        float* squared_distances) const {
-  return tree_->knn(query, k, indices, squared_distances);
-}
 
 void Target::require_normals(const std::vector<std::uint32_t>& indices) const {
   std::vector<std::uint32_t> missing;

@@ -96,7 +96,9 @@ TEST(MortonTree, MatchesBruteForceOnSurfacesWithDuplicatesAndOutliers) {
       expect_knn_exact(tree, s.points, q, 16);
       expect_knn_exact(tree, s.points, s.points[i], 16);  // the query itself is a point
     }
-    for (int i = 0; i < 50; ++i) expect_knn_exact(tree, s.points, {30.0f * u(rng), 30.0f * u(rng), 30.0f * u(rng)}, 4);
+    for (int i = 0; i < 50; ++i) {
+      expect_knn_exact(tree, s.points, {30.0f * u(rng), 30.0f * u(rng), 30.0f * u(rng)}, 4);
+    }
   }
 }
 
@@ -111,7 +113,8 @@ TEST(MortonTree, HintsAndBoundsNeverChangeTheAnswer) {
   for (std::size_t i = 0; i < s.points.size(); i += 11) {
     const Eigen::Vector3f q = s.points[i] + Eigen::Vector3f(0.003f, -0.002f, 0.001f);
     const float truth = brute_force(s.points, q, 1)[0];
-    for (const std::uint32_t hint : {static_cast<std::uint32_t>(i), any(rng), std::numeric_limits<std::uint32_t>::max()}) {
+    const auto own = static_cast<std::uint32_t>(i);
+    for (const std::uint32_t hint : {own, any(rng), std::numeric_limits<std::uint32_t>::max()}) {
       const auto [j, d] = tree.nearest(q, hint);
       ASSERT_EQ(d, truth) << "hint " << hint;
       ASSERT_EQ(tree_squared_distance(q, s.points[j]), d);
@@ -127,7 +130,7 @@ TEST(MortonTree, HintsAndBoundsNeverChangeTheAnswer) {
     }
     // Starting from the leaf of the query's own point, of a random one, or of none.
     const std::vector<float> truth16 = brute_force(s.points, q, 16);
-    for (const std::uint32_t start : {static_cast<std::uint32_t>(i), any(rng), std::numeric_limits<std::uint32_t>::max()}) {
+    for (const std::uint32_t start : {own, any(rng), std::numeric_limits<std::uint32_t>::max()}) {
       ASSERT_EQ(tree.knn(q, 16, idx, dist, 2.0f * truth16[15], start), 16u);
       for (std::size_t j = 0; j < 16; ++j) ASSERT_EQ(dist[j], truth16[j]) << "start " << start << ", neighbour " << j;
     }

@@ -36,14 +36,16 @@ struct IcpOptions {
 // point's last match: hints for evaluate over the same source, whose searches then start there.
 RegistrationResult icp(const Buffer<Eigen::Vector3f>& source, const Target& target,
                        const Eigen::Matrix4d& initial, const IcpOptions& options,
-                       const ProgressCallback& progress = {}, std::vector<std::uint32_t>* matches = nullptr);
+                       const ProgressCallback& progress = {},
+                       std::vector<std::uint32_t>* matches = nullptr);
 
 // Fills fitness, RMSE per axis, PCL-style mean squared distance and the degeneracy test of a
 // result, for pairs within `inlier_distance_m`; with `score_tau_m` > 0 also its
 // alignment_score (below) from the same correspondences. `hints` (ICP's matches, or empty)
 // only speed the nearest-neighbour searches, and are updated.
 void evaluate(const Buffer<Eigen::Vector3f>& source, const Target& target, double inlier_distance_m,
-              RegistrationResult& result, double score_tau_m = 0.0, std::vector<std::uint32_t>* hints = nullptr);
+              RegistrationResult& result, double score_tau_m = 0.0,
+              std::vector<std::uint32_t>* hints = nullptr);
 
 // The share of the source within `distance_m` of the target at `T` (local frame). Reads the
 // target only (no normals are estimated), so it may run on several cores at once.

@@ -18,9 +18,9 @@ namespace verdant::registration {
 // A registration target prepared once and shared by every stage that aligns to it: its points
 // in its own frame (relative to its origin) in Morton order, so that the queries of nearby
 // source points touch nearby memory, one tree over that order (common/morton_tree.hpp), and
-// normals for the point-to-plane error and the degeneracy test. Normals come from the cloud when it has them; otherwise they are
-// estimated by PCA where a stage first asks for them, which on a dense target is a small share
-// of its points.
+// normals for the point-to-plane error and the degeneracy test. Normals come from the cloud
+// when it has them; otherwise they are estimated by PCA where a stage first asks for them,
+// which on a dense target is a small share of its points.
 class Target {
  public:
   // Throws std::invalid_argument for an empty cloud or one with non-finite points.
@@ -32,9 +32,6 @@ class Target {
   const Eigen::Vector3d& origin() const { return origin_; }
   const Buffer<Eigen::Vector3f>& points() const { return points_; }
   std::size_t size() const { return points_.size(); }
-  // The k nearest points to `query` (sorted, the query itself included when it is a target
-  // point); min(k, size()) of them, how many returned.
-  std::size_t knn(const Eigen::Vector3f& query, std::size_t k, std::uint32_t* indices, float* squared_distances) const;
   // Median distance from a point to its nearest neighbour: the cloud's sampling, in metres.
   double spacing() const { return spacing_; }
 
@@ -45,12 +42,13 @@ class Target {
   // Zero vectors where unknown or degenerate.
   const Buffer<Eigen::Vector3f>& normals() const { return normals_; }
 
-  // The nearest point to `query` (index, squared distance), faster when `hint` is near the answer (the last match of a query that moved a
-  // little). From a point p whose k nearest the normals' estimation listed, it steps to the
-  // nearest of them, n; n is the answer when sqrt(|q - n|^2) + sqrt(|q - p|^2) is inside p's
-  // k-th-neighbour distance (anything nearer to the query than n would then be among p's
-  // neighbours, none of which is). Otherwise it walks on from n while n is listed, and the tree
-  // answers where the walk cannot be sure, bounded by its best so far.
+  // The nearest point to `query` (index, squared distance), faster when `hint` is near the
+  // answer (the last match of a query that moved a little). From a point p whose k nearest
+  // the normals' estimation listed, it steps to the nearest of them, n; n is the answer when
+  // sqrt(|q - n|^2) + sqrt(|q - p|^2) is inside p's k-th-neighbour distance (anything nearer
+  // to the query than n would then be among p's neighbours, none of which is). Otherwise it
+  // walks on from n while n is listed, and the tree answers where the walk cannot be sure,
+  // bounded by its best so far and starting from the leaf of the walk's last point.
   std::pair<std::uint32_t, float> nearest(const Eigen::Vector3f& query, std::uint32_t hint) const;
 
  private:
