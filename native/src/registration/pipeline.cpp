@@ -365,16 +365,13 @@ RegistrationResult register_prepared(const PointCloud& source, const PreparedTar
     local_source.points = p.source_local;
     preprocess::VoxelGridOptions grid;
     grid.voxel_size_m = voxel;
-    if (!options.fine_on_full_source) {
-      grid.voxel_size_m = fine_voxel;
-      p.fine = preprocess::voxel_grid(local_source, grid).cloud;
-    }
     // The coarse grid from the points, not from the fine grid's centroids: that saved 60 M of a
     // Kinect pair's 777 M instructions, but on TUM frame 4 onto 0 it moved NDT into the wrong
     // basin (37 degrees off, converged, against 1.5 from the points' grid).
-    grid.voxel_size_m = voxel;
     p.reduced = preprocess::voxel_grid(local_source, grid).cloud;
     if (!options.fine_on_full_source) {
+      grid.voxel_size_m = fine_voxel;
+      p.fine = preprocess::voxel_grid(local_source, grid).cloud;
       const std::size_t cap = options.fine_max_points;
       if (cap > 0 && p.fine.size() > cap) {
         Buffer<Eigen::Vector3f> kept(cap);

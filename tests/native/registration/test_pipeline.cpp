@@ -180,9 +180,9 @@ TEST(Pipeline, FineStageThinnedToItsCapKeepsThePose) {
   EXPECT_GT(thinned.fitness, 0.95);
 }
 
-// A source ten times denser than the target: its coarse grid is made from the fine grid's
-// centroids (a quarter of the points or fewer), and the pose is the one the points give.
-TEST(Pipeline, DenseSourceCoarseGridFromTheFineOneKeepsThePose) {
+// A source ten times denser than the target (its grids thin it to a twentieth or less) still
+// lands on the known pose.
+TEST(Pipeline, DenseSourceKeepsThePose) {
   const PointCloud target = terrain(15000, 25, -1.0f, 1.0f, 0.001f);
   const Eigen::Matrix4d truth = pose(7.0, {0.4, 0.2, 1.0}, {0.05, -0.03, 0.02});
   const PointCloud source = transformed(terrain(150000, 26, -1.0f, 1.0f, 0.001f), truth.inverse());
