@@ -3,8 +3,10 @@
 #include <pybind11/eigen.h>
 #include <pybind11/stl.h>
 
+#include <algorithm>
 #include <memory>
 #include <mutex>
+#include <vector>
 
 #include "bindings.hpp"
 #include "verdant/registration/pipeline.hpp"
@@ -150,6 +152,50 @@ void bind_registration(py::module_& m) {
       },
       py::arg("source"), py::arg("target"), py::arg("options") = PipelineOptions(),
       py::arg("progress") = py::none(), "Registers source onto a prepared RegistrationTarget.");
+  m.def(
+      "register_batch",
+      [](const std::vector<const PointCloud*>& sources, const std::vector<SharedTarget*>& targets,
+         const std::vector<PipelineOptions>& options) {
+        if (sources.size() != targets.size() || sources.size() != options.size()) {
+          throw std::invalid_argument("register_batch takes as many targets and options as sources");
+        }
+        std::vector<BatchPair> pairs(sources.size());
+        for (std::size_t k = 0; k < pairs.size(); ++k) {
+          if (sources[k] == nullptr || targets[k] == nullptr) throw std::invalid_argument("a source or target is None");
+          pairs[k] = {sources[k], &targets[k]->target, options[k]};
+        }
+        std::vector<RegistrationResult> results;
+        {
+          py::gil_scoped_release release;
+          // Every target is held for the whole batch, in address order so that two batches
+          // sharing targets cannot each wait for the other.
+          std::vector<SharedTarget*> held(targets.begin(), targets.end());
+          std::sort(held.begin(), held.end());
+          held.erase(std::unique(held.begin(), held.end()), held.end());
+          std::vector<std::unique_lock<std::mutex>> locks;
+          for (SharedTarget* t : held) locks.emplace_back(t->busy);
+          results = register_batch(pairs);
+        }
+        py::list out;
+        for (const auto& r : results) out.append(result_dict(r));
+        return out;
+      },
+      py::arg("sources"), py::arg("targets"), py::arg("options"),
+      "Registers sources[k] onto the prepared targets[k] with options[k], pairs on every core at "
+      "once; returns the result dicts in order, the same as register_clouds gives each.");
+  m.def(
+      "overlap_at",
+      [](const PointCloud& source, SharedTarget& target, const Eigen::Matrix4d& T_target_source, double distance_m,
+         std::size_t max_points) {
+        py::gil_scoped_release release;
+        const std::lock_guard<std::mutex> lock(target.busy);
+        return overlap_at(source, target.target, T_target_source, distance_m, max_points);
+      },
+      py::arg("source"), py::arg("target"), py::arg("T_target_source"), py::arg("distance_m"),
+      py::arg("max_points") = 2000,
+      "Share of the source (an even sample of at most max_points) within distance_m of the "
+      "prepared target when moved by the absolute T_target_source: a registration's fitness "
+      "there, for one nearest-neighbour search a point.");
   m.def(
       "register_clouds",
       [](const PointCloud& source, const PointCloud& target, const PipelineOptions& options,

@@ -6,6 +6,7 @@ add_executable(verdant_tests
   common/test_grid_knn.cpp
   common/test_kdtree.cpp
   common/test_morton_tree.cpp
+  common/test_parallel.cpp
   common/test_point_cloud.cpp
   common/test_progress.cpp
   io/test_cloud_io.cpp

@@ -8,6 +8,7 @@
 #include <memory>
 #include <cmath>
 #include <stdexcept>
+#include <unordered_map>
 
 #include "registration/sacia.hpp"
 #include "verdant/common/parallel.hpp"
@@ -331,6 +332,62 @@ RegistrationResult register_clouds(const PointCloud& source, const PreparedTarge
                                 " m; prepare it again with these options (or leave the voxel sizes 0)");
   }
   return register_prepared(source, target, options, progress, start);
+}
+
+std::vector<RegistrationResult> register_batch(const std::vector<BatchPair>& pairs) {
+  std::vector<std::vector<std::size_t>> groups;  // pair indices by target, in the pairs' order
+  std::unordered_map<const PreparedTarget*, std::size_t> group_of;
+  for (std::size_t k = 0; k < pairs.size(); ++k) {
+    if (pairs[k].source == nullptr || pairs[k].target == nullptr) {
+      throw std::invalid_argument("pair " + std::to_string(k) + " of the batch has no source or no target");
+    }
+    const auto [at, added] = group_of.try_emplace(pairs[k].target, groups.size());
+    if (added) groups.emplace_back();
+    groups[at->second].push_back(k);
+  }
+  // The largest groups first, so that the last to start are short (a stable order: the same
+  // schedule for the same batch).
+  std::stable_sort(groups.begin(), groups.end(), [](const auto& a, const auto& b) { return a.size() > b.size(); });
+  std::vector<RegistrationResult> results(pairs.size());
+  std::vector<std::exception_ptr> failures(pairs.size());
+#pragma omp parallel for schedule(dynamic, 1)
+  for (std::size_t g = 0; g < groups.size(); ++g) {
+    for (const std::size_t k : groups[g]) {
+      try {
+        results[k] = register_clouds(*pairs[k].source, *pairs[k].target, pairs[k].options);
+      } catch (...) {
+        failures[k] = std::current_exception();
+      }
+    }
+  }
+  for (const auto& failure : failures) {
+    if (failure) std::rethrow_exception(failure);
+  }
+  return results;
+}
+
+double overlap_at(const PointCloud& source, const PreparedTarget& target, const Eigen::Matrix4d& T_target_source,
+                  double distance_m, std::size_t max_points) {
+  check_rigid(T_target_source, "the pose");
+  if (!(std::isfinite(distance_m) && distance_m > 0)) {
+    throw std::invalid_argument("the overlap distance must be positive, got " + std::to_string(distance_m));
+  }
+  if (max_points == 0) throw std::invalid_argument("max_points must be at least 1");
+  source.check_consistent();
+  if (source.empty()) return 0.0;
+  // An even spread, not the first points: a scan's order follows its sweep, so a prefix is one
+  // corner of it.
+  PointCloud sample;
+  sample.origin = source.origin;
+  const std::size_t n = std::min(max_points, source.size());
+  sample.points.resize(n);
+  for (std::size_t k = 0; k < n; ++k) {
+    const Eigen::Vector3f& p = source.points[k * source.size() / n];
+    if (!p.allFinite()) throw std::invalid_argument("the source cloud has non-finite points; ingest drops them");
+    sample.points[k] = p;
+  }
+  const Buffer<Eigen::Vector3f> local = to_target_frame(sample, target.index().origin(), T_target_source);
+  return fitness_at(local, target.index(), Eigen::Matrix4d::Identity(), distance_m);
 }
 
 namespace {

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <limits>
 #include <stdexcept>
+#include <vector>
 
 #include "registration/clouds.hpp"
 #include "support/test_support.hpp"
@@ -265,6 +266,88 @@ TEST(Pipeline, APreparedTargetGivesTheSameResultEachTime) {
   other.fine_on_full_source = true;  // would index the full target, not the reduced one
   EXPECT_THROW(register_clouds(source, prepared, other), std::invalid_argument);
   EXPECT_THROW(PreparedTarget(PointCloud(), o), std::invalid_argument);
+}
+
+TEST(Pipeline, OverlapAtCountsTheSourceNearTheTarget) {
+  const PointCloud target = terrain(20000, 40);
+  PipelineOptions o;
+  o.voxel_size_m = 0.04;
+  o.reduce_target = false;  // every target point indexed: the target itself is at distance 0
+  const PreparedTarget prepared(target, o);
+  const Eigen::Matrix4d I = Eigen::Matrix4d::Identity();
+  // Known answers: the target itself lies on it; moved 10 m away, nothing does.
+  EXPECT_DOUBLE_EQ(overlap_at(target, prepared, I, 1e-6), 1.0);
+  EXPECT_DOUBLE_EQ(overlap_at(target, prepared, pose(0.0, {0, 0, 1}, {10.0, 0.0, 0.0}), 0.5), 0.0);
+  // The source over x in [0, 2] of a target over [-1, 1]: the half over [0, 1] lies on it (the
+  // second sampling is 1 cm from the first at most: well inside 2 cm).
+  const PointCloud half = terrain(20000, 41, 0.0f, 2.0f);
+  EXPECT_NEAR(overlap_at(half, prepared, I, 0.02), 0.5, 0.04);
+  EXPECT_NEAR(overlap_at(half, prepared, I, 0.02, 20000), 0.5, 0.02);  // every point
+  // Perturbed: the source where a registration found it overlaps as the registration says.
+  const Eigen::Matrix4d truth = pose(4.0, {0.2, 0.1, 1.0}, {0.05, -0.02, 0.01});
+  const PointCloud moved = transformed(terrain(20000, 42), truth.inverse());
+  const auto r = register_clouds(moved, prepared, o);
+  ASSERT_TRUE(r.converged) << r.stop_reason;
+  EXPECT_NEAR(overlap_at(moved, prepared, r.T_target_source, r.inlier_distance_m, 100000), r.fitness, 0.02);
+  EXPECT_GT(r.fitness, 0.95);
+  EXPECT_LT(overlap_at(moved, prepared, I, 0.01), 0.5);
+  // Degenerate: an empty source overlaps nothing; a bad pose, distance or sample size is refused.
+  EXPECT_DOUBLE_EQ(overlap_at(PointCloud(), prepared, I, 0.01), 0.0);
+  Eigen::Matrix4d shear = I;
+  shear(0, 1) = 0.2;
+  EXPECT_THROW(overlap_at(target, prepared, shear, 0.01), std::invalid_argument);
+  EXPECT_THROW(overlap_at(target, prepared, I, 0.0), std::invalid_argument);
+  EXPECT_THROW(overlap_at(target, prepared, I, std::nan("")), std::invalid_argument);
+  EXPECT_THROW(overlap_at(target, prepared, I, 0.01, 0), std::invalid_argument);
+  PointCloud nan = target;
+  nan.points[0] = Eigen::Vector3f::Constant(std::numeric_limits<float>::quiet_NaN());
+  EXPECT_THROW(overlap_at(nan, prepared, I, 0.01), std::invalid_argument);
+}
+
+TEST(Pipeline, ABatchGivesWhatEachRegistrationGivesAlone) {
+  PipelineOptions o;
+  o.voxel_size_m = 0.04;
+  const PointCloud a = terrain(15000, 43, -1.0f, 1.0f, 0.001f), b = terrain(15000, 44, -1.0f, 1.0f, 0.001f);
+  std::vector<PointCloud> sources;
+  std::vector<Eigen::Matrix4d> truths;
+  for (int k = 0; k < 5; ++k) {
+    truths.push_back(pose(2.0 + k, {0.1 * k, 0.2, 1.0}, {0.02 * k, -0.01, 0.005 * k}));
+    sources.push_back(transformed(terrain(15000, 45 + static_cast<unsigned>(k), -1.0f, 1.0f, 0.001f),
+                                  truths.back().inverse()));
+  }
+  // Three pairs onto one target (they must take turns) and two onto another, in mixed order,
+  // against the same pairs registered one by one onto targets of their own.
+  const PreparedTarget ta(a, o), tb(b, o);
+  const std::vector<const PreparedTarget*> onto = {&ta, &tb, &ta, &ta, &tb};
+  std::vector<BatchPair> batch;
+  for (std::size_t k = 0; k < sources.size(); ++k) batch.push_back({&sources[k], onto[k], o});
+  batch[3].options.icp.auto_overlap = true;  // options are each pair's own
+  const std::vector<RegistrationResult> together = register_batch(batch);
+  ASSERT_EQ(together.size(), batch.size());
+  for (std::size_t k = 0; k < batch.size(); ++k) {
+    const PreparedTarget alone(onto[k] == &ta ? a : b, o);
+    const auto r = register_clouds(sources[k], alone, batch[k].options);
+    EXPECT_EQ((together[k].T_target_source - r.T_target_source).cwiseAbs().maxCoeff(), 0.0) << "pair " << k;
+    EXPECT_EQ(together[k].fitness, r.fitness) << "pair " << k;
+    EXPECT_EQ(together[k].inlier_rmse_m, r.inlier_rmse_m) << "pair " << k;
+    EXPECT_EQ(together[k].iterations, r.iterations) << "pair " << k;
+    if (onto[k] == &ta) {
+      EXPECT_LT(rotation_error_deg(truths[k], r.T_target_source), 0.1) << "pair " << k;
+    }
+  }
+  EXPECT_TRUE(register_batch({}).empty());
+  // A pair that cannot run fails the batch with its own error, once the others have run.
+  PointCloud few;
+  for (int i = 0; i < 5; ++i) few.points.emplace_back(0.1f * i, 0.0f, 0.0f);
+  batch[1].source = &few;
+  try {
+    register_batch(batch);
+    ADD_FAILURE() << "a source of 5 points was registered";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("at least 10"), std::string::npos) << e.what();
+  }
+  batch[1].source = nullptr;
+  EXPECT_THROW(register_batch(batch), std::invalid_argument);
 }
 
 TEST(Pipeline, BadInputGetsAClearError) {

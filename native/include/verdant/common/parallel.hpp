@@ -16,7 +16,8 @@ namespace verdant {
 // Number of threads parallel work uses: OpenMP's default (all cores, or OMP_NUM_THREADS).
 inline int worker_count() { return omp_get_max_threads(); }
 
-// Runs body(begin, end) over [0, n) in chunks of `grain` on every core. The calling thread also
+// Runs body(begin, end) over [0, n) in chunks of `grain` on every core (on the calling thread
+// alone when it is already one of a parallel region's). The calling thread also
 // reports progress and so may be the one that learns of a cancellation; an exception from any
 // chunk stops the remaining chunks and is rethrown here, on the calling thread.
 template <typename Body>
@@ -29,7 +30,10 @@ void parallel_for(std::size_t n, std::size_t grain, Body&& body,
   std::atomic<bool> stop{false};
   std::exception_ptr failure;
   std::mutex failure_mutex;
-#pragma omp parallel for schedule(dynamic, 1)
+  // Inside another parallel region (register_batch runs whole registrations on each core) the
+  // work stays on the calling thread: the cores are taken, and more threads than cores only
+  // spin against each other.
+#pragma omp parallel for schedule(dynamic, 1) if (!omp_in_parallel())
   for (std::size_t chunk = 0; chunk < chunks; ++chunk) {
     if (stop.load(std::memory_order_relaxed)) continue;
     try {

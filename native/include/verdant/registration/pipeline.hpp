@@ -121,4 +121,29 @@ RegistrationResult register_clouds(const PointCloud& source, const PreparedTarge
                                    const PipelineOptions& options = {},
                                    const ProgressCallback& progress = {});
 
+// One registration of a batch: the clouds must outlive the call.
+struct BatchPair {
+  const PointCloud* source = nullptr;
+  const PreparedTarget* target = nullptr;
+  PipelineOptions options;
+};
+
+// Registers independent pairs on every core at once, a whole pair on each (its own work then
+// stays on that core): for many small registrations, such as a sequence's loop closures, whose
+// serial parts would leave the second core idle. Pairs onto one target run one after another in
+// their order, since a target fills in normals as registrations need them. The results are in
+// the pairs' order and are those register_clouds gives, to the bit. Throws what the first
+// failing pair (in the pairs' order) threw, once every pair has run; std::invalid_argument for a
+// pair without a source or target.
+std::vector<RegistrationResult> register_batch(const std::vector<BatchPair>& pairs);
+
+// The share of `source` within `distance_m` of the target when moved by `T_target_source`
+// (absolute): the fitness a registration that ends near that pose reports, from one nearest
+// neighbour search for each of at most `max_points` source points spread evenly over it (2,000
+// give the share to about a percentage point). For deciding which pairs of a sequence are worth
+// registering. Throws std::invalid_argument for a transform that is not rigid, a distance that
+// is not positive or max_points 0; an empty source overlaps nothing (0).
+double overlap_at(const PointCloud& source, const PreparedTarget& target, const Eigen::Matrix4d& T_target_source,
+                  double distance_m, std::size_t max_points = 2000);
+
 }  // namespace verdant::registration
