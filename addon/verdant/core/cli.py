@@ -140,7 +140,8 @@ def _cmd_register(args: argparse.Namespace) -> int:
             raise UsageError("--initial is for one pair; a sequence needs no initial guesses")
         report = registration_stage.register_sequence_files(
             args.inputs, args.out, options, {"merged_voxel_size_m": args.merged_voxel_size,
-                                             "loops_per_frame": args.loops_per_frame},
+                                             "loops_per_frame": args.loops_per_frame,
+                                             "loop_min_fitness": args.loop_min_fitness},
             units=args.units, log=print)
         _write_report(args, report)
         for warning in report["warnings"]:
@@ -534,6 +535,12 @@ def build_parser() -> argparse.ArgumentParser:
                           metavar="N", help="with --sequence: loop closures tried per frame, onto "
                           "earlier frames it overlaps; 0 registers consecutive frames only, as "
                           "odometry does (default: %(default)s)")
+    register.add_argument("--loop-min-fitness", type=float,
+                          default=registration_stage.default_sequence_options()["loop_min_fitness"],
+                          metavar="F", help="with --sequence: register a loop closure only "
+                          "between frames that overlap this much (the share of one within 3 "
+                          "voxels of the other) at the poses found so far, and keep it only if "
+                          "its own fitness is as high (default: %(default)s)")
     register.set_defaults(command_parser=register, handler=_cmd_register)
 
     mesh_defaults = surface_stage.default_options()

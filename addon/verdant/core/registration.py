@@ -307,15 +307,21 @@ def default_sequence_options() -> dict[str, Any]:
         "estimate_overlap_below": 0.9,
         # A sequential result is kept without a global search when it overlaps this much.
         "accept_fitness": 0.7,
-        # Loop closures: pairs two or more frames apart are registered from the poses found so
-        # far and kept when they converge with this much overlap and agree with the poses.
-        "loop_min_fitness": 0.3,
+        # Loop closures: pairs two or more frames apart that overlap this much at the poses found
+        # so far are registered from those poses, and kept when they converge with this much
+        # overlap and agree with the poses.
+        "loop_min_fitness": 0.7,
         "loop_max_rotation_deg": 3.0,
         "loop_max_translation_voxels": 5.0,
         "loops_per_frame": 3,  # the earliest, a middle and the second-last overlapping frame
         "loop_max_iterations": 25,
         "merged_voxel_size_m": 0.0,  # 0: the merged cloud keeps every point
     }
+
+
+# Points of prepared sequence targets kept at once: about 100 bytes each (the index, normals and
+# neighbour lists), so about a gigabyte.
+_TARGET_CACHE_POINTS = 10_000_000
 
 
 def _np():
@@ -337,10 +343,11 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
 
     Each cloud is registered onto the one before it, from a constant-velocity guess; when that
     leaves little overlap a global search over every orientation runs instead. Pairs further
-    apart whose predicted poses overlap are registered too (loop closures), and a pose graph
-    over all kept pairs, weighted by their information matrices, gives the final poses.
-    Returns ``poses`` (one 4x4 ``T_world_frame`` per cloud), ``pairs`` (every registration
-    tried, kept or not) and ``pose_graph``. Raises :class:`NotConvergedError` when a cloud
+    apart that overlap by ``loop_min_fitness`` at the poses found so far are registered too
+    (loop closures), and a pose graph over all kept pairs, weighted by their information
+    matrices, gives the final poses. Returns ``poses`` (one 4x4 ``T_world_frame`` per cloud),
+    ``pairs`` (every registration tried, kept or not; a loop's with its ``predicted_overlap``),
+    ``loops`` (how many pairs were near, overlapping, registered and kept) and ``pose_graph``. Raises :class:`NotConvergedError` when a cloud
     cannot be joined to the ones before it.
     """
     np = _np()
@@ -353,6 +360,10 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
     seq = with_defaults(default_sequence_options(), sequence_options, "sequence")
     _integer(seq, "loops_per_frame", 0)
     _integer(seq, "loop_max_iterations", 1)
+    for key in ("estimate_overlap_below", "accept_fitness", "loop_min_fitness"):
+        _number(seq, key, 0.0, 1.0)
+    for key in ("loop_max_rotation_deg", "loop_max_translation_voxels", "merged_voxel_size_m"):
+        _number(seq, key, 0.0)
     started = time.perf_counter()
     # One voxel size for every pair (from the first cloud unless given), and every cloud reduced
     # once to the fine stage's grid: each cloud is a source once and a target several times.
@@ -372,13 +383,17 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
     edges = []
 
     # Each frame is the target of its successor and of loop closures: its index and normals are
-    # made once per run of pairs onto it (the loops go in target order), one frame at a time so
-    # that a long sequence does not hold them all.
+    # made once and kept for the loops (on TUM fr1_rpy a fifth of the loops' time went to
+    # estimating again the normals of targets made afresh), the least recently used dropped
+    # beyond a budget of points so that a long sequence does not hold them all.
     prepared: dict[int, Any] = {}
 
     def target_of(k: int) -> Any:
-        if k not in prepared:
-            prepared.clear()
+        if k in prepared:
+            prepared[k] = prepared.pop(k)  # now the most recently used
+        else:
+            while prepared and sum(len(t) for t in prepared.values()) + len(clouds[k]) > _TARGET_CACHE_POINTS:
+                del prepared[next(iter(prepared))]
             o = native_options(base)
             # The frames are on the fine grid already (above); gridding them again on a lattice
             # shifted by their own bounds merged neighbours and thinned every target (TUM
@@ -390,15 +405,32 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
     def attempt(source: int, target: int, guess: Any, global_search: bool, kind: str) -> dict[str, Any]:
         opts = dict(base, initial=guess.tolist(), global_search=global_search,
                     auto_overlap=base["auto_overlap"] or kind != "sequential")
-        if kind == "loop closure":
-            # A loop starts at the poses found so far: one that needs many steps is drifting
-            # toward a wrong match, and would be rejected anyway.
-            opts["max_iterations"] = min(opts["max_iterations"], seq["loop_max_iterations"])
         report = register(clouds[source], target_of(target), opts)
         report.update({"source": source, "target": target, "kind": kind,
                        "global_search": global_search})
         pairs.append(report)
         return report
+
+    def loop_options(guess: Any) -> dict[str, Any]:
+        # A loop starts at the poses found so far: one that needs many steps is drifting toward
+        # a wrong match, and would be rejected anyway.
+        return dict(base, initial=guess.tolist(), global_search=False, auto_overlap=True,
+                    max_iterations=min(base["max_iterations"], seq["loop_max_iterations"]))
+
+    def attempt_batch(batch: list[tuple[int, int, Any]], kind: str) -> list[dict[str, Any]]:
+        # (source, target, guess) triples, registered as loop closures on every core at once.
+        options = [loop_options(guess) for _, _, guess in batch]
+        targets = [target_of(target) for _, target, _ in batch]
+        results = _native.register_batch([clouds[source] for source, _, _ in batch], targets,
+                                         [native_options(o) for o in options])
+        out = []
+        for (source, target, _), result, effective in zip(batch, results, options):
+            report = result_report(result)
+            report.update({"method": effective["method"], "options": effective, "source": source,
+                           "target": target, "kind": kind, "global_search": False})
+            pairs.append(report)
+            out.append(report)
+        return out
 
     def keep_edge(report: dict[str, Any]) -> None:
         report["kept"] = True
@@ -434,21 +466,45 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
         say(f"  {names[i]} onto {names[i - 1]}: fitness {best['fitness']:.3f}, "
             f"RMSE {best['inlier_rmse_m'] * 1e3:.2f} mm{' (global search)' if best['global_search'] else ''}")
 
-    # Loop closures between frames whose poses put them over each other.
+    # Loop closures: pairs two or more frames apart that overlap at the poses found so far. The
+    # overlap is measured there first (1,000 nearest-neighbour searches against a registration's
+    # tens of thousands), and only pairs that would pass loop_min_fitness are registered: a pair
+    # that overlaps less seldom converges to a pose that agrees, and when it does its edge pulls
+    # the graph off (measured with every nearby pair registered and kept from 0.3, 0.5, 0.6 and
+    # 0.7 overlap: TUM fr1_rpy ATE 0.72, 0.73, 0.68 and 0.65 cm; the bunny's worst pose 0.42,
+    # 0.42, 0.39 and 0.39 deg).
     centres = [poses[k][:3, :3] @ _centroid(clouds[k]) + poses[k][:3, 3] for k in range(n)]
     sizes = [_diagonal(c) for c in clouds]
+    inlier = base["inlier_distance_m"] or 3.0 * voxel
+    nearby = sorted((j, i) for i in range(2, n) for j in range(i - 1)
+                    if np.linalg.norm(centres[i] - centres[j]) < 0.5 * (sizes[i] + sizes[j]))
+    overlaps = {(j, i): _native.overlap_at(clouds[i], target_of(j), np.linalg.inv(poses[j]) @ poses[i],
+                                           inlier, 1000)
+                for j, i in nearby}
     candidates = []
     for i in range(2, n):
-        near = [j for j in range(i - 1)
-                if np.linalg.norm(centres[i] - centres[j]) < 0.5 * (sizes[i] + sizes[j])]
+        near = [j for j in range(i - 1) if overlaps.get((j, i), 0.0) >= seq["loop_min_fitness"]]
         if len(near) > seq["loops_per_frame"]:
             # The longest spans correct the most drift; the shortest are the likeliest to hold.
             picks = np.linspace(0, len(near) - 1, seq["loops_per_frame"]).round().astype(int)
             near = [near[k] for k in sorted(set(picks.tolist()))]
         candidates += [(j, i) for j in near]
-    for j, i in sorted(candidates):
+    # The loops depend on nothing but the poses so far: they run as batches, a pair on each core
+    # (their serial parts left the second core idle a third of the time), each batch's targets
+    # within the budget of kept points.
+    candidates.sort()
+    reports = []
+    while len(reports) < len(candidates):
+        batch, held = [], set()
+        for j, i in candidates[len(reports):]:
+            if batch and j not in held and sum(len(clouds[k]) for k in held | {j}) > _TARGET_CACHE_POINTS:
+                break
+            held.add(j)
+            batch.append((j, i))
+        reports += attempt_batch([(i, j, np.linalg.inv(poses[j]) @ poses[i]) for j, i in batch], "loop closure")
+    for (j, i), report in zip(candidates, reports):
         predicted = np.linalg.inv(poses[j]) @ poses[i]
-        report = attempt(i, j, predicted, False, "loop closure")
+        report["predicted_overlap"] = overlaps[(j, i)]
         correction = np.linalg.inv(predicted) @ np.array(report["T_target_source"])
         limit = seq["loop_max_translation_voxels"] * voxel
         agrees = (_angle_deg(correction) <= seq["loop_max_rotation_deg"]
@@ -481,6 +537,10 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
         "sequential_poses": [p.tolist() for p in poses],
         "names": list(names),
         "pairs": _public(pairs),
+        "loops": {"nearby_pairs": len(nearby),
+                  "overlapping_pairs": sum(v >= seq["loop_min_fitness"] for v in overlaps.values()),
+                  "registered": len(candidates),
+                  "kept": sum(1 for p in pairs if p["kind"] == "loop closure" and p.get("kept"))},
         "pose_graph": {"edges": len(edges), "converged": graph["converged"],
                        "stop_reason": graph["stop_reason"], "iterations": graph["iterations"],
                        "initial_cost": graph["initial_cost"], "final_cost": graph["final_cost"],

@@ -257,8 +257,8 @@ def test_cli_sequence_of_overlapping_windows(tmp_path):
         rot, shift = pose_error(estimated, expected)
         assert rot < 0.1 and shift < 0.01, (rot, shift)
     assert (tmp_path / "merged.ply").is_file()
-    # Windows 0 and 2 overlap: one loop closure, unless asked for consecutive pairs only.
-    assert any(p["kind"] == "loop closure" for p in report["pairs"])
+    # Windows 0 and 2 lie near each other but share a fifth of their area: not worth a loop.
+    assert report["loops"] == {"nearby_pairs": 1, "overlapping_pairs": 0, "registered": 0, "kept": 0}
     result = verdant("register", "--sequence", *files, "--voxel-size", "0.08", "--loops-per-frame",
                      "0", "--out", tmp_path / "odometry.ply", "--json", tmp_path / "o.json")
     assert result.returncode == 0, result.stderr
@@ -271,6 +271,67 @@ def test_cli_sequence_of_overlapping_windows(tmp_path):
                      "--out", tmp_path / "bad.ply")
     assert result.returncode == 2 and "loops_per_frame must be an integer of at least 0" in result.stderr
     assert not (tmp_path / "bad.ply").exists()
+
+
+def windows(step: float, count: int) -> tuple[list, list[np.ndarray]]:
+    """Strips 4 m long of one terrain, `step` apart, each in a frame of its own (world = T file)."""
+    points = terrain(0, step * (count - 1) + 4.0, 0, 4)
+    clouds, truth = [], []
+    for k in range(count):
+        T = rigid((0.1 * k, 0, 1), 2.0 * k, (0.1 * k, 0.05 * k, 0.0))
+        window = points[(points[:, 0] >= step * k) & (points[:, 0] < step * k + 4.0)]
+        inverse = np.linalg.inv(T)
+        clouds.append(cloud(window @ inverse[:3, :3].T + inverse[:3, 3]))
+        truth.append(T)
+    return clouds, truth
+
+
+def test_sequence_registers_only_the_loops_that_overlap_enough():
+    # Strips 0.8 m apart: neighbours share 80 % of their area, two apart 60 %, three apart 40 %.
+    clouds, truth = windows(0.8, 4)
+    names = [f"w{k}" for k in range(4)]
+    options = {"voxel_size_m": 0.08}
+    report = registration.register_sequence(clouds, names, options)
+    assert report["loops"]["nearby_pairs"] == 3
+    assert report["loops"]["registered"] == 0 and report["pose_graph"]["edges"] == 3  # none at 0.7
+    lower = registration.register_sequence(clouds, names, options, {"loop_min_fitness": 0.5})
+    loops = [p for p in lower["pairs"] if p["kind"] == "loop closure"]
+    assert sorted((p["target"], p["source"]) for p in loops) == [(0, 2), (1, 3)]
+    assert lower["loops"]["overlapping_pairs"] == 2 and lower["loops"]["kept"] == 2
+    for p in loops:
+        # Measured before the registration, at the poses so far; the registration agrees.
+        assert 0.5 <= p["predicted_overlap"] < 0.8 and p["kept"], p
+        assert abs(p["fitness"] - p["predicted_overlap"]) < 0.05, p
+    for estimated, expected in zip(lower["poses"], truth):
+        rot, shift = pose_error(estimated, expected)
+        assert rot < 0.1 and shift < 0.01, (rot, shift)
+    with pytest.raises(UsageError, match="loop_min_fitness"):
+        registration.register_sequence(clouds, names, options, {"loop_min_fitness": 1.5})
+
+
+def test_a_batch_of_registrations_gives_what_each_gives_alone():
+    clouds, truth = windows(0.8, 3)
+    options = registration.check_options({"voxel_size_m": 0.08, "auto_overlap": True})
+    native = registration.native_options(options)
+    targets = [_native.RegistrationTarget(clouds[0], native), _native.RegistrationTarget(clouds[1], native)]
+    batch = _native.register_batch([clouds[1], clouds[2], clouds[2]], [targets[0], targets[1], targets[0]],
+                                   [native] * 3)
+    for result, (s, t) in zip(batch, [(1, 0), (2, 1), (2, 0)]):
+        alone = _native.register_clouds(clouds[s], _native.RegistrationTarget(clouds[t], native), native)
+        assert np.array_equal(result["T_target_source"], alone["T_target_source"])
+        assert result["fitness"] == alone["fitness"] and result["iterations"] == alone["iterations"]
+        if result["converged"]:
+            rot, shift = pose_error(result["T_target_source"], np.linalg.inv(truth[t]) @ truth[s])
+            assert rot < 0.1 and shift < 0.01, (s, t, rot, shift)
+    # Overlap at the true pose: about the shared share of the strip (80 %, 60 %), none far away.
+    for (s, t), share in [((1, 0), 0.8), ((2, 0), 0.6)]:
+        at_truth = _native.overlap_at(clouds[s], targets[t], np.linalg.inv(truth[t]) @ truth[s], 0.24)
+        assert share - 0.02 < at_truth < share + 0.1, (s, t, at_truth)
+    assert _native.overlap_at(clouds[1], targets[0], rigid((0, 0, 1), 0.0, (50, 0, 0)), 0.24) == 0.0
+    with pytest.raises(ValueError, match="as many targets and options as sources"):
+        _native.register_batch([clouds[1]], targets, [native])
+    with pytest.raises(ValueError, match="positive"):
+        _native.overlap_at(clouds[1], targets[0], np.eye(4), 0.0)
 
 
 def test_sequence_needs_two_clouds_and_no_initial(tmp_path):
@@ -364,3 +425,35 @@ def test_tum_frame_4_onto_0_stays_in_the_right_basin(method, limit_deg):
     truth = np.linalg.inv(frames[0].T_world_frame) @ frames[1].T_world_frame
     rot, shift = pose_error(report["T_target_source"], truth)
     assert rot < limit_deg and shift < 0.05, (method, rot, shift)
+
+
+def test_tum_sequence_with_loop_closures_beats_chained_odometry():
+    """The 12 fr1_rpy frames as a sequence: an ATE below Open3D's chained RGB-D odometry's
+    (1.05 cm, BENCHMARK.md), loops only where the frames overlap by loop_min_fitness, and the
+    loops' batch giving what a loop registered alone gives."""
+    from verdant.core import rgbd
+
+    sequence = rgbd.find_sequence(shared_file("tum-rgbd-fr1-rpy"))
+    calibration, _ = rgbd.calibration_for(sequence)
+    clouds = [c for _, c, _ in rgbd.frames_to_clouds(sequence, calibration, _native.RgbdOptions())]
+    names = [f.depth.name for f in sequence.frames]
+    report = registration.register_sequence(clouds, names, {"voxel_size_m": 0.02})
+    ate = registration.absolute_trajectory_error(report["poses"], [f.T_world_frame for f in sequence.frames])
+    assert ate["ate_rmse_m"] < 0.0105, ate
+    loops = [p for p in report["pairs"] if p["kind"] == "loop closure"]
+    assert report["loops"]["registered"] == len(loops) > 0 and report["loops"]["kept"] > 0
+    assert all(p["predicted_overlap"] >= 0.7 for p in loops)
+    assert report["loops"]["overlapping_pairs"] < report["loops"]["nearby_pairs"]
+    # One loop again, alone, from the same start: the same pose to the bit.
+    loop = loops[0]
+    j, i = loop["target"], loop["source"]
+    grid = _native.VoxelGridOptions()
+    grid.voxel_size_m = 0.01  # the fine grid: half the voxel
+    fine = {k: _native.voxel_grid(clouds[k], grid)[0] for k in (i, j)}
+    poses = [np.array(p) for p in report["sequential_poses"]]
+    native = registration.native_options(registration.check_options({
+        "voxel_size_m": 0.02, "fine_voxel_size_m": 0.01, "auto_overlap": True, "max_iterations": 25,
+        "initial": np.linalg.inv(poses[j]) @ poses[i]}))
+    native.reduce_target = False
+    alone = _native.register_clouds(fine[i], _native.RegistrationTarget(fine[j], native), native)
+    assert np.array_equal(alone["T_target_source"], np.array(loop["T_target_source"]))
