@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <memory>
 #include <mutex>
+#include <shared_mutex>
 #include <vector>
 
 #include "bindings.hpp"
@@ -24,7 +25,9 @@ namespace {
 struct SharedTarget {
   SharedTarget(const PointCloud& cloud, const registration::PipelineOptions& options) : target(cloud, options) {}
   registration::PreparedTarget target;
-  std::mutex busy;
+  // Registrations hold it alone (they fill in normals); overlap_at, which only reads the index,
+  // shares it.
+  std::shared_mutex busy;
 };
 
 }  // namespace
@@ -145,7 +148,7 @@ void bind_registration(py::module_& m) {
         RegistrationResult r;
         {
           py::gil_scoped_release release;
-          const std::lock_guard<std::mutex> lock(target.busy);
+          const std::unique_lock<std::shared_mutex> lock(target.busy);
           r = register_clouds(source, target.target, options, callback);
         }
         return result_dict(r);
@@ -172,7 +175,7 @@ void bind_registration(py::module_& m) {
           std::vector<SharedTarget*> held(targets.begin(), targets.end());
           std::sort(held.begin(), held.end());
           held.erase(std::unique(held.begin(), held.end()), held.end());
-          std::vector<std::unique_lock<std::mutex>> locks;
+          std::vector<std::unique_lock<std::shared_mutex>> locks;
           for (SharedTarget* t : held) locks.emplace_back(t->busy);
           results = register_batch(pairs);
         }
@@ -188,7 +191,7 @@ void bind_registration(py::module_& m) {
       [](const PointCloud& source, SharedTarget& target, const Eigen::Matrix4d& T_target_source, double distance_m,
          std::size_t max_points) {
         py::gil_scoped_release release;
-        const std::lock_guard<std::mutex> lock(target.busy);
+        const std::shared_lock<std::shared_mutex> lock(target.busy);
         return overlap_at(source, target.target, T_target_source, distance_m, max_points);
       },
       py::arg("source"), py::arg("target"), py::arg("T_target_source"), py::arg("distance_m"),

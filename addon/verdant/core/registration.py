@@ -9,10 +9,11 @@ clouds into metres, and writes reports with the keys DESIGN.md fixes.
 
 from __future__ import annotations
 
+import concurrent.futures
 import math
 import os
 import time
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 from . import ingest
 from .errors import Cancelled, UsageError, VerdantError
@@ -347,8 +348,8 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
     (loop closures), and a pose graph over all kept pairs, weighted by their information
     matrices, gives the final poses. Returns ``poses`` (one 4x4 ``T_world_frame`` per cloud),
     ``pairs`` (every registration tried, kept or not; a loop's with its ``predicted_overlap``),
-    ``loops`` (how many pairs were near, overlapping, registered and kept) and ``pose_graph``. Raises :class:`NotConvergedError` when a cloud
-    cannot be joined to the ones before it.
+    ``loops`` (how many pairs were near, overlapping, registered and kept) and ``pose_graph``.
+    Raises :class:`NotConvergedError` when a cloud cannot be joined to the ones before it.
     """
     np = _np()
     say = log or (lambda _message: None)
@@ -392,7 +393,8 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
         if k in prepared:
             prepared[k] = prepared.pop(k)  # now the most recently used
         else:
-            while prepared and sum(len(t) for t in prepared.values()) + len(clouds[k]) > _TARGET_CACHE_POINTS:
+            while prepared and (sum(len(t) for t in prepared.values()) + len(clouds[k])
+                                > _TARGET_CACHE_POINTS):
                 del prepared[next(iter(prepared))]
             o = native_options(base)
             # The frames are on the fine grid already (above); gridding them again on a lattice
@@ -431,6 +433,21 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
             pairs.append(report)
             out.append(report)
         return out
+
+    def within_budget(pending: list[tuple[int, int]]) -> Iterator[list[tuple[int, int]]]:
+        # (target, source) pairs in target order, in runs whose targets are held at once within
+        # the budget of prepared points.
+        chunk: list[tuple[int, int]] = []
+        held: set[int] = set()
+        for j, i in pending:
+            if chunk and j not in held and (sum(len(clouds[k]) for k in held) + len(clouds[j])
+                                            > _TARGET_CACHE_POINTS):
+                yield chunk
+                chunk, held = [], set()
+            held.add(j)
+            chunk.append((j, i))
+        if chunk:
+            yield chunk
 
     def keep_edge(report: dict[str, Any]) -> None:
         report["kept"] = True
@@ -478,9 +495,14 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
     inlier = base["inlier_distance_m"] or 3.0 * voxel
     nearby = sorted((j, i) for i in range(2, n) for j in range(i - 1)
                     if np.linalg.norm(centres[i] - centres[j]) < 0.5 * (sizes[i] + sizes[j]))
-    overlaps = {(j, i): _native.overlap_at(clouds[i], target_of(j), np.linalg.inv(poses[j]) @ poses[i],
-                                           inlier, 1000)
-                for j, i in nearby}
+    overlaps = {}
+    # Each measure is too small to share out, so a thread a core measures pairs side by side
+    # (the native call lets go of the interpreter).
+    with concurrent.futures.ThreadPoolExecutor(max(1, os.cpu_count() or 1)) as pool:
+        for chunk in within_budget(nearby):
+            gate = [(clouds[i], target_of(j), np.linalg.inv(poses[j]) @ poses[i]) for j, i in chunk]
+            measured = pool.map(lambda g: _native.overlap_at(*g, inlier, 1000), gate)
+            overlaps.update(zip(chunk, measured))
     candidates = []
     for i in range(2, n):
         near = [j for j in range(i - 1) if overlaps.get((j, i), 0.0) >= seq["loop_min_fitness"]]
@@ -494,14 +516,9 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
     # within the budget of kept points.
     candidates.sort()
     reports = []
-    while len(reports) < len(candidates):
-        batch, held = [], set()
-        for j, i in candidates[len(reports):]:
-            if batch and j not in held and sum(len(clouds[k]) for k in held | {j}) > _TARGET_CACHE_POINTS:
-                break
-            held.add(j)
-            batch.append((j, i))
-        reports += attempt_batch([(i, j, np.linalg.inv(poses[j]) @ poses[i]) for j, i in batch], "loop closure")
+    for batch in within_budget(candidates):
+        reports += attempt_batch([(i, j, np.linalg.inv(poses[j]) @ poses[i]) for j, i in batch],
+                                 "loop closure")
     for (j, i), report in zip(candidates, reports):
         predicted = np.linalg.inv(poses[j]) @ poses[i]
         report["predicted_overlap"] = overlaps[(j, i)]

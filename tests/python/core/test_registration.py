@@ -309,15 +309,29 @@ def test_sequence_registers_only_the_loops_that_overlap_enough():
         registration.register_sequence(clouds, names, options, {"loop_min_fitness": 1.5})
 
 
+def test_a_sequence_within_a_small_target_budget_gives_the_same_poses(monkeypatch):
+    # Targets dropped and made again, loops in runs of one target: only the memory changes.
+    clouds, _ = windows(0.8, 4)
+    names = [f"w{k}" for k in range(4)]
+    args = (clouds, names, {"voxel_size_m": 0.08}, {"loop_min_fitness": 0.5})
+    kept = registration.register_sequence(*args)
+    monkeypatch.setattr(registration, "_TARGET_CACHE_POINTS", 1)
+    dropped = registration.register_sequence(*args)
+    assert dropped["loops"] == kept["loops"] and kept["loops"]["registered"] == 2
+    for a, b in zip(kept["poses"], dropped["poses"]):
+        assert np.array_equal(np.array(a), np.array(b))
+
+
 def test_a_batch_of_registrations_gives_what_each_gives_alone():
     clouds, truth = windows(0.8, 3)
     options = registration.check_options({"voxel_size_m": 0.08, "auto_overlap": True})
     native = registration.native_options(options)
-    targets = [_native.RegistrationTarget(clouds[0], native), _native.RegistrationTarget(clouds[1], native)]
-    batch = _native.register_batch([clouds[1], clouds[2], clouds[2]], [targets[0], targets[1], targets[0]],
-                                   [native] * 3)
+    targets = [_native.RegistrationTarget(c, native) for c in clouds[:2]]
+    batch = _native.register_batch([clouds[1], clouds[2], clouds[2]],
+                                   [targets[0], targets[1], targets[0]], [native] * 3)
     for result, (s, t) in zip(batch, [(1, 0), (2, 1), (2, 0)]):
-        alone = _native.register_clouds(clouds[s], _native.RegistrationTarget(clouds[t], native), native)
+        alone = _native.register_clouds(clouds[s], _native.RegistrationTarget(clouds[t], native),
+                                        native)
         assert np.array_equal(result["T_target_source"], alone["T_target_source"])
         assert result["fitness"] == alone["fitness"] and result["iterations"] == alone["iterations"]
         if result["converged"]:
@@ -325,7 +339,8 @@ def test_a_batch_of_registrations_gives_what_each_gives_alone():
             assert rot < 0.1 and shift < 0.01, (s, t, rot, shift)
     # Overlap at the true pose: about the shared share of the strip (80 %, 60 %), none far away.
     for (s, t), share in [((1, 0), 0.8), ((2, 0), 0.6)]:
-        at_truth = _native.overlap_at(clouds[s], targets[t], np.linalg.inv(truth[t]) @ truth[s], 0.24)
+        at_truth = _native.overlap_at(clouds[s], targets[t], np.linalg.inv(truth[t]) @ truth[s],
+                                      0.24)
         assert share - 0.02 < at_truth < share + 0.1, (s, t, at_truth)
     assert _native.overlap_at(clouds[1], targets[0], rigid((0, 0, 1), 0.0, (50, 0, 0)), 0.24) == 0.0
     with pytest.raises(ValueError, match="as many targets and options as sources"):
@@ -438,7 +453,8 @@ def test_tum_sequence_with_loop_closures_beats_chained_odometry():
     clouds = [c for _, c, _ in rgbd.frames_to_clouds(sequence, calibration, _native.RgbdOptions())]
     names = [f.depth.name for f in sequence.frames]
     report = registration.register_sequence(clouds, names, {"voxel_size_m": 0.02})
-    ate = registration.absolute_trajectory_error(report["poses"], [f.T_world_frame for f in sequence.frames])
+    truth = [f.T_world_frame for f in sequence.frames]
+    ate = registration.absolute_trajectory_error(report["poses"], truth)
     assert ate["ate_rmse_m"] < 0.0105, ate
     loops = [p for p in report["pairs"] if p["kind"] == "loop closure"]
     assert report["loops"]["registered"] == len(loops) > 0 and report["loops"]["kept"] > 0

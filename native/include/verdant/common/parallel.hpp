@@ -26,6 +26,13 @@ void parallel_for(std::size_t n, std::size_t grain, Body&& body,
   if (n == 0) return;
   grain = std::max<std::size_t>(grain, 1);
   const std::size_t chunks = (n + grain - 1) / grain;
+  if (chunks == 1) {
+    // One chunk: no team to start and join (a registration has many such small loops: NDT's
+    // coarse levels, a few thousand correspondences).
+    body(std::size_t{0}, n);
+    if (progress != nullptr) progress->update(1.0);
+    return;
+  }
   std::atomic<std::size_t> done{0};
   std::atomic<bool> stop{false};
   std::exception_ptr failure;
