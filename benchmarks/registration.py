@@ -187,6 +187,18 @@ def _pair_benchmarks(bench: Bench, o3d, pairs: list[Pair]) -> list[dict[str, Any
         report = result["report"]
         accuracy.append({"case": pair.case, "contender": BASELINE, "converged": report["converged"],
                          **_evaluate(o3d, pair, np.array(report["T_target_source"]))})
+        # The stock pipeline's own metric and grid: point-to-point ICP on the coarse voxel grid,
+        # which is what the evaluation below measures (the default's point-to-plane on half the
+        # voxel is not, so on the Kinect pairs it can lose by a fraction of a millimetre there).
+        as_pcl = dict(options, icp_metric="point-to-point", fine_voxel_size_m=pair.voxel)
+        name = f"{BASELINE}, point-to-point on the {pair.voxel * 1e3:g} mm grid"
+
+        def ours_as_pcl():
+            result["as_pcl"] = registration.register(pair.source, pair.target, as_pcl)
+
+        bench.add(pair.case, name, len(pair.source), time_python(ours_as_pcl, bench.repeat))
+        accuracy.append({"case": pair.case, "contender": name, "converged": result["as_pcl"]["converged"],
+                         **_evaluate(o3d, pair, np.array(result["as_pcl"]["T_target_source"]))})
         for name, impl in (("Verdant (C++)", "verdant"), ("stock PCL 1.13 (C++)", "pcl")):
             out = time_program([program, impl, pair.source_path, pair.target_path, pair.voxel,
                                 bench.repeat])
