@@ -16,10 +16,10 @@ namespace verdant {
 // Number of threads parallel work uses: OpenMP's default (all cores, or OMP_NUM_THREADS).
 inline int worker_count() { return omp_get_max_threads(); }
 
-// Runs body(begin, end) over [0, n) in chunks of `grain` on every core (on the calling thread
-// alone when it is already one of a parallel region's). The calling thread also
-// reports progress and so may be the one that learns of a cancellation; an exception from any
-// chunk stops the remaining chunks and is rethrown here, on the calling thread.
+// Runs body(begin, end) over [0, n) in chunks of `grain` on every core, or on the calling thread
+// alone when that is already one of a parallel region's. The calling thread also reports
+// progress and so may be the one that learns of a cancellation; an exception from any chunk
+// stops the remaining chunks and is rethrown here, on the calling thread.
 template <typename Body>
 void parallel_for(std::size_t n, std::size_t grain, Body&& body,
                   ProgressReporter* progress = nullptr) {
