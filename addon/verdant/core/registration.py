@@ -313,7 +313,12 @@ def default_sequence_options() -> dict[str, Any]:
         # overlap and agree with the poses.
         "loop_min_fitness": 0.7,
         "loop_max_rotation_deg": 3.0,
-        "loop_max_translation_voxels": 5.0,
+        # A loop starts at the poses so far, so it moves them by the drift over its span; one that
+        # moves them by voxels has slid along a weakly constrained direction instead (the demo's
+        # 40-frame walk kept loops off by 23-40 cm with fitness above 0.9; ATE 22.7 cm with 5
+        # voxels allowed, 9.4 cm with 2, as its consecutive pairs alone; TUM and the bunny
+        # unchanged).
+        "loop_max_translation_voxels": 2.0,
         "loops_per_frame": 3,  # the earliest, a middle and the second-last overlapping frame
         "loop_max_iterations": 25,
         "merged_voxel_size_m": 0.0,  # 0: the merged cloud keeps every point

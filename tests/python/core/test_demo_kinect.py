@@ -123,3 +123,22 @@ def test_a_bad_placement_is_refused_clearly(survey, tmp_path):
     with pytest.raises(SceneError, match="T_world_frame"):
         pipeline.run(_scene(survey, tmp_path, bad))
     assert not (tmp_path / "out" / "register" / "kinect_walk.ply").exists()
+
+
+def test_loop_closures_do_not_pull_the_walk_off_its_chain(tmp_path):
+    # 16 frames over two fifths of the walk: the lawn lets a loop slide along it by several
+    # voxels at high fitness; such loops are rejected as disagreeing, so the pose graph ends at
+    # least as close to the truth as the consecutive pairs alone (with 5 voxels allowed, as
+    # before: 0.9 cm against the chain's 0.5).
+    demo_site.generate(tmp_path, seed=5, density_per_m2=20.0, kinect_frames=16, kinect_span=0.4)
+    from verdant.core import registration
+
+    clouds, names, truth = registration.load_sequence([tmp_path / "kinect_walk"])
+    walk = registration.register_sequence(clouds, names, {"voxel_size_m": 0.08})
+    assert walk["loops"]["kept"] > 0
+    graph = registration.absolute_trajectory_error(walk["poses"], truth)["ate_rmse_m"]
+    chain = registration.absolute_trajectory_error(walk["sequential_poses"], truth)["ate_rmse_m"]
+    assert graph <= chain + 0.001, (graph, chain)
+    for pair in walk["pairs"]:
+        if pair["kind"] == "loop closure" and pair.get("kept"):
+            assert pair["fitness"] >= 0.7
