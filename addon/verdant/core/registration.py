@@ -409,9 +409,10 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
             prepared[k] = _native.RegistrationTarget(clouds[k], o)
         return prepared[k]
 
-    def attempt(source: int, target: int, guess: Any, global_search: bool, kind: str) -> dict[str, Any]:
+    def attempt(source: int, target: int, guess: Any, global_search: bool, kind: str,
+                **override: Any) -> dict[str, Any]:
         opts = dict(base, initial=guess.tolist(), global_search=global_search,
-                    auto_overlap=base["auto_overlap"] or kind != "sequential")
+                    auto_overlap=base["auto_overlap"] or kind != "sequential", **override)
         report = register(clouds[source], target_of(target), opts)
         report.update({"source": source, "target": target, "kind": kind,
                        "global_search": global_search})
@@ -478,6 +479,24 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
                             retry.endswith("global search"), retry)
             if (found["converged"], found["alignment_score"]) > (best["converged"], best["alignment_score"]):
                 best = found
+        if best["degenerate"] and not best["global_search"] and base["method"] != "icp":
+            # The data leave a direction free (a lawn, a wall): along it NDT's coarse levels drift
+            # from the guess with nothing to pull them back, and the scores of poses that differ
+            # there differ by noise. ICP alone from the guess stays near it; of the converged
+            # poses that overlap as well to within a point of fitness, the one whose source
+            # centroid lies nearest where the guess puts it is kept (the prior decides where the
+            # data cannot; Zhang, Kaess & Singh 2016 keep the prior along such directions too).
+            found = attempt(i, i - 1, guess, False, "sequential, degenerate: ICP from the guess",
+                            method="icp")
+            tried = [r for r in (best, found) if r["converged"]]
+            if tried:
+                top = max(r["fitness"] for r in tried)
+                c = np.append(_centroid(clouds[i]), 1.0)
+
+                def off_guess(r: dict[str, Any]) -> float:
+                    return float(np.linalg.norm((np.array(r["T_target_source"]) - guess) @ c))
+
+                best = min((r for r in tried if r["fitness"] >= top - 0.01), key=off_guess)
         if not best["converged"]:
             raise NotConvergedError(
                 f"{names[i]} could not be registered onto {names[i - 1]}: {best['stop_reason']}; "

@@ -142,3 +142,29 @@ def test_loop_closures_do_not_pull_the_walk_off_its_chain(tmp_path):
     for pair in walk["pairs"]:
         if pair["kind"] == "loop closure" and pair.get("kept"):
             assert pair["fitness"] >= 0.7
+
+
+def test_a_pair_that_leaves_a_direction_free_keeps_the_guess_along_it(tmp_path):
+    # The last five frames of the demo's 40-frame walk, the same bytes: frame 38 looks at ground
+    # that leaves one translation free, and NDT from the constant-velocity guess (1 cm off) slid
+    # 36 cm along it at fitness 0.96. ICP from the guess is tried too, and of the poses that
+    # overlap as well the one nearest the guess is kept.
+    from verdant.core import registration
+
+    demo_kinect.generate_walk(tmp_path / "walk", demo_site.DemoSite(), demo_site.SITE_ORIGIN,
+                              40, 7, first=35)
+    clouds, names, truth = registration.load_sequence([tmp_path / "walk"])
+    assert len(clouds) == 5
+    walk = registration.register_sequence(clouds, names, {"voxel_size_m": 0.08},
+                                          {"loops_per_frame": 0})
+    again = [p for p in walk["pairs"] if p["kind"] == "sequential, degenerate: ICP from the guess"]
+    assert again and all(p["degenerate"] and p["weak_directions"] for p in again)
+    for pair in walk["pairs"]:
+        if pair.get("kept"):
+            true = np.linalg.inv(truth[pair["target"]]) @ truth[pair["source"]]
+            error = np.linalg.inv(true) @ np.array(pair["T_target_source"])
+            assert np.linalg.norm(error[:3, 3]) < 0.05, (pair["kind"], pair["source"])
+    assert registration.absolute_trajectory_error(walk["poses"], truth)["ate_rmse_m"] < 0.03
+    with pytest.raises(ValueError, match="from frame 39 of 40"):
+        demo_kinect.generate_walk(tmp_path / "bad", demo_site.DemoSite(), demo_site.SITE_ORIGIN,
+                                  40, 7, first=39)
