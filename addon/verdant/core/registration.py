@@ -413,7 +413,11 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
                 **override: Any) -> dict[str, Any]:
         opts = dict(base, initial=guess.tolist(), global_search=global_search,
                     auto_overlap=base["auto_overlap"] or kind != "sequential", **override)
-        report = register(clouds[source], target_of(target), opts)
+        return record(register(clouds[source], target_of(target), opts), source, target, kind,
+                      global_search)
+
+    def record(report: dict[str, Any], source: int, target: int, kind: str,
+               global_search: bool) -> dict[str, Any]:
         report.update({"source": source, "target": target, "kind": kind,
                        "global_search": global_search})
         pairs.append(report)
@@ -425,19 +429,16 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
         return dict(base, initial=guess.tolist(), global_search=False, auto_overlap=True,
                     max_iterations=min(base["max_iterations"], seq["loop_max_iterations"]))
 
-    def attempt_batch(batch: list[tuple[int, int, Any]], kind: str) -> list[dict[str, Any]]:
-        # (source, target, guess) triples, registered as loop closures on every core at once.
-        options = [loop_options(guess) for _, _, guess in batch]
-        targets = [target_of(target) for _, target, _ in batch]
-        results = _native.register_batch([clouds[source] for source, _, _ in batch], targets,
+    def register_loops(batch: list[tuple[int, int]]) -> list[dict[str, Any]]:
+        # (target, source) pairs, registered as loop closures on every core at once.
+        options = [loop_options(predicted[pair]) for pair in batch]
+        results = _native.register_batch([clouds[i] for _, i in batch],
+                                         [target_of(j) for j, _ in batch],
                                          [native_options(o) for o in options])
         out = []
-        for (source, target, _), result, effective in zip(batch, results, options):
-            report = result_report(result)
-            report.update({"method": effective["method"], "options": effective, "source": source,
-                           "target": target, "kind": kind, "global_search": False})
-            pairs.append(report)
-            out.append(report)
+        for (j, i), result, effective in zip(batch, results, options):
+            report = dict(result_report(result), method=effective["method"], options=effective)
+            out.append(record(report, i, j, "loop closure", False))
         return out
 
     def within_budget(pending: list[tuple[int, int]]) -> Iterator[list[tuple[int, int]]]:
@@ -519,12 +520,13 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
     inlier = base["inlier_distance_m"] or 3.0 * voxel
     nearby = sorted((j, i) for i in range(2, n) for j in range(i - 1)
                     if np.linalg.norm(centres[i] - centres[j]) < 0.5 * (sizes[i] + sizes[j]))
+    predicted = {(j, i): np.linalg.inv(poses[j]) @ poses[i] for j, i in nearby}
     overlaps = {}
     # Each measure is too small to share out, so a thread a core measures pairs side by side
     # (the native call lets go of the interpreter).
     with concurrent.futures.ThreadPoolExecutor(max(1, os.cpu_count() or 1)) as pool:
         for chunk in within_budget(nearby):
-            gate = [(clouds[i], target_of(j), np.linalg.inv(poses[j]) @ poses[i]) for j, i in chunk]
+            gate = [(clouds[i], target_of(j), predicted[(j, i)]) for j, i in chunk]
             measured = pool.map(lambda g: _native.overlap_at(*g, inlier, 1000), gate)
             overlaps.update(zip(chunk, measured))
     candidates = []
@@ -541,12 +543,10 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
     candidates.sort()
     reports = []
     for batch in within_budget(candidates):
-        reports += attempt_batch([(i, j, np.linalg.inv(poses[j]) @ poses[i]) for j, i in batch],
-                                 "loop closure")
+        reports += register_loops(batch)
     for (j, i), report in zip(candidates, reports):
-        predicted = np.linalg.inv(poses[j]) @ poses[i]
         report["predicted_overlap"] = overlaps[(j, i)]
-        correction = np.linalg.inv(predicted) @ np.array(report["T_target_source"])
+        correction = np.linalg.inv(predicted[(j, i)]) @ np.array(report["T_target_source"])
         limit = seq["loop_max_translation_voxels"] * voxel
         agrees = (_angle_deg(correction) <= seq["loop_max_rotation_deg"]
                   and np.linalg.norm(correction[:3, 3]) <= limit)
