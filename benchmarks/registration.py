@@ -12,7 +12,8 @@ and 50 iterations + ICP with the trimmed rejector at 0.95, 20 iterations), Open3
 ICP (5 voxels, 50 iterations) and Open3D FPFH + RANSAC + point-to-plane ICP (its tutorial's
 global pipeline). Each peer's time includes its own voxel grid, as ours does.
 
-Sequences: the six bunny scans (`register --sequence`, no guesses; each pose against bun.conf)
+Sequences: the six bunny scans (`register --sequence`, no guesses; each pose against bun.conf,
+and how far multi-view ICP by Verdant and by Open3D moves the published poses themselves)
 and the 12 TUM fr1_rpy frames (ATE after rigid alignment against groundtruth.txt) beside Open3D's
 RGB-D odometry (hybrid term) chained over the same frames.
 
@@ -265,6 +266,55 @@ def _bunny_sequence(bench: Bench) -> dict[str, Any]:
     return {"case": case, "ms": ms, "poses": errors, "pose_graph_edges": report["pose_graph"]["edges"]}
 
 
+def _bunny_fixed_point(o3d, rounds: int = 3) -> dict[str, Any]:
+    """How far the data's own optimum lies from bun.conf: every scan but bun000 registered in turn
+    onto the union of the other five at their current poses (multi-view ICP, Bergevin et al.
+    1996), starting at the published poses, by Verdant and by Open3D's point-to-plane ICP. Were
+    the published poses the data's optimum, neither would move them; what they drift to bounds
+    from below what any registration of these scans can reach against bun.conf."""
+    from verdant import _native
+    from verdant.core import registration
+
+    bunny = data_dir() / "stanford-bunny-scans"
+    names = ["bun000.ply", "bun045.ply", "bun090.ply", "bun180.ply", "bun270.ply", "bun315.ply"]
+    truth = [bunny_truth(n) for n in names]
+    grid = _native.VoxelGridOptions()
+    grid.voxel_size_m = 0.001  # the sequence's fine grid at 2 mm voxels
+    clouds = [_native.voxel_grid(registration.load(bunny / n)[0], grid)[0] for n in names]
+
+    def posed(cloud: Any, pose: np.ndarray) -> Any:
+        copy, _ = _native.merge_clouds([cloud])
+        _native.transform_cloud(copy, pose)
+        return copy
+
+    ours = [t.copy() for t in truth]
+    for _ in range(rounds):
+        for k in range(1, len(names)):
+            union, _ = _native.merge_clouds([posed(clouds[j], ours[j]) for j in range(len(names)) if j != k])
+            result = registration.register(clouds[k], union, {
+                "voxel_size_m": 0.002, "method": "icp", "auto_overlap": True, "initial": ours[k].tolist()})
+            ours[k] = np.array(result["T_target_source"])
+    pcds = []
+    for cloud in clouds:
+        pcd = _o3d_cloud(o3d, cloud, np.zeros(3))
+        pcd.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(16))
+        pcds.append(pcd)
+    reg = o3d.pipelines.registration
+    theirs = [t.copy() for t in truth]
+    for _ in range(rounds):
+        for k in range(1, len(names)):
+            union = o3d.geometry.PointCloud()
+            for j in range(len(names)):
+                if j != k:
+                    union += o3d.geometry.PointCloud(pcds[j]).transform(theirs[j])
+            theirs[k] = reg.registration_icp(
+                pcds[k], union, 0.002, theirs[k], reg.TransformationEstimationPointToPlane(),
+                reg.ICPConvergenceCriteria(max_iteration=100)).transformation
+    return {"rounds": rounds, "scans": [
+        {"scan": n, "verdant_drift_deg": pose_error(a, t)[0], "open3d_drift_deg": pose_error(b, t)[0]}
+        for n, a, b, t in zip(names, ours, theirs, truth)]}
+
+
 def _tum(bench: Bench, o3d) -> dict[str, Any]:
     from verdant.core import registration, rgbd
     from verdant import _native
@@ -430,6 +480,7 @@ def run(bench: Bench) -> None:
         accuracy = _pair_benchmarks(bench, o3d, pairs)
     known = _pcl_known_answer(bench)
     bunny = _bunny_sequence(bench)
+    bunny["fixed_point"] = _bunny_fixed_point(o3d)
     tum = _tum(bench, o3d)
     paper = _paper_tables(bench, pairs)
     claims = paper_claims(paper)
@@ -443,6 +494,10 @@ def run(bench: Bench) -> None:
     bench.log(f"\nBunny sequence ({bunny['ms']:.0f} ms, {bunny['pose_graph_edges']} pose-graph edges):")
     for p in bunny["poses"]:
         bench.log(f"  {p['scan']}: {p['rotation_error_deg']:.3f} deg, {p['translation_error_mm']:.3f} mm")
+    fixed = bunny["fixed_point"]
+    bench.log(f"  multi-view ICP from the published poses, {fixed['rounds']} rounds (drift in degrees): "
+              + ", ".join(f"{p['scan']} {p['verdant_drift_deg']:.3f} (Open3D {p['open3d_drift_deg']:.3f})"
+                          for p in fixed["scans"][1:]))
     bench.log(f"\nTUM fr1_rpy, {tum['frames']} frames: Verdant ATE {tum['verdant']['ate_rmse_cm']:.2f} cm, "
               f"{tum['verdant']['ms_per_frame']:.0f} ms/frame (consecutive pairs only: "
               f"{tum['verdant_consecutive']['ate_rmse_cm']:.2f} cm, "

@@ -49,13 +49,17 @@ struct PipelineOptions {
   double fine_voxel_size_m = 0.0;
   bool fine_on_full_source = false;
   // The fine stage's voxel grid thinned uniformly (every n-th point: the grid is in cell order)
-  // to at most this many points, when it has more. Beyond a few ten thousand the pose gains
-  // nothing measurable while the cost grows with every point: a Kinect frame's 5 mm grid has
-  // 68,000 points, and thinned to 20,000 the grabber pairs' inlier RMSE moved by 0.001 and
-  // 0.02 mm for a third of the fine stage's and the evaluation's time (the bunny's 20,749 points
-  // barely change: 0.080 degrees from the truth against 0.079). 0: no cap. The full source
-  // (fine_on_full_source) is never thinned.
-  std::size_t fine_max_points = 20000;
+  // to at most this many points, when it has more. Beyond ten thousand the pose gains nothing
+  // measurable while the cost grows with every point, most of it the target normals of the
+  // first iteration's matches (about a microsecond each): a Kinect frame's 5 mm grid has 68,000
+  // points. Measured from 20,000 to 10,000: TUM fr1_rpy ATE 0.719 -> 0.704 cm from consecutive
+  // pairs and 0.654 -> 0.667 with loops, for a third less of its fine stage's time; bun045 onto
+  // bun000 0.080 degrees either way, the bunny sequence's worst poses 0.375 and 0.220 -> 0.384
+  // and 0.249; the grabber pairs' inlier RMSE (1 cm grids) 4.321 and 4.726 -> 4.321 and 4.741
+  // mm; the demo's Kinect walk unchanged (its frames have fewer points). At 5,000 the bunny
+  // sequence and the walk lost more (270 at 0.29 degrees, walk ATE 4.3 -> 4.6 cm). 0: no cap.
+  // The full source (fine_on_full_source) is never thinned.
+  std::size_t fine_max_points = 10000;
   // Index the target on the fine stage's voxel grid rather than at full resolution (unless the
   // fine stage runs on the full source).
   bool reduce_target = true;
