@@ -5,6 +5,7 @@ add_executable(verdant_tests
   common/test_file.cpp
   common/test_grid_knn.cpp
   common/test_kdtree.cpp
+  common/test_memory.cpp
   common/test_morton_tree.cpp
   common/test_parallel.cpp
   common/test_point_cloud.cpp

@@ -71,7 +71,7 @@ std::vector<std::uint32_t> morton_order(const Eigen::Vector3f* points, std::size
   // LSD radix sort, 16 bits a pass, over the bits some key uses: stable, so equal keys keep
   // the input order.
   constexpr std::size_t kBuckets = 1 << 16;
-  std::vector<std::size_t> count(kBuckets);
+  ScratchVector<std::size_t> count(kBuckets);  // half a megabyte: kept for the next call
   for (int shift = 0; shift < 63 && (any >> shift) != 0; shift += 16) {
     std::fill(count.begin(), count.end(), 0);
     for (const Entry& e : entries) ++count[(e.key >> shift) & (kBuckets - 1)];

@@ -11,6 +11,7 @@
 #include <limits>
 #include <numeric>
 #include <stdexcept>
+#include <vector>
 
 #include "verdant/common/errors.hpp"
 #include "verdant/common/parallel.hpp"
@@ -83,20 +84,37 @@ Eigen::Matrix4d solve_point_to_point(const Buffer<Eigen::Vector3f>& source, cons
 // small rotation w and translation v, with residual ((R s + t) - q) . n.
 Eigen::Matrix4d solve_point_to_plane(const Buffer<Eigen::Vector3f>& source, const Target& target,
                                      const Eigen::Matrix4d& T, const Pair* pairs, std::size_t n) {
-  Eigen::Matrix<double, 6, 6> A = Eigen::Matrix<double, 6, 6>::Zero();
-  Eigen::Matrix<double, 6, 1> b = Eigen::Matrix<double, 6, 1>::Zero();
   const Eigen::Matrix3d R = T.block<3, 3>(0, 0);
   const Eigen::Vector3d t = T.block<3, 1>(0, 3);
-  for (std::size_t k = 0; k < n; ++k) {
-    const Eigen::Vector3d nq = target.normals()[pairs[k].target].cast<double>();
-    if (nq.squaredNorm() < 0.5) continue;  // unknown normal
-    const Eigen::Vector3d s = R * source[pairs[k].source].cast<double>() + t;
-    const Eigen::Vector3d q = target.points()[pairs[k].target].cast<double>();
-    Eigen::Matrix<double, 6, 1> J;
-    J << s.cross(nq), nq;
-    const double r = (s - q).dot(nq);
-    A.noalias() += J * J.transpose();
-    b.noalias() -= J * r;
+  // Sums per fixed chunk, added in chunk order: on both cores, and the same bits on one.
+  constexpr std::size_t kChunk = 2048;
+  const std::size_t chunks = (n + kChunk - 1) / kChunk;
+  struct Sums {
+    Eigen::Matrix<double, 6, 6> A = Eigen::Matrix<double, 6, 6>::Zero();
+    Eigen::Matrix<double, 6, 1> b = Eigen::Matrix<double, 6, 1>::Zero();
+  };
+  std::vector<Sums> partial(chunks);
+  parallel_for(chunks, 1, [&](std::size_t first, std::size_t last) {
+    for (std::size_t c = first; c < last; ++c) {
+      Sums& sums = partial[c];
+      for (std::size_t k = c * kChunk; k < std::min(n, (c + 1) * kChunk); ++k) {
+        const Eigen::Vector3d nq = target.normals()[pairs[k].target].cast<double>();
+        if (nq.squaredNorm() < 0.5) continue;  // unknown normal
+        const Eigen::Vector3d s = R * source[pairs[k].source].cast<double>() + t;
+        const Eigen::Vector3d q = target.points()[pairs[k].target].cast<double>();
+        Eigen::Matrix<double, 6, 1> J;
+        J << s.cross(nq), nq;
+        const double r = (s - q).dot(nq);
+        sums.A.noalias() += J * J.transpose();
+        sums.b.noalias() -= J * r;
+      }
+    }
+  });
+  Eigen::Matrix<double, 6, 6> A = Eigen::Matrix<double, 6, 6>::Zero();
+  Eigen::Matrix<double, 6, 1> b = Eigen::Matrix<double, 6, 1>::Zero();
+  for (const Sums& sums : partial) {
+    A += sums.A;
+    b += sums.b;
   }
   const Eigen::Matrix<double, 6, 1> x = A.ldlt().solve(b);
   if (!x.allFinite()) return T;

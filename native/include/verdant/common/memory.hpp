@@ -5,6 +5,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <mutex>
 #include <new>
 #include <type_traits>
 #include <utility>
@@ -27,20 +28,90 @@ inline void advise_huge_pages(const void* data, std::size_t bytes) {
   if (end > begin) ::madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
 }
 
+namespace detail {
+
+// Large blocks freed by HugePageAllocator, kept for the next allocation of the same size: an
+// algorithm that runs again (the next frame of a sequence, the next level of a pyramid) finds
+// its buffers mapped and touched already. Unmapped and mapped afresh, a Kinect frame's
+// registration paid 12 us for each of a few thousand page faults (TUM fr1_rpy: 36.8 -> 31.2 ms a
+// frame with glibc told to keep its memory, which is the same effect for its own blocks).
+// Bounded: blocks above kMaxBlock are never kept (their faults are small beside the work on
+// them), nor any beyond kCapacity in all, so the process holds at most that much unused.
+class BlockCache {
+ public:
+  static constexpr std::size_t kMaxBlock = std::size_t{32} << 20;
+  static constexpr std::size_t kCapacity = std::size_t{128} << 20;
+
+  // Never destroyed: containers in static storage may free their blocks after it would be.
+  static BlockCache& instance() {
+    static BlockCache* cache = new BlockCache;
+    return *cache;
+  }
+  // A kept block of exactly `size` bytes, or nullptr.
+  void* take(std::size_t size) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    // The most recently freed first: its pages are the likeliest still in the caches.
+    for (std::size_t k = blocks_.size(); k-- > 0;) {
+      if (blocks_[k].second == size) {
+        void* block = blocks_[k].first;
+        blocks_.erase(blocks_.begin() + static_cast<std::ptrdiff_t>(k));
+        cached_ -= size;
+        return block;
+      }
+    }
+    return nullptr;
+  }
+  // Keeps the block and returns true, or returns false (the caller unmaps it).
+  bool give(void* block, std::size_t size) {
+    if (size > kMaxBlock) return false;
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (cached_ + size > kCapacity) return false;
+    blocks_.emplace_back(block, size);
+    cached_ += size;
+    return true;
+  }
+  std::size_t cached_bytes() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return cached_;
+  }
+  // Unmaps every kept block (memory back to the system, e.g. after a large job).
+  void release() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    for (const auto& [block, size] : blocks_) ::munmap(block, size);
+    blocks_.clear();
+    cached_ = 0;
+  }
+
+ private:
+  std::mutex mutex_;
+  std::vector<std::pair<void*, std::size_t>> blocks_;  // a few dozen: a scan is quicker than a map
+  std::size_t cached_ = 0;
+};
+
+}  // namespace detail
+
 // An allocator for large buffers: allocations of 1 MiB and more are whole 2 MiB-aligned
-// mappings advised for huge pages, smaller ones come from operator new.
+// mappings advised for huge pages, those from 128 KiB mappings of the next power of two, and
+// both are kept for reuse when freed (detail::BlockCache); smaller ones come from operator new.
 template <typename T>
 class HugePageAllocator {
  public:
   using value_type = T;
+
   HugePageAllocator() = default;
   template <typename U>
   HugePageAllocator(const HugePageAllocator<U>&) {}
 
   T* allocate(std::size_t n) {
     const std::size_t bytes = n * sizeof(T);
-    if (bytes < kThreshold) return static_cast<T*>(::operator new(bytes));
-    const std::size_t size = round_up(bytes);
+    if (bytes < kMapped) return static_cast<T*>(::operator new(bytes));
+    const std::size_t size = block_size(bytes);
+    if (void* kept = detail::BlockCache::instance().take(size)) return static_cast<T*>(kept);
+    if (size < kThreshold) {
+      void* raw = ::mmap(nullptr, size, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+      if (raw == MAP_FAILED) throw std::bad_alloc();
+      return static_cast<T*>(raw);
+    }
     // Over-map by one huge page, then unmap the ends so that what remains is aligned.
     void* raw =
         ::mmap(nullptr, size + kHuge, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
@@ -56,11 +127,12 @@ class HugePageAllocator {
 
   void deallocate(T* p, std::size_t n) noexcept {
     const std::size_t bytes = n * sizeof(T);
-    if (bytes < kThreshold) {
+    if (bytes < kMapped) {
       ::operator delete(p);
-    } else {
-      ::munmap(p, round_up(bytes));
+      return;
     }
+    const std::size_t size = block_size(bytes);
+    if (!detail::BlockCache::instance().give(p, size)) ::munmap(p, size);
   }
 
   template <typename U>
@@ -74,9 +146,17 @@ class HugePageAllocator {
 
  private:
   static constexpr std::size_t kHuge = std::size_t{2} << 20;
+  // glibc's own mmap threshold: below it operator new reuses its heap.
+  static constexpr std::size_t kMapped = std::size_t{128} << 10;
   // From 1 MiB a whole huge page (at most 1 MiB spare) is cheaper than 256 small faults.
   static constexpr std::size_t kThreshold = std::size_t{1} << 20;
-  static std::size_t round_up(std::size_t bytes) { return (bytes + kHuge - 1) & ~(kHuge - 1); }
+  // Sizes in classes, so that a block freed fits the next request of about its size.
+  static std::size_t block_size(std::size_t bytes) {
+    if (bytes >= kThreshold) return (bytes + kHuge - 1) & ~(kHuge - 1);
+    std::size_t size = kMapped;
+    while (size < bytes) size *= 2;
+    return size;
+  }
 };
 
 // Large scratch arrays inside the algorithms.

@@ -61,8 +61,10 @@ class Target {
   mutable std::vector<std::uint8_t> known_;  // 1 once normals_[i] holds its estimate
   // Each point's k nearest (itself first) and its squared k-th distance, where the normals'
   // estimation found k of them; 0 where not (yet) listed.
-  mutable std::vector<std::uint32_t> neighbours_;
-  mutable std::vector<float> kth_;
+  // In huge pages: a Kinect frame's lists take megabytes, and zeroing them in small pages took
+  // a page fault per 4 KiB (TUM fr1_rpy: 320 faults a frame fewer, 35.0 -> 32.7 ms a frame).
+  mutable Buffer<std::uint32_t> neighbours_;
+  mutable Buffer<float> kth_;
 };
 
 // The source's points moved by `moved` (absolute, e.g. the initial guess) into the target's
