@@ -32,10 +32,10 @@ namespace detail {
 
 // Large blocks freed by HugePageAllocator, kept for the next allocation of the same size: an
 // algorithm that runs again (the next frame of a sequence, the next level of a pyramid) finds
-// its buffers mapped and touched already. Unmapped and mapped afresh, a Kinect frame's
-// registration paid 12 us for each of a few thousand page faults (TUM fr1_rpy: 36.8 -> 31.2 ms a
-// frame with glibc told to keep its memory, which is the same effect for its own blocks).
-// Bounded: blocks above kMaxBlock are never kept (their faults are small beside the work on
+// its buffers mapped and touched already. Unmapped and mapped afresh, they cost a page fault
+// per page touched again (12 us each on these machines): TUM fr1_rpy's consecutive pairs took
+// 32.7 ms a frame without the cache and 28.0 with it (27,400 -> 21,000 faults over five runs,
+// as many as with glibc told by MALLOC_MMAP_THRESHOLD_ to keep its own memory). Bounded: blocks above kMaxBlock are never kept (their faults are small beside the work on
 // them), nor any beyond kCapacity in all, so the process holds at most that much unused.
 class BlockCache {
  public:
