@@ -290,9 +290,11 @@ def _bunny_fixed_point(o3d, rounds: int = 3) -> dict[str, Any]:
     ours = [t.copy() for t in truth]
     for _ in range(rounds):
         for k in range(1, len(names)):
-            union, _ = _native.merge_clouds([posed(clouds[j], ours[j]) for j in range(len(names)) if j != k])
+            others = [posed(clouds[j], ours[j]) for j in range(len(names)) if j != k]
+            union, _ = _native.merge_clouds(others)
             result = registration.register(clouds[k], union, {
-                "voxel_size_m": 0.002, "method": "icp", "auto_overlap": True, "initial": ours[k].tolist()})
+                "voxel_size_m": 0.002, "method": "icp", "auto_overlap": True,
+                "initial": ours[k].tolist()})
             ours[k] = np.array(result["T_target_source"])
     pcds = []
     for cloud in clouds:
@@ -311,7 +313,8 @@ def _bunny_fixed_point(o3d, rounds: int = 3) -> dict[str, Any]:
                 pcds[k], union, 0.002, theirs[k], reg.TransformationEstimationPointToPlane(),
                 reg.ICPConvergenceCriteria(max_iteration=100)).transformation
     return {"rounds": rounds, "scans": [
-        {"scan": n, "verdant_drift_deg": pose_error(a, t)[0], "open3d_drift_deg": pose_error(b, t)[0]}
+        {"scan": n, "verdant_drift_deg": pose_error(a, t)[0],
+         "open3d_drift_deg": pose_error(b, t)[0]}
         for n, a, b, t in zip(names, ours, theirs, truth)]}
 
 
@@ -495,9 +498,10 @@ def run(bench: Bench) -> None:
     for p in bunny["poses"]:
         bench.log(f"  {p['scan']}: {p['rotation_error_deg']:.3f} deg, {p['translation_error_mm']:.3f} mm")
     fixed = bunny["fixed_point"]
-    bench.log(f"  multi-view ICP from the published poses, {fixed['rounds']} rounds (drift in degrees): "
-              + ", ".join(f"{p['scan']} {p['verdant_drift_deg']:.3f} (Open3D {p['open3d_drift_deg']:.3f})"
-                          for p in fixed["scans"][1:]))
+    bench.log(f"  multi-view ICP from the published poses, {fixed['rounds']} rounds (drift in "
+              "degrees): " + ", ".join(f"{p['scan']} {p['verdant_drift_deg']:.3f} "
+                                       f"(Open3D {p['open3d_drift_deg']:.3f})"
+                                       for p in fixed["scans"][1:]))
     bench.log(f"\nTUM fr1_rpy, {tum['frames']} frames: Verdant ATE {tum['verdant']['ate_rmse_cm']:.2f} cm, "
               f"{tum['verdant']['ms_per_frame']:.0f} ms/frame (consecutive pairs only: "
               f"{tum['verdant_consecutive']['ate_rmse_cm']:.2f} cm, "
