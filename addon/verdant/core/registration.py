@@ -210,11 +210,13 @@ def register(source: PointCloud, target: Any, options: dict[str, Any] | None = N
     :func:`prepare_target` made for these options). Returns the report; check ``converged``
     before using ``T_target_source``."""
     effective = check_options(options)
-    result = _native.register_clouds(source, target, native_options(effective), progress)
-    report = result_report(result)
-    report["method"] = effective["method"]
-    report["options"] = effective
-    return report
+    return _report(_native.register_clouds(source, target, native_options(effective), progress),
+                   effective)
+
+
+def _report(result: Any, effective: dict[str, Any]) -> dict[str, Any]:
+    """The report of a native result registered with the checked options ``effective``."""
+    return dict(result_report(result), method=effective["method"], options=effective)
 
 
 def prepare_target(cloud: PointCloud, options: dict[str, Any] | None = None) -> Any:
@@ -435,11 +437,8 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
         results = _native.register_batch([clouds[i] for _, i in batch],
                                          [target_of(j) for j, _ in batch],
                                          [native_options(o) for o in options])
-        out = []
-        for (j, i), result, effective in zip(batch, results, options):
-            report = dict(result_report(result), method=effective["method"], options=effective)
-            out.append(record(report, i, j, "loop closure", False))
-        return out
+        return [record(_report(result, effective), i, j, "loop closure", False)
+                for (j, i), result, effective in zip(batch, results, options)]
 
     def within_budget(pending: list[tuple[int, int]]) -> Iterator[list[tuple[int, int]]]:
         # (target, source) pairs in target order, in runs whose targets are held at once within

@@ -49,6 +49,15 @@ Method method_from_string(const std::string& name) {
 
 namespace {
 
+// At most `count` of the points, every n-th: an even spread, not a prefix (a scan's order follows
+// its sweep, and a voxel grid's its cells, so a prefix is one corner).
+Buffer<Eigen::Vector3f> evenly(const Buffer<Eigen::Vector3f>& points, std::size_t count) {
+  const std::size_t n = std::min(count, points.size());
+  Buffer<Eigen::Vector3f> out(n);
+  for (std::size_t k = 0; k < n; ++k) out[k] = points[k * points.size() / n];
+  return out;
+}
+
 double ms_since(std::chrono::steady_clock::time_point t) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t).count();
 }
@@ -375,16 +384,11 @@ double overlap_at(const PointCloud& source, const PreparedTarget& target, const 
   if (max_points == 0) throw std::invalid_argument("max_points must be at least 1");
   source.check_consistent();
   if (source.empty()) return 0.0;
-  // An even spread, not the first points: a scan's order follows its sweep, so a prefix is one
-  // corner of it.
   PointCloud sample;
   sample.origin = source.origin;
-  const std::size_t n = std::min(max_points, source.size());
-  sample.points.resize(n);
-  for (std::size_t k = 0; k < n; ++k) {
-    const Eigen::Vector3f& p = source.points[k * source.size() / n];
+  sample.points = evenly(source.points, max_points);
+  for (const auto& p : sample.points) {
     if (!p.allFinite()) throw std::invalid_argument("the source cloud has non-finite points; ingest drops them");
-    sample.points[k] = p;
   }
   const Buffer<Eigen::Vector3f> local = to_target_frame(sample, target.index().origin(), T_target_source);
   return fitness_at(local, target.index(), Eigen::Matrix4d::Identity(), distance_m);
@@ -430,11 +434,7 @@ RegistrationResult register_prepared(const PointCloud& source, const PreparedTar
       grid.voxel_size_m = fine_voxel;
       p.fine = preprocess::voxel_grid(local_source, grid).cloud;
       const std::size_t cap = options.fine_max_points;
-      if (cap > 0 && p.fine.size() > cap) {
-        Buffer<Eigen::Vector3f> kept(cap);
-        for (std::size_t k = 0; k < cap; ++k) kept[k] = p.fine.points[k * p.fine.size() / cap];
-        p.fine.points = std::move(kept);
-      }
+      if (cap > 0 && p.fine.size() > cap) p.fine.points = evenly(p.fine.points, cap);
     }
   }
   const double grid_ms = ms_since(stage);
