@@ -96,7 +96,8 @@ Eigen::Matrix4d solve_point_to_plane(const Buffer<Eigen::Vector3f>& source, cons
   std::vector<Sums> partial(chunks);
   parallel_for(chunks, 1, [&](std::size_t first, std::size_t last) {
     for (std::size_t c = first; c < last; ++c) {
-      Sums& sums = partial[c];
+      // In locals, stored once: neighbouring chunks' sums share a cache line (see ndt.cpp).
+      Sums sums;
       for (std::size_t k = c * kChunk; k < std::min(n, (c + 1) * kChunk); ++k) {
         const Eigen::Vector3d nq = target.normals()[pairs[k].target].cast<double>();
         if (nq.squaredNorm() < 0.5) continue;  // unknown normal
@@ -108,6 +109,7 @@ Eigen::Matrix4d solve_point_to_plane(const Buffer<Eigen::Vector3f>& source, cons
         sums.A.noalias() += J * J.transpose();
         sums.b.noalias() -= J * r;
       }
+      partial[c] = sums;
     }
   });
   Eigen::Matrix<double, 6, 6> A = Eigen::Matrix<double, 6, 6>::Zero();

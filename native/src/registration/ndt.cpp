@@ -132,7 +132,12 @@ Derivatives derivatives(const Buffer<Eigen::Vector3f>& source, const VoxelGaussi
   static const Eigen::Vector3i kNeighbours[7] = {{0, 0, 0}, {1, 0, 0}, {-1, 0, 0}, {0, 1, 0},
                                                  {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
   parallel_for(source.size(), kGrain, [&](std::size_t begin, std::size_t end) {
-    Derivatives& local = partial[begin / kGrain];
+    // Summed in locals and stored once: the chunks' partial sums lie side by side, and adding into
+    // them point by point had the two cores writing one cache line (NDT's levels then ran no
+    // faster on two cores than on one).
+    double score = 0.0;
+    std::size_t matched_total = 0;
+    Vector6d gradient = Vector6d::Zero();
     Eigen::Matrix3d Hww = Eigen::Matrix3d::Zero(), Hwv = Eigen::Matrix3d::Zero(), Hvv = Eigen::Matrix3d::Zero();
     // The grids NDT sees are in cell order: consecutive points mostly share their cell, and so
     // its six neighbours' lookups.
@@ -162,9 +167,9 @@ Derivatives derivatives(const Buffer<Eigen::Vector3f>& source, const VoxelGaussi
         const double exponent = 0.5 * gauss.d2 * q.dot(Cq);
         if (!(exponent < 28.0)) continue;  // exp(-28) < 1e-12: no pull, skip the exp
         const double e = std::exp(-exponent);
-        ++local.matched;
+        ++matched_total;
         matched = true;
-        local.score += gauss.d1 * e;
+        score += gauss.d1 * e;
         const double f = -gauss.d1 * gauss.d2 * e;  // > 0
         b.noalias() += f * Cq;
         if (need_hessian) {
@@ -173,8 +178,8 @@ Derivatives derivatives(const Buffer<Eigen::Vector3f>& source, const VoxelGaussi
         }
       }
       if (!matched) continue;
-      local.gradient.head<3>() += y.cross(b);
-      local.gradient.tail<3>() += b;
+      gradient.head<3>() += y.cross(b);
+      gradient.tail<3>() += b;
       if (need_hessian) {
         // [y]x A, column by column, and -[y]x A [y]x = -([y]x A) [y]x, row by row (u [y]x = -(y x u^T)^T).
         Eigen::Matrix3d yA;
@@ -188,6 +193,10 @@ Derivatives derivatives(const Buffer<Eigen::Vector3f>& source, const VoxelGaussi
         Hvv += A;
       }
     }
+    Derivatives& local = partial[begin / kGrain];
+    local.score = score;
+    local.matched = matched_total;
+    local.gradient = gradient;
     if (need_hessian) {
       local.hessian.topLeftCorner<3, 3>() = Hww;
       local.hessian.topRightCorner<3, 3>() = Hwv;
