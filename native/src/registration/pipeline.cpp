@@ -4,9 +4,10 @@
 #include <Eigen/LU>
 #include <algorithm>
 #include <chrono>
-#include <cstdio>
-#include <memory>
 #include <cmath>
+#include <cstdio>
+#include <exception>
+#include <memory>
 #include <stdexcept>
 #include <unordered_map>
 
@@ -280,9 +281,22 @@ void check_options(const PipelineOptions& options) {
   }
 }
 
+// The source in the target's frame at the pipeline's resolutions: every point, the coarse
+// stage's voxel grid and the fine stage's.
+struct SourceLevels {
+  Buffer<Eigen::Vector3f> local;
+  PointCloud reduced, fine;
+  double grid_ms = 0.0;
+};
+
+SourceLevels source_levels(const PointCloud& source, const Eigen::Vector3d& target_origin, double voxel,
+                           double fine_voxel, const PipelineOptions& options);
+
+// `ready`: the source's levels when they were made beside the target's preparation (null: made
+// here); `side_by_side_ms` the wall time of that.
 RegistrationResult register_prepared(const PointCloud& source, const PreparedTarget& target,
                                      const PipelineOptions& options, const ProgressCallback& progress,
-                                     std::chrono::steady_clock::time_point start);
+                                     std::chrono::steady_clock::time_point start, SourceLevels* ready = nullptr);
 
 }  // namespace
 
@@ -321,8 +335,41 @@ RegistrationResult register_clouds(const PointCloud& source, const PointCloud& t
   const auto start = std::chrono::steady_clock::now();
   require_points(source, "source", 10);
   check_rigid(options.initial, "the initial guess");
-  const PreparedTarget prepared(target, options);
-  return register_prepared(source, prepared, options, progress, start);
+  if (!(options.voxel_size_m > 0) || omp_in_parallel() || worker_count() < 2) {
+    const PreparedTarget prepared(target, options);
+    return register_prepared(source, prepared, options, progress, start);
+  }
+  // With the voxel given, the source's voxel grids do not wait for the target: the two are made
+  // side by side, one on each core. Each is mostly serial (its radix sort, the target's tree),
+  // and on a Kinect pair they were a third of the registration.
+  check_options(options);
+  const double fine_voxel = options.fine_voxel_size_m > 0 ? options.fine_voxel_size_m : 0.5 * options.voxel_size_m;
+  std::unique_ptr<PreparedTarget> prepared;
+  SourceLevels levels;
+  std::exception_ptr target_failure, source_failure;
+#pragma omp parallel sections num_threads(2)
+  {
+#pragma omp section
+    {
+      try {
+        prepared = std::make_unique<PreparedTarget>(target, options);
+      } catch (...) {
+        target_failure = std::current_exception();
+      }
+    }
+#pragma omp section
+    {
+      try {
+        levels = source_levels(source, target.origin, options.voxel_size_m, fine_voxel, options);
+      } catch (...) {
+        source_failure = std::current_exception();
+      }
+    }
+  }
+  // The target's complaint first, as when the two run one after the other.
+  if (target_failure) std::rethrow_exception(target_failure);
+  if (source_failure) std::rethrow_exception(source_failure);
+  return register_prepared(source, *prepared, options, progress, start, &levels);
 }
 
 RegistrationResult register_clouds(const PointCloud& source, const PreparedTarget& target,
@@ -396,12 +443,8 @@ double overlap_at(const PointCloud& source, const PreparedTarget& target, const 
 
 namespace {
 
-RegistrationResult register_prepared(const PointCloud& source, const PreparedTarget& target,
-                                     const PipelineOptions& options, const ProgressCallback& progress,
-                                     std::chrono::steady_clock::time_point start) {
-  const Target& index = target.index();
-  const double voxel = target.voxel_m();
-  const double fine_voxel = target.fine_voxel_m();
+SourceLevels source_levels(const PointCloud& source, const Eigen::Vector3d& target_origin, double voxel,
+                           double fine_voxel, const PipelineOptions& options) {
   {
     // A voxel larger than the whole source leaves one point: nothing to register.
     const Bounds b = source.bounds();
@@ -410,35 +453,54 @@ RegistrationResult register_prepared(const PointCloud& source, const PreparedTar
                                   std::to_string((b.max - b.min).maxCoeff()) + " m across); use a smaller voxel");
     }
   }
-  const double radius = target.radius_m();
+  SourceLevels levels;
   // The source starts where the guess puts it (a global search ignores the guess): the stages
   // run from the identity and their result is composed with the guess at the end.
   const Eigen::Matrix4d guess = options.global_search ? Eigen::Matrix4d::Identity() : options.initial;
-  Prepared p{index, target.cloud(), voxel, radius, to_target_frame(source, index.origin(), guess), {}, {}};
-  const double prepare_ms = ms_since(start);
 
   // The paper's downsampling: a voxel grid of the source for the coarse stage, and a finer one
   // for the fine stage (the paper applies M1 to the full source; half the voxel keeps its
   // precision for a fraction of the correspondences).
-  auto stage = std::chrono::steady_clock::now();
-  {
-    PointCloud local_source;
-    local_source.points = p.source_local;
-    preprocess::VoxelGridOptions grid;
-    grid.voxel_size_m = voxel;
-    // The coarse grid from the points, not from the fine grid's centroids: that saved 60 M of a
-    // Kinect pair's 777 M instructions, but on TUM frame 4 onto 0 it moved NDT into the wrong
-    // basin (37 degrees off, converged, against 1.5 from the points' grid).
-    p.reduced = preprocess::voxel_grid(local_source, grid).cloud;
-    if (!options.fine_on_full_source) {
-      grid.voxel_size_m = fine_voxel;
-      p.fine = preprocess::voxel_grid(local_source, grid).cloud;
-      const std::size_t cap = options.fine_max_points;
-      if (cap > 0 && p.fine.size() > cap) p.fine.points = evenly(p.fine.points, cap);
-    }
+  const auto stage = std::chrono::steady_clock::now();
+  PointCloud local_source;  // lent the points for the grids, then handed back
+  local_source.points = to_target_frame(source, target_origin, guess);
+  preprocess::VoxelGridOptions grid;
+  grid.voxel_size_m = voxel;
+  // The coarse grid from the points, not from the fine grid's centroids: that saved 60 M of a
+  // Kinect pair's 777 M instructions, but on TUM frame 4 onto 0 it moved NDT into the wrong
+  // basin (37 degrees off, converged, against 1.5 from the points' grid).
+  levels.reduced = preprocess::voxel_grid(local_source, grid).cloud;
+  if (!options.fine_on_full_source) {
+    grid.voxel_size_m = fine_voxel;
+    levels.fine = preprocess::voxel_grid(local_source, grid).cloud;
+    const std::size_t cap = options.fine_max_points;
+    if (cap > 0 && levels.fine.size() > cap) levels.fine.points = evenly(levels.fine.points, cap);
   }
-  const double grid_ms = ms_since(stage);
+  levels.local = std::move(local_source.points);
+  levels.grid_ms = ms_since(stage);
+  return levels;
+}
+
+RegistrationResult register_prepared(const PointCloud& source, const PreparedTarget& target,
+                                     const PipelineOptions& options, const ProgressCallback& progress,
+                                     std::chrono::steady_clock::time_point start, SourceLevels* ready) {
+  const Target& index = target.index();
+  const double voxel = target.voxel_m();
+  SourceLevels made;
+  if (ready == nullptr) made = source_levels(source, index.origin(), voxel, target.fine_voxel_m(), options);
+  SourceLevels& levels = ready != nullptr ? *ready : made;
+  // Side by side, the target's preparation and the source's grids are one span of wall time.
+  const double prepare_ms = ready != nullptr ? ms_since(start) : ms_since(start) - levels.grid_ms;
+  const Eigen::Matrix4d guess = options.global_search ? Eigen::Matrix4d::Identity() : options.initial;
+  Prepared p{index, target.cloud(), voxel, target.radius_m(), std::move(levels.local), std::move(levels.reduced),
+             std::move(levels.fine)};
   std::vector<std::string> log;
+  if (ready != nullptr) {
+    char line[160];
+    std::snprintf(line, sizeof(line), "target and source grids side by side: %.1f ms (the source's grids %.1f ms)",
+                  prepare_ms, levels.grid_ms);
+    log.push_back(line);
+  }
   log.push_back("voxel grid " + std::to_string(voxel) + " m: " + std::to_string(source.size()) + " -> " +
                 std::to_string(p.reduced.size()) + " points");
 
@@ -447,7 +509,8 @@ RegistrationResult register_prepared(const PointCloud& source, const PreparedTar
                                   : run_stages(p, options, Eigen::Matrix4d::Identity(), progress);
   result.stages.insert(result.stages.begin(), log.begin(), log.end());
   result.timings_ms["prepare"] = prepare_ms;
-  result.timings_ms["voxel_grid"] = grid_ms;
+  // Side by side, "prepare" holds the source's grids too (the stages' log gives their share).
+  if (ready == nullptr) result.timings_ms["voxel_grid"] = levels.grid_ms;
   // The information matrix is of perturbations on the target's side, which the guess, composed on
   // the source's side, leaves as they are.
   result.T_target_source = absolute_transform(result.T_target_source, index.origin()) * guess;

@@ -10,6 +10,7 @@
 
 #include "registration/clouds.hpp"
 #include "support/test_support.hpp"
+#include "verdant/common/parallel.hpp"
 #include "verdant/io/cloud_io.hpp"
 
 namespace verdant::registration {
@@ -235,7 +236,12 @@ TEST(Pipeline, APreparedTargetGivesTheSameResultEachTime) {
   const PointCloud source = transformed(terrain(15000, 26, -1.0f, 1.0f, 0.001f), truth.inverse());
   PipelineOptions o;
   o.voxel_size_m = 0.04;
+  // With the voxel given, the target and the source's grids are made side by side (on two
+  // cores): the same bits as the prepared target's path, which makes them one after the other.
   const auto direct = register_clouds(source, target, o);
+  if (worker_count() >= 2) {
+    EXPECT_NE(direct.stages.front().find("side by side"), std::string::npos) << direct.stages.front();
+  }
   const PreparedTarget prepared(target, o);
   EXPECT_TRUE(prepared.reduced());
   EXPECT_DOUBLE_EQ(prepared.voxel_m(), 0.04);
@@ -375,6 +381,9 @@ TEST(Pipeline, BadInputGetsAClearError) {
   PointCloud coincident;
   for (int i = 0; i < 50; ++i) coincident.points.emplace_back(1.0f, 2.0f, 3.0f);
   EXPECT_NE(error_of(good, coincident).find("coincide"), std::string::npos);
+  // Both clouds at fault while they are prepared side by side: the target's error, as when the
+  // target is prepared first.
+  EXPECT_NE(error_of(good, coincident, huge).find("coincide"), std::string::npos);
 }
 
 // Real scans. The Stanford ground truth (bun.conf, see the data's SOURCE.md) gives the pose of
