@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <memory>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -28,8 +29,10 @@ struct Cell {
 
 class VoxelGaussians {
  public:
+  // The index grows as cells come: sized for a quarter of the points up front, a coarse level of
+  // a few dozen cells zeroed half a megabyte, page by page.
   VoxelGaussians(const Target& target, double resolution, std::size_t min_points)
-      : inverse_resolution_(1.0 / resolution), index_(target.size() / 4) {
+      : inverse_resolution_(1.0 / resolution), index_(std::min<std::size_t>(target.size() / 4, 1024)) {
     struct Sum {
       std::size_t n = 0;
       Eigen::Vector3d s = Eigen::Vector3d::Zero();
@@ -269,10 +272,22 @@ RegistrationResult ndt(const Buffer<Eigen::Vector3f>& source, const Target& targ
   result.T_target_source = initial;
   ProgressReporter progress(progress_callback);
   const int cap = options.convergence.max_iterations;
+  // Every level's Gaussians at once, a level on each core: they do not depend on the pose, and
+  // each build is one serial pass over the target (on a Kinect pair the four took 3 ms, a
+  // quarter of NDT).
+  std::vector<std::unique_ptr<VoxelGaussians>> grids(levels.size());
+  std::vector<double> build_ms(levels.size());
+  parallel_for(levels.size(), 1, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t level = begin; level < end; ++level) {
+      const auto build_start = std::chrono::steady_clock::now();
+      grids[level] = std::make_unique<VoxelGaussians>(target, levels[level], options.min_points_per_voxel);
+      build_ms[level] =
+          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - build_start).count();
+    }
+  });
   for (std::size_t level = 0; level < levels.size(); ++level) {
     const auto level_start = std::chrono::steady_clock::now();
-    const VoxelGaussians grid(target, levels[level], options.min_points_per_voxel);
-    const double build_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - level_start).count();
+    const VoxelGaussians& grid = *grids[level];
     if (grid.size() == 0) {
       result.stages.push_back("NDT at " + std::to_string(levels[level]) + " m: no voxel with enough points");
       continue;
@@ -363,11 +378,11 @@ RegistrationResult ndt(const Buffer<Eigen::Vector3f>& source, const Target& targ
       break;
     }
     result.converged = level_converged;
-    char timing[96];
-    std::snprintf(timing, sizeof(timing), " (%zu points, %zu voxels: %.1f ms, of which %.1f building)", points->size(),
-                  grid.size(),
+    char timing[128];
+    std::snprintf(timing, sizeof(timing), " (%zu points, %zu voxels: %.1f ms, and %.1f building beforehand)",
+                  points->size(), grid.size(),
                   std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - level_start).count(),
-                  build_ms);
+                  build_ms[level]);
     result.stages.push_back("NDT at " + std::to_string(levels[level]) + " m: " + std::to_string(iteration) +
                             " iterations, " + (level_converged ? "converged" : "iteration cap") + timing);
   }
