@@ -35,15 +35,21 @@ void correspond(const Buffer<Eigen::Vector3f>& source, const Target& target, con
   const Eigen::Matrix3f R = T.block<3, 3>(0, 0).cast<float>();
   const Eigen::Vector3f t = T.block<3, 1>(0, 3).cast<float>();
   parallel_for(source.size(), 2048, [&](std::size_t begin, std::size_t end) {
-    // Without a last match, the previous point's match stands in: the sources are voxel grids in
-    // cell order, so consecutive points lie close and so do their matches, and the target's
-    // walk starts there. Either way the hint only speeds the search; the answer is the nearest
-    // point.
-    std::uint32_t previous = std::numeric_limits<std::uint32_t>::max();
+    // Without a last match, the previous point's match stands in when that point lies within two
+    // target spacings: the sources are voxel grids in cell order, so consecutive points mostly
+    // lie close and so do their matches. A start a few centimetres off (a thinned grid keeps
+    // every seventh cell) made the tree's search slower than no start at all (0.88 against 0.57
+    // us a query on a Kinect frame). Either way the hint only speeds the search; the answer is
+    // the nearest point.
+    constexpr std::uint32_t kNone = std::numeric_limits<std::uint32_t>::max();
+    std::uint32_t previous = kNone;
+    Eigen::Vector3f previous_x = Eigen::Vector3f::Constant(std::numeric_limits<float>::infinity());
+    const auto near = static_cast<float>(4.0 * target.spacing() * target.spacing());
     for (std::size_t i = begin; i < end; ++i) {
       const Eigen::Vector3f x = R * source[i] + t;
-      std::uint32_t hint = hints != nullptr ? (*hints)[i] : previous;
-      if (hint >= target.size()) hint = previous;
+      std::uint32_t hint = hints != nullptr ? (*hints)[i] : kNone;
+      if (hint >= target.size()) hint = (x - previous_x).squaredNorm() < near ? previous : kNone;
+      previous_x = x;
       const auto [j, d] = target.nearest(x, hint);
       pairs[i] = {static_cast<std::uint32_t>(i), j, d};
       previous = j;
