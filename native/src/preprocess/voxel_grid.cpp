@@ -8,8 +8,11 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "verdant/common/memory.hpp"
 #include "verdant/common/parallel.hpp"
@@ -50,39 +53,18 @@ int bits_for(std::uint64_t n) {
   return std::max(bits, 1);
 }
 
-}  // namespace
-
-VoxelGridResult voxel_grid(const PointCloud& cloud, const VoxelGridOptions& options,
-                           const ProgressCallback& progress_callback) {
-  const auto start = std::chrono::steady_clock::now();
-  cloud.check_consistent();
-  const double v = options.voxel_size_m;
-  if (!std::isfinite(v) || v <= 0.0) {
-    throw std::invalid_argument("voxel size must be finite and positive, got " + std::to_string(v));
-  }
-  if (options.min_points_per_voxel == 0) {
-    throw std::invalid_argument("min_points_per_voxel must be at least 1");
-  }
-  VoxelGridResult result;
-  result.input_points = cloud.size();
-  result.cloud.origin = cloud.origin;
-  result.cloud.sensor_pose = cloud.sensor_pose;
-  if (cloud.empty()) return result;
-  if (cloud.size() >= std::numeric_limits<std::uint32_t>::max()) {
-    throw std::invalid_argument("voxel_grid takes at most 4 billion points");
-  }
-
-  // Bounds, both cores: per-part boxes, then their union.
-  const std::size_t parts = static_cast<std::size_t>(std::max(1, worker_count())) * 4;
-  const std::size_t part = (cloud.size() + parts - 1) / parts;
-  std::vector<Eigen::Vector3f> part_lo(parts, cloud.points.front()), part_hi = part_lo;
+// The points' bounding box, on every core in `parts` parts; throws for a non-finite point.
+std::pair<Eigen::Vector3f, Eigen::Vector3f> bounds_of(const Eigen::Vector3f* points, std::size_t n,
+                                                      std::size_t parts) {
+  const std::size_t part = (n + parts - 1) / parts;
+  std::vector<Eigen::Vector3f> part_lo(parts, points[0]), part_hi = part_lo;
   std::vector<std::uint8_t> part_bad(parts, 0);
   parallel_for(parts, 1, [&](std::size_t begin, std::size_t end) {
     for (std::size_t t = begin; t < end; ++t) {
       Eigen::Vector3f a = part_lo[t], b = part_hi[t];
       bool finite = true;
-      for (std::size_t i = t * part, e = std::min(cloud.size(), (t + 1) * part); i < e; ++i) {
-        const Eigen::Vector3f& p = cloud.points[i];
+      for (std::size_t i = t * part, e = std::min(n, (t + 1) * part); i < e; ++i) {
+        const Eigen::Vector3f& p = points[i];
         finite &= p.allFinite();
         a = a.cwiseMin(p);
         b = b.cwiseMax(p);
@@ -100,7 +82,22 @@ VoxelGridResult voxel_grid(const PointCloud& cloud, const VoxelGridOptions& opti
     lo = lo.cwiseMin(part_lo[t]);
     hi = hi.cwiseMax(part_hi[t]);
   }
+  return {lo, hi};
+}
+
+// Voxels along each axis of a grid of edge v from lo over the box, and the bits of each axis's
+// part of a key (x above y above z).
+struct Keys {
   std::array<std::uint64_t, 3> dims{};
+  int bx = 0, by = 0, bz = 0;
+  int bits() const { return bx + by + bz; }
+  std::uint64_t pack(std::uint64_t x, std::uint64_t y, std::uint64_t z) const {
+    return (x << (by + bz)) | (y << bz) | z;
+  }
+};
+
+Keys keys_for(const Eigen::Vector3f& lo, const Eigen::Vector3f& hi, double v) {
+  Keys keys;
   for (int k = 0; k < 3; ++k) {
     const double cells = std::floor((static_cast<double>(hi[k]) - lo[k]) / v) + 1.0;
     if (cells > static_cast<double>(kAxisLimit)) {
@@ -111,33 +108,77 @@ VoxelGridResult voxel_grid(const PointCloud& cloud, const VoxelGridOptions& opti
           std::to_string(static_cast<long long>(cells)) +
           " voxels; at most 2097152); use a larger voxel or crop the cloud");
     }
-    dims[static_cast<std::size_t>(k)] = static_cast<std::uint64_t>(cells);
+    keys.dims[static_cast<std::size_t>(k)] = static_cast<std::uint64_t>(cells);
   }
-  const int bx = bits_for(dims[0]), by = bits_for(dims[1]), bz = bits_for(dims[2]);
+  keys.bx = bits_for(keys.dims[0]);
+  keys.by = bits_for(keys.dims[1]);
+  keys.bz = bits_for(keys.dims[2]);
+  return keys;
+}
 
-  ProgressReporter progress(progress_callback);
-  const std::size_t n = cloud.size();
-  const int key_bits = bx + by + bz;
-  const int index_bits = bits_for(n);
+// The voxel of p along axis k: truncation is the floor, as p - lo >= 0.
+std::uint64_t cell_of(const Eigen::Vector3f& p, const Eigen::Vector3f& lo, double inv, const Keys& keys, int k) {
+  const auto c = static_cast<std::uint64_t>((static_cast<double>(p[k]) - lo[k]) * inv);
+  return std::min<std::uint64_t>(c, keys.dims[static_cast<std::size_t>(k)] - 1);
+}
+
+void check_voxel(double v) {
+  if (!std::isfinite(v) || v <= 0.0) {
+    throw std::invalid_argument("voxel size must be finite and positive, got " + std::to_string(v));
+  }
+}
+
+void check_key_bits(const Keys& keys, int index_bits, double v, std::size_t n) {
   // One 64-bit word per point, the voxel key above the point index: half the memory traffic of
   // (key, index) pairs. A grid of more than 2^(64 - index bits) voxels does not fit.
-  if (key_bits + index_bits > 64) {
+  if (keys.bits() + index_bits > 64) {
     throw std::invalid_argument("voxel size " + std::to_string(v) + " makes a grid of 2^" +
-                                std::to_string(key_bits) + " voxels for " + std::to_string(n) +
+                                std::to_string(keys.bits()) + " voxels for " + std::to_string(n) +
                                 " points, more than one pass can key; use a larger "
                                 "voxel or split the cloud into tiles");
   }
+}
+
+}  // namespace
+
+VoxelGridResult voxel_grid(const PointCloud& cloud, const VoxelGridOptions& options,
+                           const ProgressCallback& progress_callback) {
+  const auto start = std::chrono::steady_clock::now();
+  cloud.check_consistent();
+  const double v = options.voxel_size_m;
+  check_voxel(v);
+  if (options.min_points_per_voxel == 0) {
+    throw std::invalid_argument("min_points_per_voxel must be at least 1");
+  }
+  VoxelGridResult result;
+  result.input_points = cloud.size();
+  result.cloud.origin = cloud.origin;
+  result.cloud.sensor_pose = cloud.sensor_pose;
+  if (cloud.empty()) return result;
+  if (cloud.size() >= std::numeric_limits<std::uint32_t>::max()) {
+    throw std::invalid_argument("voxel_grid takes at most 4 billion points");
+  }
+
+  // Bounds, both cores: per-part boxes, then their union.
+  const std::size_t parts = static_cast<std::size_t>(std::max(1, worker_count())) * 4;
+  const std::size_t part = (cloud.size() + parts - 1) / parts;
+  const auto box = bounds_of(cloud.points.data(), cloud.size(), parts);
+  const Eigen::Vector3f lo = box.first, hi = box.second;
+  const Keys keys = keys_for(lo, hi, v);
+
+  ProgressReporter progress(progress_callback);
+  const std::size_t n = cloud.size();
+  const int key_bits = keys.bits();
+  const int index_bits = bits_for(n);
+  check_key_bits(keys, index_bits, v, n);
   const std::uint64_t index_mask = (std::uint64_t{1} << index_bits) - 1;
   ScratchVector<std::uint64_t> words(n);
   const double inv = 1.0 / v;
   parallel_for(n, 1 << 16, [&](std::size_t begin, std::size_t end) {
     for (std::size_t i = begin; i < end; ++i) {
       const Eigen::Vector3f& p = cloud.points[i];
-      auto cell = [&](int k) {
-        const auto c = static_cast<std::uint64_t>((static_cast<double>(p[k]) - lo[k]) * inv);
-        return std::min<std::uint64_t>(c, dims[static_cast<std::size_t>(k)] - 1);
-      };
-      const std::uint64_t key = (cell(0) << (by + bz)) | (cell(1) << bz) | cell(2);
+      const std::uint64_t key =
+          keys.pack(cell_of(p, lo, inv, keys, 0), cell_of(p, lo, inv, keys, 1), cell_of(p, lo, inv, keys, 2));
       words[i] = (key << index_bits) | i;
     }
   });
@@ -266,6 +307,84 @@ VoxelGridResult voxel_grid(const PointCloud& cloud, const VoxelGridOptions& opti
   result.elapsed_ms =
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
   return result;
+}
+
+NestedGrids nested_voxel_grids(const Buffer<Eigen::Vector3f>& points, double fine_m) {
+  check_voxel(fine_m);
+  NestedGrids grids;
+  const std::size_t n = points.size();
+  if (n == 0) return grids;
+  if (n >= std::numeric_limits<std::uint32_t>::max()) {
+    throw std::invalid_argument("voxel_grid takes at most 4 billion points");
+  }
+  const std::size_t parts = static_cast<std::size_t>(std::max(1, worker_count())) * 4;
+  const auto box = bounds_of(points.data(), n, parts);
+  const Eigen::Vector3f lo = box.first, hi = box.second;
+  const Keys fine = keys_for(lo, hi, fine_m);
+  const Keys coarse = keys_for(lo, hi, 2.0 * fine_m);
+  const int index_bits = bits_for(n);
+  check_key_bits(fine, index_bits, fine_m, n);
+
+  // The fine grid exactly as voxel_grid makes it: keys, one stable sort, a centroid per run.
+  const std::uint64_t index_mask = (std::uint64_t{1} << index_bits) - 1;
+  ScratchVector<std::uint64_t> words(n);
+  const double inv = 1.0 / fine_m;
+  parallel_for(n, 1 << 16, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t i = begin; i < end; ++i) {
+      const Eigen::Vector3f& p = points[i];
+      words[i] = (fine.pack(cell_of(p, lo, inv, fine, 0), cell_of(p, lo, inv, fine, 1), cell_of(p, lo, inv, fine, 2))
+                  << index_bits) |
+                 i;
+    }
+  });
+  radix_sort(words, index_bits, fine.bits());
+  std::vector<std::uint32_t> starts;  // where each fine voxel's run begins, then n
+  for (std::size_t i = 0; i < n; ++i) {
+    if (i == 0 || (words[i] >> index_bits) != (words[i - 1] >> index_bits)) starts.push_back(static_cast<std::uint32_t>(i));
+  }
+  const std::size_t m = starts.size();
+  starts.push_back(static_cast<std::uint32_t>(n));
+  ScratchVector<Eigen::Vector3d> sums(m);
+  resize_huge(grids.fine, m);
+  parallel_for(m, 4096, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t c = begin; c < end; ++c) {
+      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+      for (std::size_t j = starts[c]; j < starts[c + 1]; ++j) sum += points[words[j] & index_mask].cast<double>();
+      sums[c] = sum;
+      grids.fine[c] = (sum / static_cast<double>(starts[c + 1] - starts[c])).cast<float>();
+    }
+  });
+
+  // The coarse voxels: each fine voxel's key halved along every axis (the voxel of 2 f holding
+  // it: trunc(2 y) / 2 = trunc(y), and voxel_grid's clamp at the far edge agrees, as the fine
+  // grid's last voxel halves to the coarse grid's), sorted stably, and the runs' sums added.
+  const int fine_bits = bits_for(m);
+  ScratchVector<std::uint64_t> cells(m);
+  const std::uint64_t z_mask = (std::uint64_t{1} << fine.bz) - 1, y_mask = (std::uint64_t{1} << fine.by) - 1;
+  for (std::size_t c = 0; c < m; ++c) {
+    const std::uint64_t key = words[starts[c]] >> index_bits;
+    const std::uint64_t x = key >> (fine.by + fine.bz), y = (key >> fine.bz) & y_mask, z = key & z_mask;
+    const std::uint64_t halved = coarse.pack(std::min(x >> 1, coarse.dims[0] - 1), std::min(y >> 1, coarse.dims[1] - 1),
+                                             std::min(z >> 1, coarse.dims[2] - 1));
+    cells[c] = (halved << fine_bits) | c;
+  }
+  radix_sort(cells, fine_bits, coarse.bits());
+  const std::uint64_t cell_mask = (std::uint64_t{1} << fine_bits) - 1;
+  reserve_huge(grids.coarse, m / 2 + 1);
+  for (std::size_t a = 0; a < m;) {
+    std::size_t b = a + 1;
+    while (b < m && (cells[b] >> fine_bits) == (cells[a] >> fine_bits)) ++b;
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    std::size_t count = 0;
+    for (std::size_t j = a; j < b; ++j) {
+      const std::size_t c = cells[j] & cell_mask;
+      sum += sums[c];
+      count += starts[c + 1] - starts[c];
+    }
+    grids.coarse.push_back((sum / static_cast<double>(count)).cast<float>());
+    a = b;
+  }
+  return grids;
 }
 
 }  // namespace verdant::preprocess

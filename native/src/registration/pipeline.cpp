@@ -464,17 +464,27 @@ SourceLevels source_levels(const PointCloud& source, const Eigen::Vector3d& targ
   const auto stage = std::chrono::steady_clock::now();
   PointCloud local_source;  // lent the points for the grids, then handed back
   local_source.points = to_target_frame(source, target_origin, guess);
-  preprocess::VoxelGridOptions grid;
-  grid.voxel_size_m = voxel;
-  // The coarse grid from the points, not from the fine grid's centroids: that saved 60 M of a
-  // Kinect pair's 777 M instructions, but on TUM frame 4 onto 0 it moved NDT into the wrong
-  // basin (37 degrees off, converged, against 1.5 from the points' grid).
-  levels.reduced = preprocess::voxel_grid(local_source, grid).cloud;
-  if (!options.fine_on_full_source) {
-    grid.voxel_size_m = fine_voxel;
-    levels.fine = preprocess::voxel_grid(local_source, grid).cloud;
-    const std::size_t cap = options.fine_max_points;
-    if (cap > 0 && levels.fine.size() > cap) levels.fine.points = evenly(levels.fine.points, cap);
+  // The coarse grid from the points (or from the fine voxels' sums, which is the same), not from
+  // the fine grid's centroids: that saved 60 M of a Kinect pair's 777 M instructions, but on TUM
+  // frame 4 onto 0 it moved NDT into the wrong basin (37 degrees off, converged, against 1.5
+  // from the points' grid).
+  if (!options.fine_on_full_source && voxel == 2.0 * fine_voxel) {
+    // The usual halves: both grids from one sort (a Kinect frame's 8.0 -> 5.1 ms on one core).
+    preprocess::NestedGrids grids = preprocess::nested_voxel_grids(local_source.points, fine_voxel);
+    levels.reduced.points = std::move(grids.coarse);
+    levels.fine.points = std::move(grids.fine);
+  } else {
+    preprocess::VoxelGridOptions grid;
+    grid.voxel_size_m = voxel;
+    levels.reduced = preprocess::voxel_grid(local_source, grid).cloud;
+    if (!options.fine_on_full_source) {
+      grid.voxel_size_m = fine_voxel;
+      levels.fine = preprocess::voxel_grid(local_source, grid).cloud;
+    }
+  }
+  const std::size_t cap = options.fine_max_points;
+  if (!options.fine_on_full_source && cap > 0 && levels.fine.size() > cap) {
+    levels.fine.points = evenly(levels.fine.points, cap);
   }
   levels.local = std::move(local_source.points);
   levels.grid_ms = ms_since(stage);

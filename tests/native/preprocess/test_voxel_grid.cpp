@@ -145,5 +145,87 @@ TEST(VoxelGridRealData, BunnyAtTwoMillimetres) {
   EXPECT_LT((in.max - out.max).cwiseAbs().maxCoeff(), 0.002);
 }
 
+// nested_voxel_grids against voxel_grid at f and 2 f: the fine grid to the bit, the coarse one
+// the same voxels in the same order with centroids equal to float precision.
+void expect_nested_agrees(const PointCloud& cloud, double fine_m) {
+  const NestedGrids nested = nested_voxel_grids(cloud.points, fine_m);
+  const PointCloud fine = voxel_grid(cloud, voxel(fine_m)).cloud;
+  const PointCloud coarse = voxel_grid(cloud, voxel(2.0 * fine_m)).cloud;
+  ASSERT_EQ(nested.fine.size(), fine.size());
+  for (std::size_t i = 0; i < fine.size(); ++i) ASSERT_EQ(nested.fine[i], fine.points[i]) << "fine voxel " << i;
+  ASSERT_EQ(nested.coarse.size(), coarse.size());
+  const double extent = cloud.points.empty() ? 1.0 : cloud.bounds().max.cwiseAbs().maxCoeff();
+  const auto scale = static_cast<float>(std::max(1.0, extent));
+  for (std::size_t i = 0; i < coarse.size(); ++i) {
+    ASSERT_LE((nested.coarse[i] - coarse.points[i]).cwiseAbs().maxCoeff(), 2e-7f * scale) << "coarse voxel " << i;
+  }
+}
+
+TEST(NestedVoxelGrids, KnownAnswer) {
+  PointCloud cloud;
+  // Two fine voxels of 0.5 in one coarse voxel of 1, and a third fine voxel in the next one.
+  cloud.points = {{0.1f, 0.1f, 0.1f}, {0.3f, 0.1f, 0.1f}, {0.7f, 0.1f, 0.1f}, {1.6f, 0.1f, 0.1f}};
+  const NestedGrids grids = nested_voxel_grids(cloud.points, 0.5);
+  ASSERT_EQ(grids.fine.size(), 3u);
+  EXPECT_NEAR(grids.fine[0].x(), 0.2f, 1e-6);
+  EXPECT_NEAR(grids.fine[1].x(), 0.7f, 1e-6);
+  EXPECT_NEAR(grids.fine[2].x(), 1.6f, 1e-6);
+  ASSERT_EQ(grids.coarse.size(), 2u);
+  // Weighted by the points, not the mean of the fine centroids (0.45).
+  EXPECT_NEAR(grids.coarse[0].x(), (0.1f + 0.3f + 0.7f) / 3.0f, 1e-6);
+  EXPECT_NEAR(grids.coarse[1].x(), 1.6f, 1e-6);
+  expect_nested_agrees(cloud, 0.5);
+}
+
+TEST(NestedVoxelGrids, AgreesWithTwoVoxelGridsOnRandomClouds) {
+  std::mt19937 rng(7);
+  for (int trial = 0; trial < 20; ++trial) {
+    std::uniform_real_distribution<float> extent(0.05f, 20.0f), offset(-500.0f, 500.0f);
+    const float size = extent(rng);
+    const Eigen::Vector3f shift(offset(rng), offset(rng), offset(rng));
+    std::uniform_real_distribution<float> u(0.0f, size);
+    PointCloud cloud;
+    const int n = 1000 + trial * 997;
+    for (int i = 0; i < n; ++i) {
+      // A surface (the kind registration grids) with points exactly on voxel borders mixed in.
+      const float x = u(rng), y = u(rng);
+      cloud.points.emplace_back(shift + Eigen::Vector3f(x, y, 0.1f * std::sin(x) * size));
+    }
+    const double fine = size / (30.0 + trial * 7);
+    for (int i = 0; i < 50; ++i) {
+      cloud.points.emplace_back(cloud.points[0] + Eigen::Vector3f(static_cast<float>(i * fine), 0.0f, 0.0f));
+    }
+    SCOPED_TRACE("trial " + std::to_string(trial));
+    expect_nested_agrees(cloud, fine);
+  }
+}
+
+TEST(NestedVoxelGrids, DegenerateInputs) {
+  const NestedGrids none = nested_voxel_grids({}, 0.1);
+  EXPECT_TRUE(none.fine.empty());
+  EXPECT_TRUE(none.coarse.empty());
+  PointCloud one;
+  one.points = {{1, 2, 3}};
+  expect_nested_agrees(one, 0.1);
+  PointCloud same;
+  for (int i = 0; i < 100; ++i) same.points.emplace_back(1.0f, 2.0f, 3.0f);
+  expect_nested_agrees(same, 0.1);
+  const NestedGrids huge = nested_voxel_grids(same.points, 1e3);  // a voxel larger than the cloud
+  EXPECT_EQ(huge.coarse.size(), 1u);
+  EXPECT_THROW(nested_voxel_grids(one.points, 0.0), std::invalid_argument);
+  EXPECT_THROW(nested_voxel_grids(one.points, std::nan("")), std::invalid_argument);
+  PointCloud wide;
+  wide.points = {{0, 0, 0}, {1, 0, 0}};
+  EXPECT_THROW(nested_voxel_grids(wide.points, 1e-9), std::invalid_argument);
+  wide.points[1].y() = std::numeric_limits<float>::infinity();
+  EXPECT_THROW(nested_voxel_grids(wide.points, 0.1), std::invalid_argument);
+}
+
+TEST(NestedVoxelGridsRealData, BunnyAtOneAndTwoMillimetres) {
+  VERDANT_SHARED_FILE(path, "stanford-bunny-scans/bun000.ply");
+  const PointCloud cloud = io::read_ply(path).cloud;
+  expect_nested_agrees(cloud, 0.001);
+}
+
 }  // namespace
 }  // namespace verdant::preprocess

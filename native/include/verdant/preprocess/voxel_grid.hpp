@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #pragma once
 
+#include <Eigen/Core>
 #include <cstddef>
 
 #include "verdant/common/point_cloud.hpp"
@@ -29,5 +30,18 @@ struct VoxelGridResult {
 // voxels per axis.
 VoxelGridResult voxel_grid(const PointCloud& cloud, const VoxelGridOptions& options = {},
                            const ProgressCallback& progress = {});
+
+struct NestedGrids {
+  Buffer<Eigen::Vector3f> fine;    // voxel_grid's points at fine_m, to the bit, in its order
+  Buffer<Eigen::Vector3f> coarse;  // voxel_grid's voxels at 2 * fine_m, in its order
+};
+
+// The points' voxel grids at `fine_m` and at twice that from one sort, for a registration's
+// source, which needs both (the fine stage's and the coarse one's). A coarse voxel is the union
+// of 2 x 2 x 2 fine ones (the keys nest exactly: 1 / (2 f) is half of 1 / f in floating point),
+// so its centroid comes from its fine voxels' sums: the same voxels as voxel_grid's at 2 * fine_m
+// and the same centroids up to the last bits of the sums, which add in another order. Points
+// only, every voxel kept. Throws as voxel_grid does.
+NestedGrids nested_voxel_grids(const Buffer<Eigen::Vector3f>& points, double fine_m);
 
 }  // namespace verdant::preprocess
