@@ -571,6 +571,7 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
     if not graph["converged"]:
         warnings.append(f"the pose graph did not converge ({graph['stop_reason']}): the poses "
                         "are its last iterate")
+    warnings += _unconfirmed_links(pairs, names, seq["accept_fitness"])
     return {
         "voxel_size_m": voxel,
         "warnings": warnings,
@@ -590,6 +591,30 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
         "sequence_options": seq,
         "timings_ms": {"total": round((time.perf_counter() - started) * 1e3, 3)},
     }
+
+
+def _unconfirmed_links(pairs: list[dict[str, Any]], names: Sequence[str],
+                       accept_fitness: float) -> list[str]:
+    """Warnings for consecutive links kept below accept_fitness that no kept loop spans.
+
+    Such a pose rests on one registration of little overlap, which every retry may have got
+    wrong the same way (the bunny's 090 and 180 scans share under half their surface: an NDT
+    level's sampling moved bun180 25 degrees off at fitness 0.46 in a trial, with nothing in
+    the sequence to contradict it), so the user should hear of it rather than find it later.
+    """
+    spans = [(p["target"], p["source"]) for p in pairs
+             if p["kind"] == "loop closure" and p.get("kept")]
+    out = []
+    for p in pairs:
+        if not (p["kind"].startswith("sequential") and p.get("kept")):
+            continue
+        target, source = p["target"], p["source"]
+        if p["fitness"] < accept_fitness and not any(j <= target and i >= source for j, i in spans):
+            out.append(f"{names[source]} rests on its registration onto {names[target]} alone, "
+                       f"at fitness {p['fitness']:.3f} (below accept_fitness {accept_fitness}), "
+                       "and no loop closure spans it: check that pose, or add a scan that "
+                       "overlaps both")
+    return out
 
 
 def _public(pairs: list[dict[str, Any]]) -> list[dict[str, Any]]:

@@ -309,6 +309,30 @@ def test_sequence_registers_only_the_loops_that_overlap_enough():
         registration.register_sequence(clouds, names, options, {"loop_min_fitness": 1.5})
 
 
+def test_a_link_of_little_overlap_that_no_loop_confirms_is_reported():
+    # Strips 2 m apart: neighbours share half their area, two apart nothing, so no loop can
+    # confirm a link; 0.8 m apart every link overlaps by 80 %.
+    clouds, truth = windows(2.0, 3)
+    report = registration.register_sequence(clouds, ["a", "b", "c"], {"voxel_size_m": 0.08})
+    for estimated, expected in zip(report["poses"], truth):
+        rot, shift = pose_error(estimated, expected)
+        assert rot < 0.2 and shift < 0.02, (rot, shift)
+    kept = [p for p in report["pairs"] if p["kind"].startswith("sequential") and p.get("kept")]
+    assert len(kept) == 2 and all(p["fitness"] < 0.7 for p in kept)
+    unconfirmed = [w for w in report["warnings"] if "no loop closure spans it" in w]
+    assert len(unconfirmed) == 2, report["warnings"]
+    assert unconfirmed[0].startswith("b rests on its registration onto a alone")
+    assert unconfirmed[1].startswith("c rests on its registration onto b alone")
+    # With the bar lowered to the overlap these strips have, the same links pass quietly.
+    lowered = registration.register_sequence(clouds, ["a", "b", "c"], {"voxel_size_m": 0.08},
+                                             {"accept_fitness": 0.3})
+    assert not [w for w in lowered["warnings"] if "no loop closure spans it" in w]
+    overlapping, _ = windows(0.8, 4)
+    well = registration.register_sequence(overlapping, ["w0", "w1", "w2", "w3"],
+                                          {"voxel_size_m": 0.08})
+    assert not [w for w in well["warnings"] if "no loop closure spans it" in w], well["warnings"]
+
+
 def test_a_sequence_within_a_small_target_budget_gives_the_same_poses(monkeypatch):
     # Targets dropped and made again, loops in runs of one target: only the memory changes.
     clouds, _ = windows(0.8, 4)
