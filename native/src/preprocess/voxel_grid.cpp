@@ -315,7 +315,7 @@ NestedGrids nested_voxel_grids(const Buffer<Eigen::Vector3f>& points, double fin
   const std::size_t n = points.size();
   if (n == 0) return grids;
   if (n >= std::numeric_limits<std::uint32_t>::max()) {
-    throw std::invalid_argument("voxel_grid takes at most 4 billion points");
+    throw std::invalid_argument("nested_voxel_grids takes at most 4 billion points");
   }
   const std::size_t parts = static_cast<std::size_t>(std::max(1, worker_count())) * 4;
   const auto box = bounds_of(points.data(), n, parts);

@@ -293,7 +293,7 @@ SourceLevels source_levels(const PointCloud& source, const Eigen::Vector3d& targ
                            double fine_voxel, const PipelineOptions& options);
 
 // `ready`: the source's levels when they were made beside the target's preparation (null: made
-// here); `side_by_side_ms` the wall time of that.
+// here).
 RegistrationResult register_prepared(const PointCloud& source, const PreparedTarget& target,
                                      const PipelineOptions& options, const ProgressCallback& progress,
                                      std::chrono::steady_clock::time_point start, SourceLevels* ready = nullptr);
@@ -461,9 +461,9 @@ SourceLevels source_levels(const PointCloud& source, const Eigen::Vector3d& targ
   // The paper's downsampling: a voxel grid of the source for the coarse stage, and a finer one
   // for the fine stage (the paper applies M1 to the full source; half the voxel keeps its
   // precision for a fraction of the correspondences).
-  const auto stage = std::chrono::steady_clock::now();
   PointCloud local_source;  // lent the points for the grids, then handed back
   local_source.points = to_target_frame(source, target_origin, guess);
+  const auto stage = std::chrono::steady_clock::now();
   // The coarse grid from the points (or from the fine voxels' sums, which is the same), not from
   // the fine grid's centroids: that saved 60 M of a Kinect pair's 777 M instructions, but on TUM
   // frame 4 onto 0 it moved NDT into the wrong basin (37 degrees off, converged, against 1.5
