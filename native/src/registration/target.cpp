@@ -16,7 +16,7 @@
 
 namespace verdant::registration {
 
-Target::Target(const PointCloud& cloud, std::size_t normal_neighbours)
+Target::Target(const PointCloud& cloud, std::size_t normal_neighbours, std::size_t spacing_samples)
     : origin_(cloud.origin), normal_neighbours_(std::max<std::size_t>(3, normal_neighbours)) {
   cloud.check_consistent();
   if (cloud.empty()) throw std::invalid_argument("the target cloud is empty");
@@ -42,7 +42,7 @@ Target::Target(const PointCloud& cloud, std::size_t normal_neighbours)
   }
   tree_ = std::make_unique<MortonTree>(points_.data(), keys.data(), n);
   // Spacing from a sample: enough for a median, cheap on millions of points.
-  const std::size_t step = std::max<std::size_t>(1, n / 2000);
+  const std::size_t step = std::max<std::size_t>(1, n / std::max<std::size_t>(1, spacing_samples));
   std::vector<float> nearest;
   for (std::size_t i = 0; i < n; i += step) {
     std::uint32_t idx[2];

@@ -23,8 +23,9 @@ namespace verdant::registration {
 // which on a dense target is a small share of its points.
 class Target {
  public:
-  // Throws std::invalid_argument for an empty cloud or one with non-finite points.
-  explicit Target(const PointCloud& cloud, std::size_t normal_neighbours = 16);
+  // Throws std::invalid_argument for an empty cloud or one with non-finite points. The spacing is
+  // the median over `spacing_samples` points spread over the cloud.
+  explicit Target(const PointCloud& cloud, std::size_t normal_neighbours = 16, std::size_t spacing_samples = 2000);
   ~Target();
   Target(const Target&) = delete;
   Target& operator=(const Target&) = delete;
