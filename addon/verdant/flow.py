@@ -45,7 +45,10 @@ class Step:
 
     def run(self, progress: Progress | None = None) -> Any:
         """Compute and finish in line (headless, scripts, tests)."""
-        return self.finish(self.compute(progress))
+        try:
+            return self.finish(self.compute(progress))
+        finally:
+            release_native_memory()
 
 
 class Job(threading.Thread):
@@ -75,6 +78,21 @@ class Job(threading.Thread):
             self.result = self.step.compute(self._progress)
         except BaseException as error:  # handed to the main thread, which reports it
             self.error = error
+
+    def finish(self) -> Any:
+        """The step's finish on the computed result (on the main thread, once the job ended)."""
+        result, self.result = self.result, None
+        try:
+            return self.step.finish(result)
+        finally:
+            del result
+            release_native_memory()
+
+
+def release_native_memory() -> None:
+    """The native buffers kept for reuse within a step, back to the system once it is done: a
+    Blender session would otherwise hold up to 128 MiB of them between steps."""
+    _native.release_cached_memory()
 
 
 def work_folder(scene: bpy.types.Scene) -> Path:

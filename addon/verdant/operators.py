@@ -128,11 +128,14 @@ class _Step:
         try:
             step = self.prepare(context)
             result = step.run(lambda f: window_manager.progress_update(int(f * 100)))
+            del step  # and with it the clouds it read from the scene
+            return self.conclude(context, result)
         except EXPECTED_ERRORS as error:
             return self._fail(error)
         finally:
             window_manager.progress_end()
-        return self.conclude(context, result)
+            result = None
+            flow.release_native_memory()
 
     def invoke(self, context, event):
         if bpy.app.background or context.window is None:
@@ -161,13 +164,16 @@ class _Step:
             return {"RUNNING_MODAL"}
         job.join()
         self._end(context)
-        if job.error is not None:
-            return self._fail(job.error)
+        self._job = self._step = None  # the step's clouds go with it
         try:
-            result = self._step.finish(job.result)
+            if job.error is not None:
+                return self._fail(job.error)
+            return self.conclude(context, job.finish())
         except EXPECTED_ERRORS as error:
             return self._fail(error)
-        return self.conclude(context, result)
+        finally:
+            del job
+            flow.release_native_memory()
 
     def _end(self, context):
         window_manager = context.window_manager

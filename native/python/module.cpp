@@ -14,6 +14,7 @@
 
 #include "bindings.hpp"
 #include "verdant/common/errors.hpp"
+#include "verdant/common/memory.hpp"
 #include "verdant/common/point_cloud.hpp"
 #include "verdant/io/cloud_io.hpp"
 #include "verdant/io/crs.hpp"
@@ -751,6 +752,11 @@ PYBIND11_MODULE(_native, m) {
           py::arg("depth_width"), py::arg("depth_height"), py::arg("color_width") = 0,
           py::arg("color_height") = 0,
           "The intrinsics for frames of these sizes (Azure Kinect raw calibrations).");
+  m.def("cached_memory_bytes", &cached_block_bytes,
+        "Bytes of large buffers kept mapped for reuse by the next native job (at most 128 MiB).");
+  m.def("release_cached_memory", &release_cached_blocks,
+        "Returns the large buffers kept for reuse to the system (between jobs of a long-lived "
+        "process such as a Blender session); the bytes released.");
   m.def("read_calibration", &io::read_calibration, py::arg("path"),
         "Intrinsics from PCL grabber XML, Open3D JSON, Azure Kinect JSON or TUM-style text.");
   m.def("parse_calibration", &io::parse_calibration, py::arg("text"),

@@ -136,6 +136,10 @@ def test_register_moves_the_scan_back_onto_the_target(tmp_path):
     source.select_set(True)
     target.select_set(True)
     bpy.context.view_layer.objects.active = target
+    # Large native buffers kept for reuse, as a job before this one would leave them.
+    big = _native.PointCloud(np.random.default_rng(0).uniform(0, 9, (300_000, 3)).astype(np.float32))
+    _native.voxel_grid(big, _native.VoxelGridOptions())
+    assert _native.cached_memory_bytes() > 0
     assert bpy.ops.verdant.register_scans() == {"FINISHED"}
     # Points of the source where they belong, to within a few millimetres.
     corners = [np.array(c) for c in ((0, 0, 0), (40, 30, 0), (40, 0, 3), (0, 30, 1))]
@@ -144,6 +148,8 @@ def test_register_moves_the_scan_back_onto_the_target(tmp_path):
         assert error.length < 0.01, error
     report = flow.recalled(bpy.context.scene, "register")["pairs"][0]
     assert report["converged"] and report["source"] == "source"
+    # The step gave the buffers kept for reuse back: nothing stays mapped between steps.
+    assert _native.cached_memory_bytes() == 0
 
 
 def _v(a):

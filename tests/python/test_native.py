@@ -139,3 +139,19 @@ def test_las_like_fields_scalar_fields_and_sensor_pose(tmp_path):
     back.set_scalar_field("gps_time", None)
     assert back.scalar_fields == {} and back.return_number is None
     assert "classification" in repr(back)
+
+
+def test_buffers_kept_for_reuse_go_back_to_the_system_on_request():
+    # A voxel grid of 300,000 points sorts them in megabytes of scratch, which the allocator
+    # keeps for the next job; a long-lived process (a Blender session) releases it between jobs.
+    _native.release_cached_memory()
+    rng = np.random.default_rng(3)
+    cloud = _native.PointCloud(rng.uniform(0, 10, (300_000, 3)).astype(np.float32))
+    options = _native.VoxelGridOptions()
+    options.voxel_size_m = 0.05
+    _native.voxel_grid(cloud, options)
+    kept = _native.cached_memory_bytes()
+    assert kept >= 1 << 20
+    assert _native.release_cached_memory() == kept
+    assert _native.cached_memory_bytes() == 0
+    assert _native.release_cached_memory() == 0

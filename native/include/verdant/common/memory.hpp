@@ -90,6 +90,16 @@ class BlockCache {
 
 }  // namespace detail
 
+// Memory the allocator keeps for reuse (below), and its return to the system: for a long-lived
+// process (a Blender session) between jobs, where a cache of up to 128 MiB would otherwise
+// stay mapped while nothing runs. Returns the bytes released.
+inline std::size_t cached_block_bytes() { return detail::BlockCache::instance().cached_bytes(); }
+inline std::size_t release_cached_blocks() {
+  const std::size_t bytes = detail::BlockCache::instance().cached_bytes();
+  detail::BlockCache::instance().release();
+  return bytes;
+}
+
 // An allocator for large buffers: allocations of 1 MiB and more are whole 2 MiB-aligned
 // mappings advised for huge pages, those from 128 KiB mappings of the next power of two, and
 // both are kept for reuse when freed (detail::BlockCache); smaller ones come from operator new.
