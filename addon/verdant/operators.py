@@ -128,13 +128,12 @@ class _Step:
         try:
             step = self.prepare(context)
             result = step.run(lambda f: window_manager.progress_update(int(f * 100)))
-            del step  # and with it the clouds it read from the scene
             return self.conclude(context, result)
         except EXPECTED_ERRORS as error:
             return self._fail(error)
         finally:
             window_manager.progress_end()
-            result = None
+            step = result = None  # and with them the clouds read from the scene, then:
             flow.release_native_memory()
 
     def invoke(self, context, event):

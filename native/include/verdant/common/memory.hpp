@@ -74,12 +74,14 @@ class BlockCache {
     std::lock_guard<std::mutex> lock(mutex_);
     return cached_;
   }
-  // Unmaps every kept block (memory back to the system, e.g. after a large job).
-  void release() {
+  // Unmaps every kept block (memory back to the system, e.g. after a large job); the bytes.
+  std::size_t release() {
     std::lock_guard<std::mutex> lock(mutex_);
     for (const auto& [block, size] : blocks_) ::munmap(block, size);
     blocks_.clear();
+    const std::size_t released = cached_;
     cached_ = 0;
+    return released;
   }
 
  private:
@@ -94,11 +96,7 @@ class BlockCache {
 // process (a Blender session) between jobs, where a cache of up to 128 MiB would otherwise
 // stay mapped while nothing runs. Returns the bytes released.
 inline std::size_t cached_block_bytes() { return detail::BlockCache::instance().cached_bytes(); }
-inline std::size_t release_cached_blocks() {
-  const std::size_t bytes = detail::BlockCache::instance().cached_bytes();
-  detail::BlockCache::instance().release();
-  return bytes;
-}
+inline std::size_t release_cached_blocks() { return detail::BlockCache::instance().release(); }
 
 // An allocator for large buffers: allocations of 1 MiB and more are whole 2 MiB-aligned
 // mappings advised for huge pages, those from 128 KiB mappings of the next power of two, and
