@@ -45,10 +45,7 @@ class Step:
 
     def run(self, progress: Progress | None = None) -> Any:
         """Compute and finish in line (headless, scripts, tests)."""
-        try:
-            return self.finish(self.compute(progress))
-        finally:
-            release_native_memory()
+        return self.finish(self.compute(progress))
 
 
 class Job(threading.Thread):
@@ -82,16 +79,13 @@ class Job(threading.Thread):
     def finish(self) -> Any:
         """The step's finish on the computed result (on the main thread, once the job ended)."""
         result, self.result = self.result, None
-        try:
-            return self.step.finish(result)
-        finally:
-            del result
-            release_native_memory()
+        return self.step.finish(result)
 
 
 def release_native_memory() -> None:
-    """The native buffers kept for reuse within a step, back to the system once it is done: a
-    Blender session would otherwise hold up to 128 MiB of them between steps."""
+    """The native buffers kept for reuse within a step, back to the system once it is done (the
+    operators call it when a step and its clouds are gone): a Blender session would otherwise hold
+    up to 128 MiB of them between steps."""
     _native.release_cached_memory()
 
 

@@ -139,6 +139,23 @@ void check_key_bits(const Keys& keys, int index_bits, double v, std::size_t n) {
   }
 }
 
+// One 64-bit word per point, its voxel's key above its index, on every core: what the radix sort
+// orders.
+ScratchVector<std::uint64_t> keyed_words(const Eigen::Vector3f* points, std::size_t n, const Eigen::Vector3f& lo,
+                                         double v, const Keys& keys, int index_bits) {
+  ScratchVector<std::uint64_t> words(n);
+  const double inv = 1.0 / v;
+  parallel_for(n, 1 << 16, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t i = begin; i < end; ++i) {
+      const Eigen::Vector3f& p = points[i];
+      const std::uint64_t key =
+          keys.pack(cell_of(p, lo, inv, keys, 0), cell_of(p, lo, inv, keys, 1), cell_of(p, lo, inv, keys, 2));
+      words[i] = (key << index_bits) | i;
+    }
+  });
+  return words;
+}
+
 }  // namespace
 
 VoxelGridResult voxel_grid(const PointCloud& cloud, const VoxelGridOptions& options,
@@ -172,16 +189,7 @@ VoxelGridResult voxel_grid(const PointCloud& cloud, const VoxelGridOptions& opti
   const int index_bits = bits_for(n);
   check_key_bits(keys, index_bits, v, n);
   const std::uint64_t index_mask = (std::uint64_t{1} << index_bits) - 1;
-  ScratchVector<std::uint64_t> words(n);
-  const double inv = 1.0 / v;
-  parallel_for(n, 1 << 16, [&](std::size_t begin, std::size_t end) {
-    for (std::size_t i = begin; i < end; ++i) {
-      const Eigen::Vector3f& p = cloud.points[i];
-      const std::uint64_t key =
-          keys.pack(cell_of(p, lo, inv, keys, 0), cell_of(p, lo, inv, keys, 1), cell_of(p, lo, inv, keys, 2));
-      words[i] = (key << index_bits) | i;
-    }
-  });
+  ScratchVector<std::uint64_t> words = keyed_words(cloud.points.data(), n, lo, v, keys, index_bits);
   progress.update(0.3);
   radix_sort(words, index_bits, key_bits);
   progress.update(0.6);
@@ -327,16 +335,7 @@ NestedGrids nested_voxel_grids(const Buffer<Eigen::Vector3f>& points, double fin
 
   // The fine grid exactly as voxel_grid makes it: keys, one stable sort, a centroid per run.
   const std::uint64_t index_mask = (std::uint64_t{1} << index_bits) - 1;
-  ScratchVector<std::uint64_t> words(n);
-  const double inv = 1.0 / fine_m;
-  parallel_for(n, 1 << 16, [&](std::size_t begin, std::size_t end) {
-    for (std::size_t i = begin; i < end; ++i) {
-      const Eigen::Vector3f& p = points[i];
-      words[i] = (fine.pack(cell_of(p, lo, inv, fine, 0), cell_of(p, lo, inv, fine, 1), cell_of(p, lo, inv, fine, 2))
-                  << index_bits) |
-                 i;
-    }
-  });
+  ScratchVector<std::uint64_t> words = keyed_words(points.data(), n, lo, fine_m, fine, index_bits);
   radix_sort(words, index_bits, fine.bits());
   std::vector<std::uint32_t> starts;  // where each fine voxel's run begins, then n
   for (std::size_t i = 0; i < n; ++i) {

@@ -289,14 +289,25 @@ struct SourceLevels {
   double grid_ms = 0.0;
 };
 
+// The source starts where the guess puts it (a global search ignores the guess): the stages
+// run from the identity and their result is composed with the guess at the end.
+Eigen::Matrix4d start_pose(const PipelineOptions& options) {
+  return options.global_search ? Eigen::Matrix4d::Identity() : options.initial;
+}
+
 SourceLevels source_levels(const PointCloud& source, const Eigen::Vector3d& target_origin, double voxel,
                            double fine_voxel, const PipelineOptions& options);
 
-// `ready`: the source's levels when they were made beside the target's preparation (null: made
-// here).
+SourceLevels source_levels(const PointCloud& source, const PreparedTarget& target, const PipelineOptions& options) {
+  return source_levels(source, target.index().origin(), target.voxel_m(), target.fine_voxel_m(), options);
+}
+
+// `side_by_side`: the source's levels were made beside the target's preparation, in one span of
+// wall time from `start`.
 RegistrationResult register_prepared(const PointCloud& source, const PreparedTarget& target,
                                      const PipelineOptions& options, const ProgressCallback& progress,
-                                     std::chrono::steady_clock::time_point start, SourceLevels* ready = nullptr);
+                                     std::chrono::steady_clock::time_point start, SourceLevels levels,
+                                     bool side_by_side);
 
 }  // namespace
 
@@ -340,7 +351,8 @@ RegistrationResult register_clouds(const PointCloud& source, const PointCloud& t
   check_rigid(options.initial, "the initial guess");
   if (!(options.voxel_size_m > 0) || omp_in_parallel() || worker_count() < 2) {
     const PreparedTarget prepared(target, options);
-    return register_prepared(source, prepared, options, progress, start);
+    return register_prepared(source, prepared, options, progress, start, source_levels(source, prepared, options),
+                             false);
   }
   // With the voxel given, the source's voxel grids do not wait for the target: the two are made
   // side by side, one on each core. Each is mostly serial (its radix sort, the target's tree),
@@ -372,7 +384,7 @@ RegistrationResult register_clouds(const PointCloud& source, const PointCloud& t
   // The target's complaint first, as when the two run one after the other.
   if (target_failure) std::rethrow_exception(target_failure);
   if (source_failure) std::rethrow_exception(source_failure);
-  return register_prepared(source, *prepared, options, progress, start, &levels);
+  return register_prepared(source, *prepared, options, progress, start, std::move(levels), true);
 }
 
 RegistrationResult register_clouds(const PointCloud& source, const PreparedTarget& target,
@@ -390,7 +402,7 @@ RegistrationResult register_clouds(const PointCloud& source, const PreparedTarge
                                 " m and a fine stage at " + std::to_string(target.fine_voxel_m()) +
                                 " m; prepare it again with these options (or leave the voxel sizes 0)");
   }
-  return register_prepared(source, target, options, progress, start);
+  return register_prepared(source, target, options, progress, start, source_levels(source, target, options), false);
 }
 
 std::vector<RegistrationResult> register_batch(const std::vector<BatchPair>& pairs) {
@@ -457,15 +469,12 @@ SourceLevels source_levels(const PointCloud& source, const Eigen::Vector3d& targ
     }
   }
   SourceLevels levels;
-  // The source starts where the guess puts it (a global search ignores the guess): the stages
-  // run from the identity and their result is composed with the guess at the end.
-  const Eigen::Matrix4d guess = options.global_search ? Eigen::Matrix4d::Identity() : options.initial;
 
   // The paper's downsampling: a voxel grid of the source for the coarse stage, and a finer one
   // for the fine stage (the paper applies M1 to the full source; half the voxel keeps its
   // precision for a fraction of the correspondences).
   PointCloud local_source;  // lent the points for the grids, then handed back
-  local_source.points = to_target_frame(source, target_origin, guess);
+  local_source.points = to_target_frame(source, target_origin, start_pose(options));
   const auto stage = std::chrono::steady_clock::now();
   // The coarse grid from the points (or from the fine voxels' sums, which is the same), not from
   // the fine grid's centroids: that saved 60 M of a Kinect pair's 777 M instructions, but on TUM
@@ -496,19 +505,16 @@ SourceLevels source_levels(const PointCloud& source, const Eigen::Vector3d& targ
 
 RegistrationResult register_prepared(const PointCloud& source, const PreparedTarget& target,
                                      const PipelineOptions& options, const ProgressCallback& progress,
-                                     std::chrono::steady_clock::time_point start, SourceLevels* ready) {
+                                     std::chrono::steady_clock::time_point start, SourceLevels levels,
+                                     bool side_by_side) {
   const Target& index = target.index();
   const double voxel = target.voxel_m();
-  SourceLevels made;
-  if (ready == nullptr) made = source_levels(source, index.origin(), voxel, target.fine_voxel_m(), options);
-  SourceLevels& levels = ready != nullptr ? *ready : made;
-  // Side by side, the target's preparation and the source's grids are one span of wall time.
-  const double prepare_ms = ready != nullptr ? ms_since(start) : ms_since(start) - levels.grid_ms;
-  const Eigen::Matrix4d guess = options.global_search ? Eigen::Matrix4d::Identity() : options.initial;
+  const double prepare_ms = side_by_side ? ms_since(start) : ms_since(start) - levels.grid_ms;
+  const Eigen::Matrix4d guess = start_pose(options);
   Prepared p{index, target.cloud(), voxel, target.radius_m(), std::move(levels.local), std::move(levels.reduced),
              std::move(levels.fine)};
   std::vector<std::string> log;
-  if (ready != nullptr) {
+  if (side_by_side) {
     char line[160];
     std::snprintf(line, sizeof(line), "target and source grids side by side: %.1f ms (the source's grids %.1f ms)",
                   prepare_ms, levels.grid_ms);
@@ -523,7 +529,7 @@ RegistrationResult register_prepared(const PointCloud& source, const PreparedTar
   result.stages.insert(result.stages.begin(), log.begin(), log.end());
   result.timings_ms["prepare"] = prepare_ms;
   // Side by side, "prepare" holds the source's grids too (the stages' log gives their share).
-  if (ready == nullptr) result.timings_ms["voxel_grid"] = levels.grid_ms;
+  if (!side_by_side) result.timings_ms["voxel_grid"] = levels.grid_ms;
   // The information matrix is of perturbations on the target's side, which the guess, composed on
   // the source's side, leaves as they are.
   result.T_target_source = absolute_transform(result.T_target_source, index.origin()) * guess;
