@@ -272,15 +272,25 @@ RegistrationResult ndt(const Buffer<Eigen::Vector3f>& source, const Target& targ
   result.T_target_source = initial;
   ProgressReporter progress(progress_callback);
   const int cap = options.convergence.max_iterations;
-  // Every level's Gaussians at once, a level on each core: they do not depend on the pose, and
-  // each build is one serial pass over the target (on a Kinect pair the four took 3 ms, a
-  // quarter of NDT).
+  // Every level's Gaussians and thinned source at once, a level on each core: neither depends
+  // on the pose, and each is one serial pass (on a Kinect pair the four builds took 3 ms, a
+  // quarter of NDT, and the three thinnings of the source 1 ms more inside the levels).
+  // Coarse levels see the source thinned to a few points per target voxel: the score's shape
+  // at that scale is the same, for a fraction of the evaluations.
   std::vector<std::unique_ptr<VoxelGaussians>> grids(levels.size());
+  std::vector<Buffer<Eigen::Vector3f>> thinned(levels.size());
   std::vector<double> build_ms(levels.size());
   parallel_for(levels.size(), 1, [&](std::size_t begin, std::size_t end) {
     for (std::size_t level = begin; level < end; ++level) {
       const auto build_start = std::chrono::steady_clock::now();
       grids[level] = std::make_unique<VoxelGaussians>(target, levels[level], options.min_points_per_voxel);
+      if (options.source_points_per_voxel > 0 && level + 1 < levels.size()) {
+        PointCloud cloud;
+        cloud.points = source;
+        preprocess::VoxelGridOptions grid_options;
+        grid_options.voxel_size_m = levels[level] / options.source_points_per_voxel;
+        thinned[level] = preprocess::voxel_grid(cloud, grid_options).cloud.points;
+      }
       build_ms[level] =
           std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - build_start).count();
     }
@@ -293,18 +303,7 @@ RegistrationResult ndt(const Buffer<Eigen::Vector3f>& source, const Target& targ
       continue;
     }
     const Gauss gauss(levels[level], options.outlier_ratio);
-    // Coarse levels see the source thinned to a few points per target voxel: the score's
-    // shape at that scale is the same, for a fraction of the evaluations.
-    Buffer<Eigen::Vector3f> thinned;
-    const Buffer<Eigen::Vector3f>* points = &source;
-    if (options.source_points_per_voxel > 0 && level + 1 < levels.size()) {
-      PointCloud cloud;
-      cloud.points = source;
-      preprocess::VoxelGridOptions grid_options;
-      grid_options.voxel_size_m = levels[level] / options.source_points_per_voxel;
-      thinned = preprocess::voxel_grid(cloud, grid_options).cloud.points;
-      if (thinned.size() >= 3) points = &thinned;
-    }
+    const Buffer<Eigen::Vector3f>* points = thinned[level].size() >= 3 ? &thinned[level] : &source;
     // The pivot: the source's centroid at the level's starting pose.
     Eigen::Vector3d pivot = Eigen::Vector3d::Zero();
     for (const auto& p : *points) pivot += p.cast<double>();
