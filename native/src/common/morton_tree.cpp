@@ -28,16 +28,24 @@ inline float box_distance(const Eigen::Vector3f& lo, const Eigen::Vector3f& hi, 
 // of deferred siblings never exceeds the depth.
 constexpr int kKeyDepth = 64;
 constexpr int kStack = 128;
+// A leaf's distances go to the stack.
+constexpr std::size_t kMaxLeaf = 256;
 
 }  // namespace
 
 MortonTree::MortonTree(const Eigen::Vector3f* points, const std::uint64_t* keys, std::size_t count,
                        std::size_t leaf_size)
-    : points_(points), count_(count), leaf_(std::max<std::size_t>(1, leaf_size)) {
+    : points_(points), count_(count), leaf_(std::clamp<std::size_t>(leaf_size, 1, kMaxLeaf)) {
   if (count >= std::numeric_limits<std::uint32_t>::max()) {
     throw std::invalid_argument("the Morton tree holds at most 4 billion points");
   }
   if (count == 0) return;
+  axes_.resize(3 * count);
+  for (std::size_t i = 0; i < count; ++i) {
+    axes_[i] = points[i].x();
+    axes_[count + i] = points[i].y();
+    axes_[2 * count + i] = points[i].z();
+  }
   nodes_.reserve(2 * (count / leaf_ + 1));
   nodes_.emplace_back();
   nodes_[0].begin = 0;
@@ -105,6 +113,19 @@ int MortonTree::seed(const Eigen::Vector3f& query, std::uint32_t start, float wo
   return top;
 }
 
+void MortonTree::leaf_distances(const Eigen::Vector3f& query, std::uint32_t begin, std::uint32_t end,
+                                float* out) const {
+  const float* x = axes_.data() + begin;
+  const float* y = x + count_;
+  const float* z = y + count_;
+  const float qx = query.x(), qy = query.y(), qz = query.z();
+  // The sum in tree_squared_distance's order (x, then y, then z), so the same bits.
+  for (std::uint32_t j = 0; j < end - begin; ++j) {
+    const float dx = qx - x[j], dy = qy - y[j], dz = qz - z[j];
+    out[j] = dx * dx + dy * dy + dz * dz;
+  }
+}
+
 template <typename Leaf>
 void MortonTree::traverse(const Eigen::Vector3f& query, std::uint32_t start, const float& worst, Leaf&& leaf) const {
   // `worst` is the caller's, tightened by `leaf` as it keeps points.
@@ -136,9 +157,11 @@ std::size_t MortonTree::search(const Eigen::Vector3f& query, std::size_t k, std:
   // A point enters when strictly closer than the worst kept once k are kept (the first `found`
   // may be there already: a hint), or than the bound before.
   float worst = found == k ? distances[k - 1] : bound;
+  float scratch[kMaxLeaf];
   traverse(query, start, worst, [&](std::uint32_t begin, std::uint32_t end) {
+    leaf_distances(query, begin, end, scratch);
     for (std::uint32_t i = begin; i < end; ++i) {
-      const float d = tree_squared_distance(query, points_[i]);
+      const float d = scratch[i - begin];
       if (!(d < worst)) continue;
       std::size_t j = found < k ? found++ : k - 1;
       for (; j > 0 && distances[j - 1] > d; --j) {
@@ -176,9 +199,11 @@ std::pair<std::uint32_t, float> MortonTree::nearest(const Eigen::Vector3f& query
     worst = tree_squared_distance(query, points_[hint]);
     found = true;
   }
+  float scratch[kMaxLeaf];
   traverse(query, hint, worst, [&](std::uint32_t begin, std::uint32_t end) {
+    leaf_distances(query, begin, end, scratch);
     for (std::uint32_t i = begin; i < end; ++i) {
-      const float d = tree_squared_distance(query, points_[i]);
+      const float d = scratch[i - begin];
       if (d < worst) {
         worst = d;
         best = i;

@@ -25,9 +25,13 @@ class MortonTree {
  public:
   // `points` sorted by their Morton keys `keys` (ascending, as morton_order gives them with
   // sorted_keys). The tree refers to `points` and must not outlive them; the keys are only read
-  // here. Queries are const and safe from many threads at once.
+  // here. Queries are const and safe from many threads at once. Leaves of 64 (at most 256): a
+  // leaf's scan runs four points to an instruction and costs less than the box tests of the
+  // levels it saves (a Kinect frame's 5 mm grid, 68,700 points: the 16 nearest of 11,400 of its
+  // points 12.0 ms at leaves of 16, 9.5 at 48, 9.2-9.6 at 64, 8.9-9.4 at 96 to 256; the nearest
+  // of 11,400 queries 6.4, 5.5, 5.4 and 5.3-5.6 ms).
   MortonTree(const Eigen::Vector3f* points, const std::uint64_t* keys, std::size_t count,
-             std::size_t leaf_size = 16);
+             std::size_t leaf_size = 64);
 
   std::size_t size() const { return count_; }
 
@@ -70,10 +74,15 @@ class MortonTree {
   std::size_t search(const Eigen::Vector3f& query, std::size_t k, std::uint32_t* indices, float* distances,
                      float bound, std::size_t found, std::uint32_t start) const;
 
+  // Squared distances from `query` to the points begin..end of a leaf, into `out`: from the
+  // coordinates by axis, so that the loop runs four or eight points to an instruction.
+  void leaf_distances(const Eigen::Vector3f& query, std::uint32_t begin, std::uint32_t end, float* out) const;
+
   const Eigen::Vector3f* points_;
   std::size_t count_;
   std::size_t leaf_;
   std::vector<Node> nodes_;
+  std::vector<float> axes_;  // x of every point, then y, then z (the leaves' scans read these)
 };
 
 }  // namespace verdant

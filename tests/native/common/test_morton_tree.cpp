@@ -88,7 +88,7 @@ TEST(MortonTree, MatchesBruteForceOnSurfacesWithDuplicatesAndOutliers) {
   for (int i = 0; i < 300; ++i) input.push_back(input[static_cast<std::size_t>(i) * 7]);  // exact duplicates
   for (int i = 0; i < 20; ++i) input.emplace_back(50.0f * u(rng), 50.0f * u(rng), 50.0f * u(rng));  // far outliers
   const Sorted s(input);
-  for (const std::size_t leaf : {1, 3, 16, 64}) {
+  for (const std::size_t leaf : {1, 3, 16, 64, 256, 1000}) {  // 1000: taken as the largest, 256
     const MortonTree tree(s.points.data(), s.keys.data(), s.points.size(), leaf);
     for (std::size_t i = 0; i < s.points.size(); i += 37) {
       const Eigen::Vector3f q = s.points[i] + Eigen::Vector3f(0.01f * u(rng), 0.01f * u(rng), 0.05f * u(rng));
