@@ -232,14 +232,21 @@ VoxelGridResult voxel_grid(const PointCloud& cloud, const VoxelGridOptions& opti
 
   PointCloud& out = result.cloud;
   resize_huge(out.points, m);
-  if (cloud.has_normals()) resize_huge(out.normals, m);
-  if (cloud.has_colors()) resize_huge(out.colors, m);
-  if (cloud.has_intensity()) resize_huge(out.intensity, m);
-  if (cloud.has_classification()) resize_huge(out.classification, m);
-  if (!cloud.return_number.empty()) resize_huge(out.return_number, m);
-  if (!cloud.number_of_returns.empty()) resize_huge(out.number_of_returns, m);
-  for (const auto& field : cloud.scalar_fields) {
-    out.scalar_fields.push_back({field.name, {}});
+  const bool attributes = !options.geometry_only;
+  const bool normals = cloud.has_normals(), colors = attributes && cloud.has_colors();
+  const bool intensity = attributes && cloud.has_intensity();
+  const bool classes = attributes && cloud.has_classification();
+  const bool returns = attributes && !cloud.return_number.empty();
+  const bool counts = attributes && !cloud.number_of_returns.empty();
+  const std::size_t fields = attributes ? cloud.scalar_fields.size() : 0;
+  if (normals) resize_huge(out.normals, m);
+  if (colors) resize_huge(out.colors, m);
+  if (intensity) resize_huge(out.intensity, m);
+  if (classes) resize_huge(out.classification, m);
+  if (returns) resize_huge(out.return_number, m);
+  if (counts) resize_huge(out.number_of_returns, m);
+  for (std::size_t f = 0; f < fields; ++f) {
+    out.scalar_fields.push_back({cloud.scalar_fields[f].name, {}});
     resize_huge(out.scalar_fields.back().values, m);
   }
 
@@ -254,20 +261,20 @@ VoxelGridResult voxel_grid(const PointCloud& cloud, const VoxelGridOptions& opti
         if (b + kAhead < n) {
           const std::uint32_t ahead = index_at(b + kAhead);
           __builtin_prefetch(&cloud.points[ahead]);
-          if (cloud.has_colors()) __builtin_prefetch(&cloud.colors[ahead]);
+          if (colors) __builtin_prefetch(&cloud.colors[ahead]);
         }
         const double count = static_cast<double>(b - a);
         Eigen::Vector3d sum = Eigen::Vector3d::Zero();
         for (std::size_t j = a; j < b; ++j) sum += cloud.points[index_at(j)].cast<double>();
         out.points[o] = (sum / count).cast<float>();
         const std::uint32_t first = index_at(a);
-        if (cloud.has_normals()) {
+        if (normals) {
           Eigen::Vector3f normal = Eigen::Vector3f::Zero();
           for (std::size_t j = a; j < b; ++j) normal += cloud.normals[index_at(j)];
           const float norm = normal.norm();
           out.normals[o] = norm > 0.0f ? Eigen::Vector3f(normal / norm) : Eigen::Vector3f::Zero();
         }
-        if (cloud.has_colors()) {
+        if (colors) {
           std::array<double, 3> c{};
           for (std::size_t j = a; j < b; ++j) {
             const Rgb8& rgb = cloud.colors[index_at(j)];
@@ -280,12 +287,12 @@ VoxelGridResult voxel_grid(const PointCloud& cloud, const VoxelGridOptions& opti
                            static_cast<std::uint8_t>(c[1] / count + 0.5),
                            static_cast<std::uint8_t>(c[2] / count + 0.5)};
         }
-        if (cloud.has_intensity()) {
+        if (intensity) {
           double s = 0.0;
           for (std::size_t j = a; j < b; ++j) s += cloud.intensity[index_at(j)];
           out.intensity[o] = static_cast<std::uint16_t>(s / count + 0.5);
         }
-        if (cloud.has_classification()) {
+        if (classes) {
           // The most frequent class; ties go to the smaller code, so the result is deterministic.
           for (std::size_t j = a; j < b; ++j) ++class_count[cloud.classification[index_at(j)]];
           std::uint8_t best = 0;
@@ -299,10 +306,9 @@ VoxelGridResult voxel_grid(const PointCloud& cloud, const VoxelGridOptions& opti
           out.classification[o] = best;
           for (std::size_t j = a; j < b; ++j) class_count[cloud.classification[index_at(j)]] = 0;
         }
-        if (!cloud.return_number.empty()) out.return_number[o] = cloud.return_number[first];
-        if (!cloud.number_of_returns.empty())
-          out.number_of_returns[o] = cloud.number_of_returns[first];
-        for (std::size_t f = 0; f < cloud.scalar_fields.size(); ++f) {
+        if (returns) out.return_number[o] = cloud.return_number[first];
+        if (counts) out.number_of_returns[o] = cloud.number_of_returns[first];
+        for (std::size_t f = 0; f < fields; ++f) {
           double s = 0.0;
           for (std::size_t j = a; j < b; ++j) s += cloud.scalar_fields[f].values[index_at(j)];
           out.scalar_fields[f].values[o] = s / count;

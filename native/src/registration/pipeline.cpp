@@ -63,11 +63,35 @@ double ms_since(std::chrono::steady_clock::time_point t) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t).count();
 }
 
-void require_points(const PointCloud& cloud, const char* which, std::size_t minimum) {
+// Checks the cloud and returns its bounds, from one pass over its points on every core: on a
+// Kinect frame each pass is a quarter of a millisecond, and the target's lies on the longer side
+// of a pair's preparation.
+Bounds require_points(const PointCloud& cloud, const char* which, std::size_t minimum) {
   cloud.check_consistent();
-  std::size_t finite = 0;
-  for (const auto& p : cloud.points) finite += p.allFinite() ? 1 : 0;
-  if (finite != cloud.size()) {
+  const std::size_t parts = static_cast<std::size_t>(std::max(1, worker_count()));
+  const std::size_t part = (cloud.size() + parts - 1) / parts;
+  std::vector<Eigen::Vector3f> lo(parts, Eigen::Vector3f::Zero()), hi = lo;
+  std::vector<std::uint8_t> finite(parts, 1);
+  if (!cloud.empty()) {
+    std::fill(lo.begin(), lo.end(), cloud.points.front());
+    std::fill(hi.begin(), hi.end(), cloud.points.front());
+    parallel_for(parts, 1, [&](std::size_t first, std::size_t last) {
+      for (std::size_t t = first; t < last; ++t) {
+        Eigen::Vector3f a = lo[t], b = hi[t];
+        bool all = true;
+        for (std::size_t i = t * part, e = std::min(cloud.size(), (t + 1) * part); i < e; ++i) {
+          const Eigen::Vector3f& p = cloud.points[i];
+          all &= p.allFinite();
+          a = a.cwiseMin(p);
+          b = b.cwiseMax(p);
+        }
+        lo[t] = a;
+        hi[t] = b;
+        finite[t] = all ? 1 : 0;
+      }
+    });
+  }
+  if (std::find(finite.begin(), finite.end(), 0) != finite.end()) {
     throw std::invalid_argument(std::string("the ") + which +
                                 " cloud has non-finite points; ingest drops them (drop_non_finite)");
   }
@@ -75,6 +99,12 @@ void require_points(const PointCloud& cloud, const char* which, std::size_t mini
     throw std::invalid_argument(std::string("the ") + which + " cloud has " + std::to_string(cloud.size()) +
                                 " points; registration needs at least " + std::to_string(minimum));
   }
+  for (std::size_t t = 1; t < parts; ++t) {
+    lo[0] = lo[0].cwiseMin(lo[t]);
+    hi[0] = hi[0].cwiseMax(hi[t]);
+  }
+  // As PointCloud::bounds: the float box, then the origin in float64.
+  return {cloud.origin + lo[0].cast<double>(), cloud.origin + hi[0].cast<double>()};
 }
 
 }  // namespace
@@ -295,11 +325,13 @@ Eigen::Matrix4d start_pose(const PipelineOptions& options) {
   return options.global_search ? Eigen::Matrix4d::Identity() : options.initial;
 }
 
-SourceLevels source_levels(const PointCloud& source, const Eigen::Vector3d& target_origin, double voxel,
-                           double fine_voxel, const PipelineOptions& options);
+// `bounds`: the source's, as require_points returned them.
+SourceLevels source_levels(const PointCloud& source, const Bounds& bounds, const Eigen::Vector3d& target_origin,
+                           double voxel, double fine_voxel, const PipelineOptions& options);
 
-SourceLevels source_levels(const PointCloud& source, const PreparedTarget& target, const PipelineOptions& options) {
-  return source_levels(source, target.index().origin(), target.voxel_m(), target.fine_voxel_m(), options);
+SourceLevels source_levels(const PointCloud& source, const Bounds& bounds, const PreparedTarget& target,
+                           const PipelineOptions& options) {
+  return source_levels(source, bounds, target.index().origin(), target.voxel_m(), target.fine_voxel_m(), options);
 }
 
 // `side_by_side`: the source's levels were made beside the target's preparation, in one span of
@@ -312,7 +344,7 @@ RegistrationResult register_prepared(const PointCloud& source, const PreparedTar
 }  // namespace
 
 PreparedTarget::PreparedTarget(const PointCloud& cloud, const PipelineOptions& options) : cloud_(&cloud) {
-  require_points(cloud, "target", 10);
+  const Bounds tb = require_points(cloud, "target", 10);
   check_options(options);
   // The target at the fine stage's resolution: finer detail than the fine source has is never
   // used, and a Kinect frame of 300,000 points shrinks to a few tens of thousands. With an
@@ -327,6 +359,9 @@ PreparedTarget::PreparedTarget(const PointCloud& cloud, const PipelineOptions& o
   if (options.reduce_target && !options.fine_on_full_source) {
     preprocess::VoxelGridOptions grid;
     grid.voxel_size_m = fine_voxel_;
+    // Registration reads the points and normals only (the colours' means took 0.3 of a Kinect
+    // frame's 4.5 ms).
+    grid.geometry_only = true;
     PointCloud reduced = preprocess::voxel_grid(cloud, grid).cloud;
     if (reduced.size() >= 10 && reduced.size() < cloud.size() * 9 / 10) {
       reduced_ = std::move(reduced);
@@ -340,19 +375,18 @@ PreparedTarget::PreparedTarget(const PointCloud& cloud, const PipelineOptions& o
   if (!(index_->spacing() > 0) && index_->size() > 1) {
     throw std::invalid_argument("the target's points all coincide: nothing to align to");
   }
-  const Bounds tb = cloud.bounds();
   radius_ = std::max(0.5 * (tb.max - tb.min).norm(), voxel_);
 }
 
 RegistrationResult register_clouds(const PointCloud& source, const PointCloud& target,
                                    const PipelineOptions& options, const ProgressCallback& progress) {
   const auto start = std::chrono::steady_clock::now();
-  require_points(source, "source", 10);
+  const Bounds source_bounds = require_points(source, "source", 10);
   check_rigid(options.initial, "the initial guess");
   if (!(options.voxel_size_m > 0) || omp_in_parallel() || worker_count() < 2) {
     const PreparedTarget prepared(target, options);
-    return register_prepared(source, prepared, options, progress, start, source_levels(source, prepared, options),
-                             false);
+    return register_prepared(source, prepared, options, progress, start,
+                             source_levels(source, source_bounds, prepared, options), false);
   }
   // With the voxel given, the source's voxel grids do not wait for the target: the two are made
   // side by side, one on each core. Each is mostly serial (its radix sort, the target's tree),
@@ -375,7 +409,7 @@ RegistrationResult register_clouds(const PointCloud& source, const PointCloud& t
 #pragma omp section
     {
       try {
-        levels = source_levels(source, target.origin, options.voxel_size_m, fine_voxel, options);
+        levels = source_levels(source, source_bounds, target.origin, options.voxel_size_m, fine_voxel, options);
       } catch (...) {
         source_failure = std::current_exception();
       }
@@ -390,7 +424,7 @@ RegistrationResult register_clouds(const PointCloud& source, const PointCloud& t
 RegistrationResult register_clouds(const PointCloud& source, const PreparedTarget& target,
                                    const PipelineOptions& options, const ProgressCallback& progress) {
   const auto start = std::chrono::steady_clock::now();
-  require_points(source, "source", 10);
+  const Bounds source_bounds = require_points(source, "source", 10);
   check_rigid(options.initial, "the initial guess");
   check_options(options);
   const auto differs = [](double asked, double prepared) {
@@ -402,7 +436,8 @@ RegistrationResult register_clouds(const PointCloud& source, const PreparedTarge
                                 " m and a fine stage at " + std::to_string(target.fine_voxel_m()) +
                                 " m; prepare it again with these options (or leave the voxel sizes 0)");
   }
-  return register_prepared(source, target, options, progress, start, source_levels(source, target, options), false);
+  return register_prepared(source, target, options, progress, start,
+                           source_levels(source, source_bounds, target, options), false);
 }
 
 std::vector<RegistrationResult> register_batch(const std::vector<BatchPair>& pairs) {
@@ -458,15 +493,12 @@ double overlap_at(const PointCloud& source, const PreparedTarget& target, const 
 
 namespace {
 
-SourceLevels source_levels(const PointCloud& source, const Eigen::Vector3d& target_origin, double voxel,
-                           double fine_voxel, const PipelineOptions& options) {
-  {
-    // A voxel larger than the whole source leaves one point: nothing to register.
-    const Bounds b = source.bounds();
-    if ((b.max - b.min).maxCoeff() < voxel) {
-      throw std::invalid_argument("voxel size " + std::to_string(voxel) + " m is larger than the source cloud (" +
-                                  std::to_string((b.max - b.min).maxCoeff()) + " m across); use a smaller voxel");
-    }
+SourceLevels source_levels(const PointCloud& source, const Bounds& bounds, const Eigen::Vector3d& target_origin,
+                           double voxel, double fine_voxel, const PipelineOptions& options) {
+  // A voxel larger than the whole source leaves one point: nothing to register.
+  if ((bounds.max - bounds.min).maxCoeff() < voxel) {
+    throw std::invalid_argument("voxel size " + std::to_string(voxel) + " m is larger than the source cloud (" +
+                                std::to_string((bounds.max - bounds.min).maxCoeff()) + " m across); use a smaller voxel");
   }
   SourceLevels levels;
 

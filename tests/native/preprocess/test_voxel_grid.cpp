@@ -48,6 +48,34 @@ TEST(VoxelGrid, CentroidsAndAttributesKnownAnswer) {
   EXPECT_EQ(r.cloud.colors[1], (Rgb8{7, 8, 9}));
 }
 
+TEST(VoxelGrid, GeometryOnlyKeepsPointsAndNormalsToTheBit) {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> u(0.0f, 1.0f);
+  PointCloud cloud;
+  for (int i = 0; i < 5000; ++i) {
+    cloud.points.emplace_back(u(rng), u(rng), 0.1f * u(rng));
+    cloud.normals.push_back(Eigen::Vector3f(0.1f * u(rng), 0.1f * u(rng), 1.0f).normalized());
+    cloud.colors.push_back({static_cast<std::uint8_t>(i), 7, 9});
+    cloud.intensity.push_back(static_cast<std::uint16_t>(i));
+    cloud.classification.push_back(2);
+  }
+  cloud.add_scalar_field("t").values.assign(cloud.size(), 1.5);
+  VoxelGridOptions options = voxel(0.05);
+  const auto full = voxel_grid(cloud, options);
+  options.geometry_only = true;
+  const auto geometry = voxel_grid(cloud, options);
+  ASSERT_EQ(geometry.cloud.size(), full.cloud.size());
+  EXPECT_EQ(geometry.voxels, full.voxels);
+  EXPECT_TRUE(std::equal(geometry.cloud.points.begin(), geometry.cloud.points.end(), full.cloud.points.begin()));
+  EXPECT_TRUE(std::equal(geometry.cloud.normals.begin(), geometry.cloud.normals.end(), full.cloud.normals.begin()));
+  ASSERT_EQ(geometry.cloud.normals.size(), geometry.cloud.size());
+  EXPECT_FALSE(geometry.cloud.has_colors());
+  EXPECT_FALSE(geometry.cloud.has_intensity());
+  EXPECT_FALSE(geometry.cloud.has_classification());
+  EXPECT_TRUE(geometry.cloud.scalar_fields.empty());
+  EXPECT_NO_THROW(geometry.cloud.check_consistent());
+}
+
 TEST(VoxelGrid, InputOrderDoesNotChangeTheResult) {
   std::mt19937 rng(3);
   std::uniform_real_distribution<float> u(-5.0f, 5.0f);

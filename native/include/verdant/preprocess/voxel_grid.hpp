@@ -12,6 +12,9 @@ namespace verdant::preprocess {
 struct VoxelGridOptions {
   double voxel_size_m = 0.05;            // edge of a cubic voxel, in the cloud's units
   std::size_t min_points_per_voxel = 1;  // voxels with fewer points are dropped (sparse noise)
+  // Only the points and their normals, no other attribute (for a registration's target, which
+  // reads nothing else): the colours' means were a fifteenth of a colour Kinect frame's grid.
+  bool geometry_only = false;
 };
 
 struct VoxelGridResult {
