@@ -337,11 +337,20 @@ RegistrationResult ndt(const Buffer<Eigen::Vector3f>& source, const Target& targ
       step /= shrink;
       // Backtracking line search on the score: halve the step until it improves. The trial is
       // evaluated with its Hessian, since the full step is usually taken and its derivatives
-      // are then the next iteration's.
+      // are then the next iteration's; but not when the step is within the tolerances, as it
+      // then ends the level (a Kinect pair's finest level converges in two steps, and the
+      // second's Hessian was a sixth of the level).
+      // Coarse levels only need to hand the next one a pose inside its basin: their tolerances
+      // grow with the voxel size relative to the finest level's.
+      const double scale = levels[level] / levels.back();
+      const auto within_tolerance = [&](const Vector6d& taken) {
+        return taken.tail<3>().norm() < scale * options.convergence.translation_eps_m &&
+               taken.head<3>().norm() < scale * options.convergence.rotation_eps_rad;
+      };
       double alpha = 1.0;
       Eigen::Matrix4d next = apply_step(step, pivot, result.T_target_source);
-      Derivatives trial = derivatives(*points, grid, gauss, next, pivot, true);
-      bool trial_has_hessian = true;
+      bool trial_has_hessian = !within_tolerance(step);
+      Derivatives trial = derivatives(*points, grid, gauss, next, pivot, trial_has_hessian);
       for (int k = 0; k < 12 && !(trial.score < d.score); ++k) {
         alpha = k == 11 ? 0.0 : alpha * 0.5;
         next = apply_step(alpha * step, pivot, result.T_target_source);
@@ -352,19 +361,15 @@ RegistrationResult ndt(const Buffer<Eigen::Vector3f>& source, const Target& targ
         level_converged = true;  // no step improves the score: at a (local) optimum
         break;
       }
-      if (!trial_has_hessian) trial = derivatives(*points, grid, gauss, next, pivot, true);
-      result.T_target_source = next;
-      d = std::move(trial);
       const Vector6d taken = alpha * step;
-      // Coarse levels only need to hand the next one a pose inside its basin: their tolerances
-      // grow with the voxel size relative to the finest level's.
-      const double scale = levels[level] / levels.back();
-      if (taken.tail<3>().norm() < scale * options.convergence.translation_eps_m &&
-          taken.head<3>().norm() < scale * options.convergence.rotation_eps_rad) {
+      result.T_target_source = next;
+      if (within_tolerance(taken)) {
         level_converged = true;
         ++iteration;
         break;
       }
+      if (!trial_has_hessian) trial = derivatives(*points, grid, gauss, next, pivot, true);
+      d = std::move(trial);
     }
     result.iterations += iteration;
     if (unmatched) {
