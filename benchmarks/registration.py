@@ -4,7 +4,8 @@
 Pairs (time and accuracy of each contender on the same clouds, from the same start):
   * Stanford bunny bun045 onto bun000 at 2 mm voxels from the identity (ground truth: bun.conf);
   * the pcl-test grabber frames pairwise at 1 cm voxels (no ground truth: inlier RMSE and
-    fitness by one evaluation for every contender, Open3D's evaluate_registration at 1 voxel);
+    fitness by one evaluation for every contender, Open3D's evaluate_registration at 1 voxel,
+    and each contender's disagreement around the loop of frames 2 -> 1 -> 0 against 2 -> 0);
   * PCL's own test pair bun0 onto bun4 (ICP from the identity, max correspondence 5 cm, 50
     iterations), against the transform PCL's test expects.
 Contenders: Verdant from Python and from C++, the stock PCL pipeline (VoxelGrid + NDT at 10 voxels
@@ -170,7 +171,8 @@ def _open3d_global(o3d, pair: Pair):
     return run
 
 
-def _pair_benchmarks(bench: Bench, o3d, pairs: list[Pair]) -> list[dict[str, Any]]:
+def _pair_benchmarks(bench: Bench, o3d, pairs: list[Pair],
+                     transforms: dict[tuple[str, str], np.ndarray]) -> list[dict[str, Any]]:
     from verdant.core import registration
 
     program = peer_program("verdant_bench_registration")
@@ -188,16 +190,18 @@ def _pair_benchmarks(bench: Bench, o3d, pairs: list[Pair]) -> list[dict[str, Any
         report = result["report"]
         accuracy.append({"case": pair.case, "contender": BASELINE, "converged": report["converged"],
                          **_evaluate(o3d, pair, np.array(report["T_target_source"]))})
+        transforms[(pair.case, BASELINE)] = np.array(report["T_target_source"])
         # The stock pipeline's own metric and grid: point-to-point ICP on the coarse voxel grid,
         # which is what the evaluation below measures (the default's point-to-plane on half the
         # voxel is not, so on the Kinect pairs it can lose by a fraction of a millimetre there).
-        as_pcl = dict(options, icp_metric="point-to-point", fine_voxel_size_m=pair.voxel)
-        name = f"{BASELINE}, point-to-point on the {pair.voxel * 1e3:g} mm grid"
+        as_pcl = _as_pcl(pair.voxel)
+        name = _as_pcl_name(pair.voxel)
 
         def ours_as_pcl():
             result["as_pcl"] = registration.register(pair.source, pair.target, as_pcl)
 
         bench.add(pair.case, name, len(pair.source), time_python(ours_as_pcl, bench.repeat))
+        transforms[(pair.case, name)] = np.array(result["as_pcl"]["T_target_source"])
         accuracy.append({"case": pair.case, "contender": name, "converged": result["as_pcl"]["converged"],
                          **_evaluate(o3d, pair, np.array(result["as_pcl"]["T_target_source"]))})
         for name, impl in (("Verdant (C++)", "verdant"), ("stock PCL 1.13 (C++)", "pcl")):
@@ -205,6 +209,7 @@ def _pair_benchmarks(bench: Bench, o3d, pairs: list[Pair]) -> list[dict[str, Any
                                 bench.repeat])
             bench.add(pair.case, name, len(pair.source), out["samples_ms"])
             T = np.array(out["T"]).reshape(4, 4)
+            transforms[(pair.case, name)] = T
             converged = out.get("converged", out.get("icp_converged"))
             accuracy.append({"case": pair.case, "contender": name, "converged": bool(converged),
                              **_evaluate(o3d, pair, T)})
@@ -217,9 +222,57 @@ def _pair_benchmarks(bench: Bench, o3d, pairs: list[Pair]) -> list[dict[str, Any
                 held["T"] = run()
 
             bench.add(pair.case, name, len(pair.source), time_python(timed, bench.repeat))
+            transforms[(pair.case, name)] = _absolute(np.asarray(held["T"]), pair.origin)
             accuracy.append({"case": pair.case, "contender": name, "converged": None,
-                             **_evaluate(o3d, pair, _absolute(np.asarray(held["T"]), pair.origin))})
+                             **_evaluate(o3d, pair, transforms[(pair.case, name)])})
     return accuracy
+
+
+def _as_pcl(voxel: float) -> dict[str, Any]:
+    return {"voxel_size_m": voxel, "icp_metric": "point-to-point", "fine_voxel_size_m": voxel}
+
+
+def _as_pcl_name(voxel: float) -> str:
+    return f"{BASELINE}, point-to-point on the {voxel * 1e3:g} mm grid"
+
+
+def _grabber_loop(o3d, transforms: dict[tuple[str, str], np.ndarray]) -> list[dict[str, Any]]:
+    """The grabber frames have no ground truth, and the inlier RMSE at one voxel favours a
+    point-to-point fit on that voxel grid, which is not the same as the right pose. What does not
+    depend on the metric: the frames' three registrations must compose, frame 2 onto 1 onto 0
+    against 2 onto 0 directly. Each contender's disagreement around that loop (its rotation
+    angle and translation) is at most the sum of its three registrations' errors, so it bounds
+    that sum from below."""
+    from verdant.core import registration
+
+    frames = sorted((data_dir() / "pcl-test" / "grabber_sequences" / "pcd").glob("*.pcd"))
+    if len(frames) < 3:
+        return []
+    direct = Pair("grabber frame 2 -> 0, 1 cm", frames[2], frames[0], 0.01, None)
+    one, two = "grabber frame 1 -> 0, 1 cm", "grabber frame 2 -> 1, 1 cm"
+    program = peer_program("verdant_bench_registration")
+    runs = {
+        BASELINE: lambda: registration.register(direct.source, direct.target,
+                                                {"voxel_size_m": direct.voxel})["T_target_source"],
+        _as_pcl_name(direct.voxel): lambda: registration.register(
+            direct.source, direct.target, _as_pcl(direct.voxel))["T_target_source"],
+        "stock PCL 1.13 (C++)": lambda: np.array(time_program(
+            [program, "pcl", direct.source_path, direct.target_path, direct.voxel, 1])["T"]
+        ).reshape(4, 4),
+        f"Open3D {o3d.__version__} p2p ICP": lambda: _absolute(
+            np.asarray(_open3d_icp(o3d, direct)()), direct.origin),
+        f"Open3D {o3d.__version__} FPFH+RANSAC+ICP": lambda: _absolute(
+            np.asarray(_open3d_global(o3d, direct)()), direct.origin),
+    }
+    rows = []
+    for name, run in runs.items():
+        if (one, name) not in transforms or (two, name) not in transforms:
+            continue
+        loop = np.linalg.inv(np.array(run())) @ transforms[(one, name)] @ transforms[(two, name)]
+        rot, shift = pose_error(loop, np.eye(4))
+        rows.append({"contender": name, "loop_rotation_deg": rot,
+                     "loop_translation_mm": shift * 1e3})
+    return rows
 
 
 def _pcl_known_answer(bench: Bench) -> dict[str, Any]:
@@ -480,17 +533,27 @@ def run(bench: Bench) -> None:
     o3d = _open3d()
     with tempfile.TemporaryDirectory(prefix="verdant-bench-") as tmp:
         pairs = _pairs(Path(tmp), bench.quick)
-        accuracy = _pair_benchmarks(bench, o3d, pairs)
+        transforms: dict[tuple[str, str], np.ndarray] = {}
+        accuracy = _pair_benchmarks(bench, o3d, pairs, transforms)
+        loop = _grabber_loop(o3d, transforms)
     known = _pcl_known_answer(bench)
     bunny = _bunny_sequence(bench)
     bunny["fixed_point"] = _bunny_fixed_point(o3d)
     tum = _tum(bench, o3d)
     paper = _paper_tables(bench, pairs)
     claims = paper_claims(paper)
-    bench.extra.update(accuracy=accuracy, pcl_known_answer=known, bunny_sequence=bunny,
-                       tum_sequence=tum, paper_table=paper, paper_claims=claims)
+    bench.extra.update(accuracy=accuracy, grabber_loop=loop, pcl_known_answer=known,
+                       bunny_sequence=bunny, tum_sequence=tum, paper_table=paper,
+                       paper_claims=claims)
     bench.log("\nAccuracy of each contender (one evaluation for all: Open3D's, at one voxel):\n")
     bench.log(accuracy_table(accuracy))
+    if loop:
+        bench.log("\nGrabber frames 2 -> 1 -> 0 against 2 -> 0 (no ground truth: how far each "
+                  "contender's registrations disagree around the loop):\n")
+        bench.log("| contender | loop rotation deg | loop translation mm |\n| --- | ---: | ---: |")
+        for r in loop:
+            bench.log(f"| {r['contender']} | {r['loop_rotation_deg']:.3f} | "
+                      f"{r['loop_translation_mm']:.2f} |")
     bench.log(f"\nPCL's test pair: mean squared distance {known['mean_squared_distance_m2']:.2e} m^2, "
               f"{known['rotation_from_pcl_expected_deg']:.3f} deg and "
               f"{known['translation_from_pcl_expected_mm']:.2f} mm from PCL's expected transform")
