@@ -224,9 +224,13 @@ Eigen::Vector3d centroid(const Buffer<Eigen::Vector3f>& points) {
   return c / static_cast<double>(points.size());
 }
 
+// A global search ranks its starts by the fitness of this many of the source's points.
+constexpr std::size_t kRankingSample = 2000;
+
 // Global search: the coarsest NDT level from every cube rotation about the centroids, ranked by
-// the share of the source it brings within two voxels of the target; the best few then run the
-// whole pipeline and the highest final fitness wins.
+// the share of the source (a sample) it brings within two voxels of the target; the best few
+// distinct poses then run the whole pipeline, and the converged one with the best MSAC score
+// wins.
 RegistrationResult global_search(const Prepared& p, const PipelineOptions& options, const ProgressCallback& progress,
                                  std::vector<std::string>& log) {
   const auto start = std::chrono::steady_clock::now();
@@ -237,6 +241,11 @@ RegistrationResult global_search(const Prepared& p, const PipelineOptions& optio
       coarse_options.resolutions_m.empty() ? default_resolutions(p.index, 4.0 * p.voxel, &p.reduced.points)
                                           : coarse_options.resolutions_m;
   coarse_options.resolutions_m = {levels.front()};
+  // The starts are ranked on an even sample of the source: on a bunny scan's 6,000 points the
+  // fitness of every point took a quarter of the starts' time (5 ms of 20 each). (Their NDT on
+  // the source thinned as the pipeline's coarse levels see it took a fifth of the time, but put
+  // the right basin out of the three best on two of the bunny sequence's three searches.)
+  const Buffer<Eigen::Vector3f> ranked = evenly(p.reduced.points, kRankingSample);
   std::vector<std::pair<double, Eigen::Matrix4d>> scored(rotations.size());
   parallel_for(rotations.size(), 1, [&](std::size_t begin, std::size_t end) {
     for (std::size_t k = begin; k < end; ++k) {
@@ -245,7 +254,7 @@ RegistrationResult global_search(const Prepared& p, const PipelineOptions& optio
       T.block<3, 1>(0, 3) = ct - rotations[k] * cs;
       RegistrationResult r = ndt(p.reduced.points, p.index, T, coarse_options);
       // Fitness alone: the full evaluation estimates normals, which must not run on two cores.
-      scored[k] = {r.no_overlap ? -1.0 : fitness_at(p.reduced.points, p.index, r.T_target_source, 2.0 * p.voxel),
+      scored[k] = {r.no_overlap ? -1.0 : fitness_at(ranked, p.index, r.T_target_source, 2.0 * p.voxel),
                    r.T_target_source};
     }
   });
