@@ -158,10 +158,19 @@ std::size_t MortonTree::search(const Eigen::Vector3f& query, std::size_t k, std:
   // may be there already: a hint), or than the bound before.
   float worst = found == k ? distances[k - 1] : bound;
   float scratch[kMaxLeaf];
+  std::uint32_t entrants[kMaxLeaf];
   traverse(query, start, worst, [&](std::uint32_t begin, std::uint32_t end) {
     leaf_distances(query, begin, end, scratch);
-    for (std::uint32_t i = begin; i < end; ++i) {
-      const float d = scratch[i - begin];
+    // The leaf's points under the bound as it stood, listed without a branch (which mispredicted
+    // at every fifth point), then inserted: the bound only tightens meanwhile.
+    std::uint32_t m = 0;
+    for (std::uint32_t j = 0; j < end - begin; ++j) {
+      entrants[m] = j;
+      m += scratch[j] < worst ? 1 : 0;
+    }
+    for (std::uint32_t e = 0; e < m; ++e) {
+      const std::uint32_t i = begin + entrants[e];
+      const float d = scratch[entrants[e]];
       if (!(d < worst)) continue;
       std::size_t j = found < k ? found++ : k - 1;
       for (; j > 0 && distances[j - 1] > d; --j) {
