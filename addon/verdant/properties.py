@@ -44,7 +44,7 @@ SECTION_KEYS: dict[str, tuple[str, ...]] = {
                "native_share", "budget", "distribution", "database"),
     # Whether to optimise is the button pressed (Generate or Optimise), not a setting.
     "layout": ("fill_fraction", "mean_polygon_area_m2", "gap_m", "rotations", "max_iterations",
-               "particles"),
+               "particles", "priority_range"),
     "cad": ("project", "scale", "per_area"),
     "render": ("samples", "resolution_x", "resolution_y", "season", "plant_size"),
 }

@@ -486,6 +486,9 @@ define_section(
             minimum=1, maximum=100000),
         Key("particles", INT, _layout_defaults["particles"], "PSO swarm size", minimum=2,
             maximum=1000),
+        Key("priority_range", FLOAT, _layout_defaults["priority_range"],
+            "PSO species priorities within +- this; 0 keeps the heuristic's species order",
+            minimum=0, maximum=10),
     ],
 )
 

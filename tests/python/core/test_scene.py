@@ -127,5 +127,13 @@ def test_a_scene_from_data_is_checked_like_a_file(tmp_path):
     assert scene.output_dir == tmp_path / "out" / "park"
     with pytest.raises(SceneError, match="unknown key 'fill'"):
         scene_from_data({"layout": {"fill": 0.4}}, tmp_path)
+    # The PSO's species priorities are a scene key too, and reach the native options.
+    from verdant.core import layout
+
+    scene = scene_from_data({"layout": {"priority_range": 0.0}}, tmp_path)
+    assert scene.section("layout")["priority_range"] == 0.0
+    assert layout._native_options(dict(scene.section("layout")), 2).priority_range == 0.0
+    with pytest.raises(SceneError, match="priority_range"):
+        scene_from_data({"layout": {"priority_range": -1.0}}, tmp_path)
     with pytest.raises(SceneError, match="a table of sections"):
         scene_from_data(["layout"], tmp_path)
