@@ -113,8 +113,8 @@ int MortonTree::seed(const Eigen::Vector3f& query, std::uint32_t start, float wo
   return top;
 }
 
-void MortonTree::leaf_distances(const Eigen::Vector3f& query, std::uint32_t begin, std::uint32_t end,
-                                float* out) const {
+void MortonTree::leaf_distances(const Eigen::Vector3f& query, std::uint32_t begin,
+                                std::uint32_t end, float* out) const {
   const float* x = axes_.data() + begin;
   const float* y = x + count_;
   const float* z = y + count_;

@@ -76,7 +76,8 @@ class MortonTree {
 
   // Squared distances from `query` to the points begin..end of a leaf, into `out`: from the
   // coordinates by axis, so that the loop runs four or eight points to an instruction.
-  void leaf_distances(const Eigen::Vector3f& query, std::uint32_t begin, std::uint32_t end, float* out) const;
+  void leaf_distances(const Eigen::Vector3f& query, std::uint32_t begin, std::uint32_t end,
+                      float* out) const;
 
   const Eigen::Vector3f* points_;
   std::size_t count_;

@@ -63,9 +63,9 @@ double ms_since(std::chrono::steady_clock::time_point t) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t).count();
 }
 
-// Checks the cloud and returns its bounds, from one pass over its points on every core: on a
-// Kinect frame each pass is a quarter of a millisecond, and the target's lies on the longer side
-// of a pair's preparation.
+// Checks the cloud and returns its bounds, from one pass over its points (on every core, unless
+// called inside a parallel region): on a Kinect frame each pass is a quarter of a millisecond,
+// and the target's lies on the longer side of a pair's preparation.
 Bounds require_points(const PointCloud& cloud, const char* which, std::size_t minimum) {
   cloud.check_consistent();
   const std::size_t parts = static_cast<std::size_t>(std::max(1, worker_count()));
@@ -254,8 +254,9 @@ RegistrationResult global_search(const Prepared& p, const PipelineOptions& optio
       T.block<3, 1>(0, 3) = ct - rotations[k] * cs;
       RegistrationResult r = ndt(p.reduced.points, p.index, T, coarse_options);
       // Fitness alone: the full evaluation estimates normals, which must not run on two cores.
-      scored[k] = {r.no_overlap ? -1.0 : fitness_at(ranked, p.index, r.T_target_source, 2.0 * p.voxel),
-                   r.T_target_source};
+      scored[k] = {
+          r.no_overlap ? -1.0 : fitness_at(ranked, p.index, r.T_target_source, 2.0 * p.voxel),
+          r.T_target_source};
     }
   });
   std::sort(scored.begin(), scored.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
@@ -335,12 +336,14 @@ Eigen::Matrix4d start_pose(const PipelineOptions& options) {
 }
 
 // `bounds`: the source's, as require_points returned them.
-SourceLevels source_levels(const PointCloud& source, const Bounds& bounds, const Eigen::Vector3d& target_origin,
-                           double voxel, double fine_voxel, const PipelineOptions& options);
+SourceLevels source_levels(const PointCloud& source, const Bounds& bounds,
+                           const Eigen::Vector3d& target_origin, double voxel, double fine_voxel,
+                           const PipelineOptions& options);
 
-SourceLevels source_levels(const PointCloud& source, const Bounds& bounds, const PreparedTarget& target,
-                           const PipelineOptions& options) {
-  return source_levels(source, bounds, target.index().origin(), target.voxel_m(), target.fine_voxel_m(), options);
+SourceLevels source_levels(const PointCloud& source, const Bounds& bounds,
+                           const PreparedTarget& target, const PipelineOptions& options) {
+  return source_levels(source, bounds, target.index().origin(), target.voxel_m(),
+                       target.fine_voxel_m(), options);
 }
 
 // `side_by_side`: the source's levels were made beside the target's preparation, in one span of
@@ -418,7 +421,8 @@ RegistrationResult register_clouds(const PointCloud& source, const PointCloud& t
 #pragma omp section
     {
       try {
-        levels = source_levels(source, source_bounds, target.origin, options.voxel_size_m, fine_voxel, options);
+        levels = source_levels(source, source_bounds, target.origin, options.voxel_size_m,
+                               fine_voxel, options);
       } catch (...) {
         source_failure = std::current_exception();
       }
@@ -502,12 +506,14 @@ double overlap_at(const PointCloud& source, const PreparedTarget& target, const 
 
 namespace {
 
-SourceLevels source_levels(const PointCloud& source, const Bounds& bounds, const Eigen::Vector3d& target_origin,
-                           double voxel, double fine_voxel, const PipelineOptions& options) {
+SourceLevels source_levels(const PointCloud& source, const Bounds& bounds,
+                           const Eigen::Vector3d& target_origin, double voxel, double fine_voxel,
+                           const PipelineOptions& options) {
   // A voxel larger than the whole source leaves one point: nothing to register.
   if ((bounds.max - bounds.min).maxCoeff() < voxel) {
-    throw std::invalid_argument("voxel size " + std::to_string(voxel) + " m is larger than the source cloud (" +
-                                std::to_string((bounds.max - bounds.min).maxCoeff()) + " m across); use a smaller voxel");
+    throw std::invalid_argument(
+        "voxel size " + std::to_string(voxel) + " m is larger than the source cloud (" +
+        std::to_string((bounds.max - bounds.min).maxCoeff()) + " m across); use a smaller voxel");
   }
   SourceLevels levels;
 

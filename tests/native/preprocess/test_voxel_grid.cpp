@@ -66,8 +66,10 @@ TEST(VoxelGrid, GeometryOnlyKeepsPointsAndNormalsToTheBit) {
   const auto geometry = voxel_grid(cloud, options);
   ASSERT_EQ(geometry.cloud.size(), full.cloud.size());
   EXPECT_EQ(geometry.voxels, full.voxels);
-  EXPECT_TRUE(std::equal(geometry.cloud.points.begin(), geometry.cloud.points.end(), full.cloud.points.begin()));
-  EXPECT_TRUE(std::equal(geometry.cloud.normals.begin(), geometry.cloud.normals.end(), full.cloud.normals.begin()));
+  EXPECT_TRUE(std::equal(geometry.cloud.points.begin(), geometry.cloud.points.end(),
+                         full.cloud.points.begin()));
+  EXPECT_TRUE(std::equal(geometry.cloud.normals.begin(), geometry.cloud.normals.end(),
+                         full.cloud.normals.begin()));
   ASSERT_EQ(geometry.cloud.normals.size(), geometry.cloud.size());
   EXPECT_FALSE(geometry.cloud.has_colors());
   EXPECT_FALSE(geometry.cloud.has_intensity());
