@@ -327,8 +327,8 @@ def default_sequence_options() -> dict[str, Any]:
     }
 
 
-# Points of prepared sequence targets kept at once: about 100 bytes each (the index, normals and
-# neighbour lists), so about a gigabyte.
+# Points of prepared sequence targets kept at once: about 105 bytes each (the points twice, by
+# point and by axis, the normals and the neighbour lists), so about a gigabyte.
 _TARGET_CACHE_POINTS = 10_000_000
 
 
