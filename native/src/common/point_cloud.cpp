@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include "verdant/common/parallel.hpp"
 
@@ -62,6 +63,34 @@ Bounds PointCloud::bounds() const {
     hi = hi.cwiseMax(p);
   }
   return {origin + lo.cast<double>(), origin + hi.cast<double>()};
+}
+
+PointBox point_box(const Eigen::Vector3f* points, std::size_t n) {
+  PointBox box;
+  if (n == 0) return box;
+  // A few parts a core, so a slower core does not hold the pass up.
+  const std::size_t parts = static_cast<std::size_t>(std::max(1, worker_count())) * 4;
+  const std::size_t part = (n + parts - 1) / parts;
+  std::vector<PointBox> partial(parts, PointBox{points[0], points[0], true});
+  parallel_for(parts, 1, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t t = begin; t < end; ++t) {
+      PointBox local = partial[t];  // in locals: the parts' boxes share cache lines
+      for (std::size_t i = t * part, e = std::min(n, (t + 1) * part); i < e; ++i) {
+        const Eigen::Vector3f& p = points[i];
+        local.finite &= p.allFinite();
+        local.lo = local.lo.cwiseMin(p);
+        local.hi = local.hi.cwiseMax(p);
+      }
+      partial[t] = local;
+    }
+  });
+  box = partial[0];
+  for (std::size_t t = 1; t < parts; ++t) {
+    box.finite &= partial[t].finite;
+    box.lo = box.lo.cwiseMin(partial[t].lo);
+    box.hi = box.hi.cwiseMax(partial[t].hi);
+  }
+  return box;
 }
 
 void PointCloud::reserve(std::size_t n) {

@@ -53,36 +53,11 @@ int bits_for(std::uint64_t n) {
   return std::max(bits, 1);
 }
 
-// The points' bounding box, on every core in `parts` parts; throws for a non-finite point.
-std::pair<Eigen::Vector3f, Eigen::Vector3f> bounds_of(const Eigen::Vector3f* points, std::size_t n,
-                                                      std::size_t parts) {
-  const std::size_t part = (n + parts - 1) / parts;
-  std::vector<Eigen::Vector3f> part_lo(parts, points[0]), part_hi = part_lo;
-  std::vector<std::uint8_t> part_bad(parts, 0);
-  parallel_for(parts, 1, [&](std::size_t begin, std::size_t end) {
-    for (std::size_t t = begin; t < end; ++t) {
-      Eigen::Vector3f a = part_lo[t], b = part_hi[t];
-      bool finite = true;
-      for (std::size_t i = t * part, e = std::min(n, (t + 1) * part); i < e; ++i) {
-        const Eigen::Vector3f& p = points[i];
-        finite &= p.allFinite();
-        a = a.cwiseMin(p);
-        b = b.cwiseMax(p);
-      }
-      part_bad[t] = finite ? 0 : 1;
-      part_lo[t] = a;
-      part_hi[t] = b;
-    }
-  });
-  if (std::any_of(part_bad.begin(), part_bad.end(), [](std::uint8_t b) { return b != 0; })) {
-    throw std::invalid_argument("the cloud has non-finite points; remove them first");
-  }
-  Eigen::Vector3f lo = part_lo[0], hi = part_hi[0];
-  for (std::size_t t = 1; t < parts; ++t) {
-    lo = lo.cwiseMin(part_lo[t]);
-    hi = hi.cwiseMax(part_hi[t]);
-  }
-  return {lo, hi};
+// The points' bounding box (point_box); throws for a non-finite point.
+std::pair<Eigen::Vector3f, Eigen::Vector3f> bounds_of(const Eigen::Vector3f* points, std::size_t n) {
+  const PointBox box = point_box(points, n);
+  if (!box.finite) throw std::invalid_argument("the cloud has non-finite points; remove them first");
+  return {box.lo, box.hi};
 }
 
 // Voxels along each axis of a grid of edge v from lo over the box, and the bits of each axis's
@@ -176,10 +151,10 @@ VoxelGridResult voxel_grid(const PointCloud& cloud, const VoxelGridOptions& opti
     throw std::invalid_argument("voxel_grid takes at most 4 billion points");
   }
 
-  // Bounds, both cores: per-part boxes, then their union.
+  const auto box = bounds_of(cloud.points.data(), cloud.size());
+  // The sorted words are walked in a few parts a core (below).
   const std::size_t parts = static_cast<std::size_t>(std::max(1, worker_count())) * 4;
   const std::size_t part = (cloud.size() + parts - 1) / parts;
-  const auto box = bounds_of(cloud.points.data(), cloud.size(), parts);
   const Eigen::Vector3f lo = box.first, hi = box.second;
   const Keys keys = keys_for(lo, hi, v);
 
@@ -331,8 +306,7 @@ NestedGrids nested_voxel_grids(const Buffer<Eigen::Vector3f>& points, double fin
   if (n >= std::numeric_limits<std::uint32_t>::max()) {
     throw std::invalid_argument("nested_voxel_grids takes at most 4 billion points");
   }
-  const std::size_t parts = static_cast<std::size_t>(std::max(1, worker_count())) * 4;
-  const auto box = bounds_of(points.data(), n, parts);
+  const auto box = bounds_of(points.data(), n);
   const Eigen::Vector3f lo = box.first, hi = box.second;
   const Keys fine = keys_for(lo, hi, fine_m);
   const Keys coarse = keys_for(lo, hi, 2.0 * fine_m);

@@ -63,35 +63,13 @@ double ms_since(std::chrono::steady_clock::time_point t) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t).count();
 }
 
-// Checks the cloud and returns its bounds, from one pass over its points (on every core, unless
-// called inside a parallel region): on a Kinect frame each pass is a quarter of a millisecond,
-// and the target's lies on the longer side of a pair's preparation.
+// Checks the cloud and returns its bounds, from one pass over its points (point_box): on a
+// Kinect frame each pass is a quarter of a millisecond, and the target's lies on the longer side
+// of a pair's preparation.
 Bounds require_points(const PointCloud& cloud, const char* which, std::size_t minimum) {
   cloud.check_consistent();
-  const std::size_t parts = static_cast<std::size_t>(std::max(1, worker_count()));
-  const std::size_t part = (cloud.size() + parts - 1) / parts;
-  std::vector<Eigen::Vector3f> lo(parts, Eigen::Vector3f::Zero()), hi = lo;
-  std::vector<std::uint8_t> finite(parts, 1);
-  if (!cloud.empty()) {
-    std::fill(lo.begin(), lo.end(), cloud.points.front());
-    std::fill(hi.begin(), hi.end(), cloud.points.front());
-    parallel_for(parts, 1, [&](std::size_t first, std::size_t last) {
-      for (std::size_t t = first; t < last; ++t) {
-        Eigen::Vector3f a = lo[t], b = hi[t];
-        bool all = true;
-        for (std::size_t i = t * part, e = std::min(cloud.size(), (t + 1) * part); i < e; ++i) {
-          const Eigen::Vector3f& p = cloud.points[i];
-          all &= p.allFinite();
-          a = a.cwiseMin(p);
-          b = b.cwiseMax(p);
-        }
-        lo[t] = a;
-        hi[t] = b;
-        finite[t] = all ? 1 : 0;
-      }
-    });
-  }
-  if (std::find(finite.begin(), finite.end(), 0) != finite.end()) {
+  const PointBox box = point_box(cloud.points.data(), cloud.size());
+  if (!box.finite) {
     throw std::invalid_argument(std::string("the ") + which +
                                 " cloud has non-finite points; ingest drops them (drop_non_finite)");
   }
@@ -99,12 +77,8 @@ Bounds require_points(const PointCloud& cloud, const char* which, std::size_t mi
     throw std::invalid_argument(std::string("the ") + which + " cloud has " + std::to_string(cloud.size()) +
                                 " points; registration needs at least " + std::to_string(minimum));
   }
-  for (std::size_t t = 1; t < parts; ++t) {
-    lo[0] = lo[0].cwiseMin(lo[t]);
-    hi[0] = hi[0].cwiseMax(hi[t]);
-  }
   // As PointCloud::bounds: the float box, then the origin in float64.
-  return {cloud.origin + lo[0].cast<double>(), cloud.origin + hi[0].cast<double>()};
+  return {cloud.origin + box.lo.cast<double>(), cloud.origin + box.hi.cast<double>()};
 }
 
 }  // namespace

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <limits>
 #include <stdexcept>
+#include <vector>
 
 namespace verdant {
 namespace {
@@ -30,6 +31,35 @@ TEST(PointCloud, BoundsAddTheFloat64Origin) {
 TEST(PointCloud, EmptyCloudHasNoBounds) {
   PointCloud cloud;
   EXPECT_THROW(cloud.bounds(), std::invalid_argument);
+}
+
+TEST(PointBox, MatchesASerialPassAndFlagsNonFinitePoints) {
+  // Known answer, then many points over the parts of the pass: the box of PointCloud::bounds.
+  const std::vector<Eigen::Vector3f> few = {{1, -2, 3}, {-4, 5, 0.5f}, {2, 2, -6}};
+  const PointBox small = point_box(few.data(), few.size());
+  EXPECT_TRUE(small.finite);
+  EXPECT_EQ(small.lo, Eigen::Vector3f(-4, -2, -6));
+  EXPECT_EQ(small.hi, Eigen::Vector3f(2, 5, 3));
+  PointCloud cloud;
+  for (int i = 0; i < 100003; ++i) {
+    cloud.points.emplace_back(std::sin(0.37f * static_cast<float>(i)) * static_cast<float>(i % 97),
+                              std::cos(0.11f * static_cast<float>(i)), 1e-3f * static_cast<float>(i));
+  }
+  const PointBox box = point_box(cloud.points.data(), cloud.size());
+  const Bounds b = cloud.bounds();
+  EXPECT_TRUE(box.finite);
+  EXPECT_EQ(box.lo.cast<double>(), b.min);
+  EXPECT_EQ(box.hi.cast<double>(), b.max);
+  // One bad coordinate anywhere, or an infinite one, clears `finite`.
+  for (const float bad : {kNaN, kInf, -kInf}) {
+    std::vector<Eigen::Vector3f> points(cloud.points.begin(), cloud.points.end());
+    points[77777].y() = bad;
+    EXPECT_FALSE(point_box(points.data(), points.size()).finite) << bad;
+  }
+  // No points: a zero box, nothing non-finite.
+  const PointBox none = point_box(nullptr, 0);
+  EXPECT_TRUE(none.finite);
+  EXPECT_EQ(none.lo, Eigen::Vector3f::Zero());
 }
 
 TEST(PointCloud, MismatchedAttributesAreRejected) {

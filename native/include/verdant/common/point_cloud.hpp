@@ -112,6 +112,17 @@ class PointCloud {
   }
 };
 
+// The bounding box of `n` points in their float frame (origin not applied) and whether every
+// coordinate is finite, from one pass on every core (unless called inside a parallel region).
+// Minima and maxima do not depend on the order, so it is the box a serial pass gives; with a
+// non-finite point the box is not meaningful. n = 0 gives a zero box.
+struct PointBox {
+  Eigen::Vector3f lo = Eigen::Vector3f::Zero();
+  Eigen::Vector3f hi = Eigen::Vector3f::Zero();
+  bool finite = true;
+};
+PointBox point_box(const Eigen::Vector3f* points, std::size_t n);
+
 // Removes every point with a non-finite coordinate, keeping attributes aligned; a non-finite
 // normal of a kept point becomes the zero ("unknown") normal. Returns how many points went.
 struct NonFiniteReport {
