@@ -54,9 +54,11 @@ int bits_for(std::uint64_t n) {
 }
 
 // The points' bounding box (point_box); throws for a non-finite point.
-std::pair<Eigen::Vector3f, Eigen::Vector3f> bounds_of(const Eigen::Vector3f* points, std::size_t n) {
+std::pair<Eigen::Vector3f, Eigen::Vector3f> bounds_of(const Eigen::Vector3f* points,
+                                                      std::size_t n) {
   const PointBox box = point_box(points, n);
-  if (!box.finite) throw std::invalid_argument("the cloud has non-finite points; remove them first");
+  if (!box.finite)
+    throw std::invalid_argument("the cloud has non-finite points; remove them first");
   return {box.lo, box.hi};
 }
 

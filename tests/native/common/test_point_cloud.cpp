@@ -43,7 +43,8 @@ TEST(PointBox, MatchesASerialPassAndFlagsNonFinitePoints) {
   PointCloud cloud;
   for (int i = 0; i < 100003; ++i) {
     cloud.points.emplace_back(std::sin(0.37f * static_cast<float>(i)) * static_cast<float>(i % 97),
-                              std::cos(0.11f * static_cast<float>(i)), 1e-3f * static_cast<float>(i));
+                              std::cos(0.11f * static_cast<float>(i)),
+                              1e-3f * static_cast<float>(i));
   }
   const PointBox box = point_box(cloud.points.data(), cloud.size());
   const Bounds b = cloud.bounds();
