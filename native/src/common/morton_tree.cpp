@@ -196,17 +196,22 @@ std::size_t MortonTree::knn(const Eigen::Vector3f& query, std::size_t k, std::ui
   return search(query, wanted, indices, squared_distances, std::numeric_limits<float>::infinity(), 0, start);
 }
 
-std::pair<std::uint32_t, float> MortonTree::nearest(const Eigen::Vector3f& query, std::uint32_t hint) const {
+std::pair<std::uint32_t, float> MortonTree::nearest(const Eigen::Vector3f& query, std::uint32_t hint,
+                                                    float bound) const {
   if (count_ == 0) throw std::logic_error("nearest() on an empty Morton tree");
+  if (std::isnan(bound)) bound = std::numeric_limits<float>::infinity();  // no bound, as knn()
   // search() for k = 1 without its insertion: the registration's correspondences call this
   // more than anything else.
   std::uint32_t best = 0;
-  float worst = std::numeric_limits<float>::infinity();
+  float worst = bound;
   bool found = false;
   if (hint < count_) {
-    best = hint;  // kept from the start: a tie keeps it
-    worst = tree_squared_distance(query, points_[hint]);
-    found = true;
+    const float d = tree_squared_distance(query, points_[hint]);
+    if (d < bound || !std::isfinite(bound)) {
+      best = hint;  // kept from the start: a tie keeps it
+      worst = d;
+      found = true;
+    }
   }
   float scratch[kMaxLeaf];
   traverse(query, hint, worst, [&](std::uint32_t begin, std::uint32_t end) {
@@ -220,6 +225,7 @@ std::pair<std::uint32_t, float> MortonTree::nearest(const Eigen::Vector3f& query
       }
     }
   });
+  if (!found && std::isfinite(bound)) return {kNone, bound};
   // Nothing is nearer than infinity (a query at infinity, or NaN): any point is as near.
   if (!found) worst = tree_squared_distance(query, points_[best]);
   return {best, worst};

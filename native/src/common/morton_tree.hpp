@@ -46,9 +46,13 @@ class MortonTree {
 
   // Index and squared distance of the nearest point, starting from `hint` (the last answer of a
   // query that moved a little: its distance prunes most of the tree); an out-of-range hint is
-  // ignored. A tie keeps the hint. The tree must not be empty.
-  std::pair<std::uint32_t, float> nearest(const Eigen::Vector3f& query,
-                                          std::uint32_t hint = std::numeric_limits<std::uint32_t>::max()) const;
+  // ignored. A tie keeps the hint. The tree must not be empty. With a finite `bound` (squared),
+  // only points nearer than it are looked for: when there is none, the answer is the index
+  // kNone and the bound itself (a query far from every point then costs a few box tests instead
+  // of a search across the tree). A NaN bound is none.
+  static constexpr std::uint32_t kNone = std::numeric_limits<std::uint32_t>::max();
+  std::pair<std::uint32_t, float> nearest(const Eigen::Vector3f& query, std::uint32_t hint = kNone,
+                                          float bound = std::numeric_limits<float>::infinity()) const;
 
  private:
   struct Node {

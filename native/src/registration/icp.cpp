@@ -25,13 +25,31 @@ struct Pair {
   float squared;
 };
 
+// A pair whose source point has no target point within the search's bound: its distance is
+// only known to exceed the bound, and it is stored as the float just above (so above every
+// distance that was found), with no target.
+bool capped(const Pair& p) { return p.target == Target::kNone; }
+
 // Nearest target point of every transformed source point, on every core.
 // `hints` holds each source point's last match (or is empty): between ICP iterations points move
-// little, so the last match bounds the search for the new one.
+// little, so the last match bounds the search for the new one. With a finite `bound` (squared),
+// points with nothing nearer come back capped, their hints kept. `lower` (or null) holds a lower
+// bound of each point's distance to the target, kept up to date here; `slack` is how far any
+// point may have moved since (the distance to the nearest point changes by no more than the
+// query moves): a point whose bound stays at or beyond `bound` is capped without a search, as
+// the points outside the overlap mostly are from one iteration to the next.
 void correspond(const Buffer<Eigen::Vector3f>& source, const Target& target, const Eigen::Matrix4d& T,
-                std::vector<Pair>& pairs, std::vector<std::uint32_t>* hints = nullptr) {
+                std::vector<Pair>& pairs, std::vector<std::uint32_t>* hints = nullptr,
+                float bound = std::numeric_limits<float>::infinity(), std::vector<float>* lower = nullptr,
+                float slack = 0.0f) {
+  const float above = std::nextafter(bound, std::numeric_limits<float>::infinity());
+  const float reach = std::sqrt(bound);
+  // Rounding on the safe side: a lower bound a millionth too low only costs a search.
+  constexpr float kShrink = 1.0f - 1e-6f;
+  slack *= 1.0f + 1e-6f;
   pairs.resize(source.size());
   if (hints != nullptr) hints->resize(source.size(), std::numeric_limits<std::uint32_t>::max());
+  if (lower != nullptr) lower->resize(source.size(), 0.0f);
   const Eigen::Matrix3f R = T.block<3, 3>(0, 0).cast<float>();
   const Eigen::Vector3f t = T.block<3, 1>(0, 3).cast<float>();
   parallel_for(source.size(), 2048, [&](std::size_t begin, std::size_t end) {
@@ -41,18 +59,35 @@ void correspond(const Buffer<Eigen::Vector3f>& source, const Target& target, con
     // every seventh cell) made the tree's search slower than no start at all (0.88 against 0.57
     // us a query on a Kinect frame). Either way the hint only speeds the search; the answer is
     // the nearest point.
-    constexpr std::uint32_t kNone = std::numeric_limits<std::uint32_t>::max();
+    constexpr std::uint32_t kNone = Target::kNone;
     std::uint32_t previous = kNone;
     Eigen::Vector3f previous_x = Eigen::Vector3f::Constant(std::numeric_limits<float>::infinity());
     const auto near = static_cast<float>(4.0 * target.spacing() * target.spacing());
     for (std::size_t i = begin; i < end; ++i) {
+      if (lower != nullptr) {
+        (*lower)[i] -= slack;
+        if ((*lower)[i] >= reach) {
+          pairs[i] = {static_cast<std::uint32_t>(i), kNone, above};
+          previous = kNone;
+          continue;
+        }
+      }
       const Eigen::Vector3f x = R * source[i] + t;
       std::uint32_t hint = hints != nullptr ? (*hints)[i] : kNone;
       if (hint >= target.size()) hint = (x - previous_x).squaredNorm() < near ? previous : kNone;
       previous_x = x;
-      const auto [j, d] = target.nearest(x, hint);
-      pairs[i] = {static_cast<std::uint32_t>(i), j, d};
+      const auto [j, d] = target.nearest(x, hint, bound);
       previous = j;
+      // Capped too where the walk was sure of a point beyond the bound: then which pairs are
+      // capped does not depend on which target points have neighbour lists yet, and neither
+      // does the pose, to the bit (a sequence's targets are made afresh or kept).
+      const bool beyond = j == kNone || !(d < bound);
+      if (lower != nullptr) (*lower)[i] = (beyond ? reach : std::sqrt(d)) * kShrink;
+      if (beyond) {
+        pairs[i] = {static_cast<std::uint32_t>(i), kNone, above};
+        continue;
+      }
+      pairs[i] = {static_cast<std::uint32_t>(i), j, d};
       if (hints != nullptr) (*hints)[i] = j;
     }
   });
@@ -159,6 +194,49 @@ double trim(std::vector<Pair>& pairs, std::size_t count) {
   return sum / static_cast<double>(count);
 }
 
+// FICP's overlap (Chetverikov et al. 2005): the k of a grid from 1 down to `min_overlap` that
+// minimises psi(k) = e(k) / k^(1 + lambda), lambda = 2, where e(k) is the mean of the k n
+// smallest squared distances among the first `usable` pairs (those within the distance limit,
+// which come first). Each e(k) is one partial selection over what the smaller k left, in
+// ascending k, so the grid's selections together cost about four passes over the pairs instead
+// of one each (on TUM fr1_rpy's loop closures they had taken a tenth of ICP's time). `count`
+// gets the chosen k's number of pairs (0 when no k fits within `usable`).
+double ficp_overlap(std::vector<Pair>& pairs, std::size_t usable, std::size_t n, double min_overlap,
+                    std::size_t& count) {
+  std::vector<double> grid;
+  for (double k = 1.0; k >= min_overlap - 1e-9; k -= 0.05) grid.push_back(k);
+  std::vector<std::size_t> counts(grid.size());
+  std::vector<double> mean(grid.size(), std::numeric_limits<double>::infinity());
+  std::size_t done = 0;
+  double sum = 0.0;
+  const auto by_distance = [](const Pair& a, const Pair& b) { return a.squared < b.squared; };
+  for (std::size_t g = grid.size(); g-- > 0;) {
+    counts[g] = std::max<std::size_t>(3, static_cast<std::size_t>(grid[g] * static_cast<double>(n)));
+    if (counts[g] > usable) continue;
+    if (counts[g] > done) {
+      const auto first = pairs.begin() + static_cast<std::ptrdiff_t>(done);
+      const auto last = pairs.begin() + static_cast<std::ptrdiff_t>(counts[g]);
+      std::nth_element(first, last - 1, pairs.begin() + static_cast<std::ptrdiff_t>(usable), by_distance);
+      for (auto p = first; p != last; ++p) sum += p->squared;
+      done = counts[g];
+    }
+    mean[g] = sum / static_cast<double>(counts[g]);
+  }
+  double overlap = 1.0;
+  double best = std::numeric_limits<double>::infinity();
+  count = 0;
+  for (std::size_t g = 0; g < grid.size(); ++g) {  // descending k: a tie keeps the larger
+    if (counts[g] > usable) continue;
+    const double psi = mean[g] / std::pow(grid[g], 3.0);
+    if (psi < best) {
+      best = psi;
+      overlap = grid[g];
+      count = counts[g];
+    }
+  }
+  return overlap;
+}
+
 }  // namespace
 
 RegistrationResult icp(const Buffer<Eigen::Vector3f>& source, const Target& target,
@@ -173,6 +251,9 @@ RegistrationResult icp(const Buffer<Eigen::Vector3f>& source, const Target& targ
     throw std::invalid_argument("min_overlap must be in (0, 1]");
   }
   if (options.convergence.max_iterations < 1) throw std::invalid_argument("max_iterations must be at least 1");
+  if (!(options.search_reach >= 0.0 && std::isfinite(options.search_reach))) {
+    throw std::invalid_argument("search_reach must be 0 (no bound) or a positive multiple of the kept pairs' distance");
+  }
   if (source.size() < 3) {
     throw std::invalid_argument("ICP needs at least 3 source points, got " + std::to_string(source.size()));
   }
@@ -187,11 +268,18 @@ RegistrationResult icp(const Buffer<Eigen::Vector3f>& source, const Target& targ
   hints.clear();
   std::vector<Eigen::Matrix4d> recent;  // the poses of the last iterations but one
   double previous_error = std::numeric_limits<double>::infinity();
+  // The correspondences' search bound (squared): none at first, then from the last iteration.
+  float bound = std::numeric_limits<float>::infinity();
+  std::vector<float> lower;  // of each source point's distance to the target (see correspond)
+  float slack = 0.0f;        // how far the last step moved any point
+  double extent = 0.0;  // the farthest source point from the origin of the target's frame
+  for (const auto& p : source) extent = std::max(extent, static_cast<double>(p.norm()));
   result.stop_reason = "iteration cap (" + std::to_string(options.convergence.max_iterations) + ") reached";
   for (int iteration = 0; iteration < options.convergence.max_iterations; ++iteration) {
     progress.update(static_cast<double>(iteration) / options.convergence.max_iterations);
-    correspond(source, target, result.T_target_source, pairs, &hints);
-    // Pairs beyond the distance limit never count, whatever the overlap.
+    correspond(source, target, result.T_target_source, pairs, &hints, bound, &lower, slack);
+    // Pairs beyond the distance limit never count, whatever the overlap (the bound is never
+    // below it, so capped pairs all lie beyond).
     std::size_t usable = pairs.size();
     if (std::isfinite(max_sq)) {
       usable = static_cast<std::size_t>(std::partition(pairs.begin(), pairs.end(), [&](const Pair& p) {
@@ -199,21 +287,43 @@ RegistrationResult icp(const Buffer<Eigen::Vector3f>& source, const Target& targ
                                         }) - pairs.begin());
     }
     double overlap = options.overlap;
-    if (options.auto_overlap && usable >= 3) {
-      // FICP (Chetverikov et al. 2005): psi(k) = e(k) / k^(1 + lambda), lambda = 2, over a grid of
-      // k; each e(k) by a partial selection of the nested prefix.
-      double best = std::numeric_limits<double>::infinity();
-      for (double k = 1.0; k >= options.min_overlap - 1e-9; k -= 0.05) {
-        const std::size_t count = std::max<std::size_t>(3, static_cast<std::size_t>(k * static_cast<double>(source.size())));
-        if (count > usable) continue;
-        const double psi = trim(pairs, count) / std::pow(k, 3.0);
-        if (psi < best) {
-          best = psi;
-          overlap = k;
-        }
+    std::size_t keep = 0;
+    // The overlap and the kept pairs from the distances; false when they rest on a capped pair,
+    // whose distance is only a lower bound. The nearest `count` pairs are known exactly while no
+    // more than `exact` are asked for: a capped pair's stored distance exceeds every one found.
+    const auto choose = [&](std::size_t exact) {
+      overlap = options.overlap;
+      std::size_t decided_by = 0;  // the pairs of the chosen overlap's psi
+      if (options.auto_overlap && usable >= 3) {
+        // A psi that includes capped pairs is a lower bound of the true one, so a minimum at an
+        // exact psi is the true minimum.
+        const double k = ficp_overlap(pairs, usable, source.size(), options.min_overlap, decided_by);
+        if (decided_by > 0) overlap = k;
       }
+      keep = std::min(usable, static_cast<std::size_t>(std::ceil(overlap * static_cast<double>(source.size()))));
+      return std::max(keep, decided_by) <= exact;
+    };
+    const auto exact_pairs = [&] {
+      return static_cast<std::size_t>(
+          std::count_if(pairs.begin(), pairs.begin() + static_cast<std::ptrdiff_t>(usable),
+                        [](const Pair& p) { return !capped(p); }));
+    };
+    if (!choose(std::isfinite(bound) ? exact_pairs() : usable)) {
+      // The bound was too tight for this step: search the capped points in full and choose again.
+      const Eigen::Matrix3f R = result.T_target_source.block<3, 3>(0, 0).cast<float>();
+      const Eigen::Vector3f t = result.T_target_source.block<3, 1>(0, 3).cast<float>();
+      parallel_for(usable, 512, [&](std::size_t begin, std::size_t end) {
+        for (std::size_t k = begin; k < end; ++k) {
+          if (!capped(pairs[k])) continue;
+          const std::uint32_t i = pairs[k].source;
+          const auto [j, d] = target.nearest(R * source[i] + t, hints[i]);
+          pairs[k] = {i, j, d};
+          hints[i] = j;
+          lower[i] = std::sqrt(d) * (1.0f - 1e-6f);
+        }
+      });
+      choose(usable);
     }
-    const std::size_t keep = std::min(usable, static_cast<std::size_t>(std::ceil(overlap * static_cast<double>(source.size()))));
     if (keep < 3) {
       result.iterations = iteration;
       result.stop_reason = "too few correspondences (" + std::to_string(keep) +
@@ -223,15 +333,33 @@ RegistrationResult icp(const Buffer<Eigen::Vector3f>& source, const Target& targ
       return result;
     }
     const double error = trim(pairs, keep);  // S / N of the paper
+    float kept_max = 0.0f;
+    for (std::size_t k = 0; k < keep; ++k) kept_max = std::max(kept_max, pairs[k].squared);
     if (options.metric == IcpMetric::kPointToPlane) require_normals(target, pairs, keep);
     const Eigen::Matrix4d next = options.metric == IcpMetric::kPointToPoint
                                      ? solve_point_to_point(source, target, result.T_target_source, pairs.data(), keep)
                                      : solve_point_to_plane(source, target, result.T_target_source, pairs.data(), keep);
     const Eigen::Matrix4d step = next * result.T_target_source.inverse();
+    // The step moved no point farther than this: x' - x = (dR - I) x + dt with
+    // |(dR - I) x| <= angle |x|, and x = R s + t.
+    const double lever = extent + result.T_target_source.block<3, 1>(0, 3).norm();
     result.T_target_source = next;
     result.iterations = iteration + 1;
     const double moved = step.block<3, 1>(0, 3).norm();
     const double turned = rotation_angle(step.block<3, 3>(0, 0));
+    {
+      // The next search looks only as far as search_reach times the farthest kept pair,
+      // widened by how far this step moved any point: the pairs beyond are trimmed away unless
+      // the overlap grows, and then choose() finds them out. Never below the distance limit, so
+      // that a capped pair lies beyond it.
+      const double displaced = moved + turned * lever;
+      const double reach = options.search_reach * std::sqrt(static_cast<double>(kept_max)) + displaced;
+      if (options.search_reach > 0) bound = static_cast<float>(reach * reach);
+      slack = static_cast<float>(displaced);
+      if (std::isfinite(max_sq)) {
+        bound = std::max(bound, std::nextafter(static_cast<float>(max_sq), std::numeric_limits<float>::infinity()));
+      }
+    }
     if (moved < options.convergence.translation_eps_m && turned < options.convergence.rotation_eps_rad) {
       result.converged = true;
       result.stop_reason = "converged: the last step moved less than the tolerances";

@@ -148,6 +148,43 @@ TEST(MortonTree, HintsAndBoundsNeverChangeTheAnswer) {
   EXPECT_EQ(twins_seen, 2u);
 }
 
+TEST(MortonTree, NearestWithinABoundIsExactOrNone) {
+  // Within a bound the answer is brute force's nearest; beyond it (strictly nearer is asked, so
+  // a point exactly at the bound is beyond) it is kNone and the bound, from any hint. A NaN
+  // bound is none; nothing is nearer than 0.
+  std::mt19937 rng(23);
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  Points input(4000);
+  for (auto& p : input) p = {u(rng), u(rng), 0.05f * u(rng)};  // a slab: queries off it are far
+  const Sorted s(input);
+  const MortonTree tree(s.points.data(), s.keys.data(), s.points.size());
+  std::uniform_int_distribution<std::uint32_t> any(0, static_cast<std::uint32_t>(s.points.size() - 1));
+  const float inf = std::numeric_limits<float>::infinity();
+  std::size_t none = 0, found = 0;
+  for (int i = 0; i < 400; ++i) {
+    const Eigen::Vector3f q(1.2f * u(rng), 1.2f * u(rng), 0.6f * u(rng));
+    const float truth = brute_force(s.points, q, 1)[0];
+    for (const float bound : {1e-9f, 0.5f * truth, truth, std::nextafter(truth, inf), 4.0f * truth, 0.01f, inf,
+                              std::numeric_limits<float>::quiet_NaN(), 0.0f}) {
+      for (const std::uint32_t hint : {any(rng), MortonTree::kNone}) {
+        const auto [j, d] = tree.nearest(q, hint, bound);
+        if (truth < bound || std::isnan(bound)) {
+          ASSERT_EQ(d, truth) << "bound " << bound << ", hint " << hint;
+          ASSERT_LT(j, s.points.size());
+          ASSERT_EQ(tree_squared_distance(q, s.points[j]), d);
+          ++found;
+        } else {
+          ASSERT_EQ(j, MortonTree::kNone) << "bound " << bound << ", truth " << truth;
+          ASSERT_EQ(d, bound);
+          ++none;
+        }
+      }
+    }
+  }
+  EXPECT_GT(none, 1000u);
+  EXPECT_GT(found, 1000u);
+}
+
 TEST(MortonTree, DegenerateClouds) {
   // One point, k past the size, every point the same, a line, and keys that are not sorted.
   const Points one = {{1, 2, 3}};

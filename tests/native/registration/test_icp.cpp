@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <stdexcept>
+#include <string>
 
 #include "registration/clouds.hpp"
 #include "verdant/common/kdtree.hpp"
@@ -93,6 +94,56 @@ TEST(TrimmedIcp, AutomaticOverlapFindsTheSharedPart) {
   IcpOptions o = options_for(IcpMetric::kPointToPlane);
   o.auto_overlap = true;
   const auto r = icp(to_target_frame(scene.source, index.origin()), index, Eigen::Matrix4d::Identity(), o);
+  EXPECT_TRUE(r.converged) << r.stop_reason;
+  EXPECT_LT(rotation_error_deg(scene.truth, r.T_target_source), 0.1);
+}
+
+// The bounded correspondence search must not change the answer: the same iterations and pose
+// as searching every point in full, with fixed and estimated overlap and with a distance limit,
+// from the truth's 3 degrees and from 12, with a fifth of the source far off the target, and at
+// reaches from below the kept pairs' distance (which leaves kept pairs beyond the bound at
+// every iteration, searched again in full) to well beyond it.
+TEST(TrimmedIcp, BoundedSearchGivesTheAnswerOfTheFullSearch) {
+  const PartialOverlap scene;
+  const Target index(scene.target);
+  PointCloud cluttered = scene.source;
+  std::mt19937 rng(31);
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  for (std::size_t i = 0; i < 2000; ++i) {
+    cluttered.points.push_back(Eigen::Vector3f(3.0f * u(rng), 3.0f * u(rng), 0.5f + 2.0f * std::abs(u(rng))));
+  }
+  const Eigen::Matrix4d far_start = pose(9.0, {1, 1, 0}, {0.05, -0.04, 0.02});
+  int cases = 0;
+  for (const PointCloud* cloud : {&scene.source, static_cast<const PointCloud*>(&cluttered)}) {
+    const auto source = to_target_frame(*cloud, index.origin());
+    for (const bool from_far : {false, true}) {
+      const Eigen::Matrix4d start = from_far ? far_start : Eigen::Matrix4d::Identity().eval();
+      for (int variant = 0; variant < 3; ++variant) {
+        IcpOptions full = options_for(IcpMetric::kPointToPlane, 0.65);
+        full.auto_overlap = variant == 1;
+        if (variant == 2) full.max_correspondence_m = 0.05;
+        full.search_reach = 0.0;
+        const auto b = icp(source, index, start, full);
+        for (const double reach : {0.5, 1.0, 2.0, 4.0}) {
+          IcpOptions o = full;
+          o.search_reach = reach;
+          const auto a = icp(source, index, start, o);
+          SCOPED_TRACE(std::string(cloud == &cluttered ? "cluttered" : "plain") + " source, " +
+                       (from_far ? "far" : "near") + " start, variant " + std::to_string(variant) + ", reach " +
+                       std::to_string(reach));
+          EXPECT_EQ(a.iterations, b.iterations);
+          EXPECT_EQ(a.converged, b.converged);
+          EXPECT_LT((a.T_target_source - b.T_target_source).cwiseAbs().maxCoeff(), 1e-9);
+          ++cases;
+        }
+      }
+    }
+  }
+  EXPECT_EQ(cases, 48);
+  // And the cluttered source still lands on the truth with the overlap estimated.
+  IcpOptions o = options_for(IcpMetric::kPointToPlane);
+  o.auto_overlap = true;
+  const auto r = icp(to_target_frame(cluttered, index.origin()), index, Eigen::Matrix4d::Identity(), o);
   EXPECT_TRUE(r.converged) << r.stop_reason;
   EXPECT_LT(rotation_error_deg(scene.truth, r.T_target_source), 0.1);
 }
@@ -207,6 +258,25 @@ TEST(TargetNearest, WalkAgreesWithTheTree) {
     }
   }
   EXPECT_GT(checked, 10000u);
+  // Within a bound: the nearest when it is nearer, otherwise kNone and the bound, or the nearest
+  // where the walk is sure of it whatever its distance.
+  std::size_t capped = 0;
+  for (std::uint32_t i = 0; i < index.size(); i += 13) {
+    const Eigen::Vector3f q = index.points()[i] + Eigen::Vector3f(0.01f, -0.01f, i % 2 == 0 ? 0.002f : 0.1f);
+    const auto truth = oracle.nearest(q);
+    for (const float bound : {0.25f * truth.second, 4.0f * truth.second}) {
+      for (const std::uint32_t hint : {i, any(rng), Target::kNone}) {
+        const auto [j, d] = index.nearest(q, hint, bound);
+        if (truth.second < bound || j != Target::kNone) {
+          ASSERT_EQ(d, truth.second) << "query " << i << ", hint " << hint << ", bound " << bound;
+        } else {
+          ASSERT_EQ(d, bound);
+          ++capped;
+        }
+      }
+    }
+  }
+  EXPECT_GT(capped, 500u);
   // Before any normals there are no lists: the target's tree answers.
   const Target fresh(target);
   const Eigen::Vector3f q = fresh.points()[5] + Eigen::Vector3f(0.002f, 0.0f, 0.001f);
@@ -225,6 +295,11 @@ TEST(TrimmedIcp, RejectsBadOptions) {
   o = IcpOptions();
   o.convergence.max_iterations = 0;
   EXPECT_THROW(icp(source, index, Eigen::Matrix4d::Identity(), o), std::invalid_argument);
+  for (const double reach : {-1.0, std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity()}) {
+    o = IcpOptions();
+    o.search_reach = reach;
+    EXPECT_THROW(icp(source, index, Eigen::Matrix4d::Identity(), o), std::invalid_argument) << reach;
+  }
   Eigen::Matrix4d scaled = Eigen::Matrix4d::Identity() * 2.0;
   scaled(3, 3) = 1.0;
   EXPECT_THROW(icp(source, index, scaled, IcpOptions()), std::invalid_argument);

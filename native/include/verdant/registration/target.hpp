@@ -3,6 +3,7 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <utility>
 #include <vector>
@@ -49,8 +50,13 @@ class Target {
   // sqrt(|q - n|^2) + sqrt(|q - p|^2) is inside p's k-th-neighbour distance (anything nearer
   // to the query than n would then be among p's neighbours, none of which is). Otherwise it
   // walks on from n while n is listed, and the tree answers where the walk cannot be sure,
-  // bounded by its best so far and starting from the leaf of the walk's last point.
-  std::pair<std::uint32_t, float> nearest(const Eigen::Vector3f& query, std::uint32_t hint) const;
+  // bounded by its best so far and starting from the leaf of the walk's last point. With a
+  // finite `bound` (squared) the tree looks only for points nearer than it, and a query with
+  // none gets the index kNone and the bound (the walk's certain answers come back whatever
+  // their distance).
+  static constexpr std::uint32_t kNone = std::numeric_limits<std::uint32_t>::max();
+  std::pair<std::uint32_t, float> nearest(const Eigen::Vector3f& query, std::uint32_t hint,
+                                          float bound = std::numeric_limits<float>::infinity()) const;
 
  private:
   Eigen::Vector3d origin_;
