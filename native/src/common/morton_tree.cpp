@@ -196,8 +196,8 @@ std::size_t MortonTree::knn(const Eigen::Vector3f& query, std::size_t k, std::ui
   return search(query, wanted, indices, squared_distances, std::numeric_limits<float>::infinity(), 0, start);
 }
 
-std::pair<std::uint32_t, float> MortonTree::nearest(const Eigen::Vector3f& query, std::uint32_t hint,
-                                                    float bound) const {
+std::pair<std::uint32_t, float> MortonTree::nearest(const Eigen::Vector3f& query,
+                                                    std::uint32_t hint, float bound) const {
   if (count_ == 0) throw std::logic_error("nearest() on an empty Morton tree");
   if (std::isnan(bound)) bound = std::numeric_limits<float>::infinity();  // no bound, as knn()
   // search() for k = 1 without its insertion: the registration's correspondences call this

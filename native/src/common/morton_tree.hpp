@@ -51,8 +51,9 @@ class MortonTree {
   // kNone and the bound itself (a query far from every point then costs a few box tests instead
   // of a search across the tree). A NaN bound is none.
   static constexpr std::uint32_t kNone = std::numeric_limits<std::uint32_t>::max();
-  std::pair<std::uint32_t, float> nearest(const Eigen::Vector3f& query, std::uint32_t hint = kNone,
-                                          float bound = std::numeric_limits<float>::infinity()) const;
+  std::pair<std::uint32_t, float> nearest(
+      const Eigen::Vector3f& query, std::uint32_t hint = kNone,
+      float bound = std::numeric_limits<float>::infinity()) const;
 
  private:
   struct Node {

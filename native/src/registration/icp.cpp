@@ -38,10 +38,11 @@ bool capped(const Pair& p) { return p.target == Target::kNone; }
 // point may have moved since (the distance to the nearest point changes by no more than the
 // query moves): a point whose bound stays at or beyond `bound` is capped without a search, as
 // the points outside the overlap mostly are from one iteration to the next.
-void correspond(const Buffer<Eigen::Vector3f>& source, const Target& target, const Eigen::Matrix4d& T,
-                std::vector<Pair>& pairs, std::vector<std::uint32_t>* hints = nullptr,
-                float bound = std::numeric_limits<float>::infinity(), std::vector<float>* lower = nullptr,
-                float slack = 0.0f) {
+void correspond(const Buffer<Eigen::Vector3f>& source, const Target& target,
+                const Eigen::Matrix4d& T, std::vector<Pair>& pairs,
+                std::vector<std::uint32_t>* hints = nullptr,
+                float bound = std::numeric_limits<float>::infinity(),
+                std::vector<float>* lower = nullptr, float slack = 0.0f) {
   const float above = std::nextafter(bound, std::numeric_limits<float>::infinity());
   const float reach = std::sqrt(bound);
   // Rounding on the safe side: a lower bound a millionth too low only costs a search.
@@ -211,12 +212,14 @@ double ficp_overlap(std::vector<Pair>& pairs, std::size_t usable, std::size_t n,
   double sum = 0.0;
   const auto by_distance = [](const Pair& a, const Pair& b) { return a.squared < b.squared; };
   for (std::size_t g = grid.size(); g-- > 0;) {
-    counts[g] = std::max<std::size_t>(3, static_cast<std::size_t>(grid[g] * static_cast<double>(n)));
+    counts[g] =
+        std::max<std::size_t>(3, static_cast<std::size_t>(grid[g] * static_cast<double>(n)));
     if (counts[g] > usable) continue;
     if (counts[g] > done) {
       const auto first = pairs.begin() + static_cast<std::ptrdiff_t>(done);
       const auto last = pairs.begin() + static_cast<std::ptrdiff_t>(counts[g]);
-      std::nth_element(first, last - 1, pairs.begin() + static_cast<std::ptrdiff_t>(usable), by_distance);
+      std::nth_element(first, last - 1, pairs.begin() + static_cast<std::ptrdiff_t>(usable),
+                       by_distance);
       for (auto p = first; p != last; ++p) sum += p->squared;
       done = counts[g];
     }
@@ -252,7 +255,8 @@ RegistrationResult icp(const Buffer<Eigen::Vector3f>& source, const Target& targ
   }
   if (options.convergence.max_iterations < 1) throw std::invalid_argument("max_iterations must be at least 1");
   if (!(options.search_reach >= 0.0 && std::isfinite(options.search_reach))) {
-    throw std::invalid_argument("search_reach must be 0 (no bound) or a positive multiple of the kept pairs' distance");
+    throw std::invalid_argument(
+        "search_reach must be 0 (no bound) or a positive multiple of the kept pairs' distance");
   }
   if (source.size() < 3) {
     throw std::invalid_argument("ICP needs at least 3 source points, got " + std::to_string(source.size()));
@@ -272,7 +276,7 @@ RegistrationResult icp(const Buffer<Eigen::Vector3f>& source, const Target& targ
   float bound = std::numeric_limits<float>::infinity();
   std::vector<float> lower;  // of each source point's distance to the target (see correspond)
   float slack = 0.0f;        // how far the last step moved any point
-  double extent = 0.0;  // the farthest source point from the origin of the target's frame
+  double extent = 0.0;       // the farthest source point from the origin of the target's frame
   for (const auto& p : source) extent = std::max(extent, static_cast<double>(p.norm()));
   result.stop_reason = "iteration cap (" + std::to_string(options.convergence.max_iterations) + ") reached";
   for (int iteration = 0; iteration < options.convergence.max_iterations; ++iteration) {
@@ -297,10 +301,12 @@ RegistrationResult icp(const Buffer<Eigen::Vector3f>& source, const Target& targ
       if (options.auto_overlap && usable >= 3) {
         // A psi that includes capped pairs is a lower bound of the true one, so a minimum at an
         // exact psi is the true minimum.
-        const double k = ficp_overlap(pairs, usable, source.size(), options.min_overlap, decided_by);
+        const double k =
+            ficp_overlap(pairs, usable, source.size(), options.min_overlap, decided_by);
         if (decided_by > 0) overlap = k;
       }
-      keep = std::min(usable, static_cast<std::size_t>(std::ceil(overlap * static_cast<double>(source.size()))));
+      keep = std::min(usable, static_cast<std::size_t>(
+                                  std::ceil(overlap * static_cast<double>(source.size()))));
       return std::max(keep, decided_by) <= exact;
     };
     const auto exact_pairs = [&] {
@@ -353,11 +359,13 @@ RegistrationResult icp(const Buffer<Eigen::Vector3f>& source, const Target& targ
       // the overlap grows, and then choose() finds them out. Never below the distance limit, so
       // that a capped pair lies beyond it.
       const double displaced = moved + turned * lever;
-      const double reach = options.search_reach * std::sqrt(static_cast<double>(kept_max)) + displaced;
+      const double reach =
+          options.search_reach * std::sqrt(static_cast<double>(kept_max)) + displaced;
       if (options.search_reach > 0) bound = static_cast<float>(reach * reach);
       slack = static_cast<float>(displaced);
       if (std::isfinite(max_sq)) {
-        bound = std::max(bound, std::nextafter(static_cast<float>(max_sq), std::numeric_limits<float>::infinity()));
+        bound = std::max(bound, std::nextafter(static_cast<float>(max_sq),
+                                               std::numeric_limits<float>::infinity()));
       }
     }
     if (moved < options.convergence.translation_eps_m && turned < options.convergence.rotation_eps_rad) {

@@ -97,8 +97,10 @@ void Target::require_normals(const std::vector<std::uint32_t>& indices) const {
   });
 }
 
-std::pair<std::uint32_t, float> Target::nearest(const Eigen::Vector3f& query, std::uint32_t hint, float bound) const {
-  if (hint >= points_.size() || kth_.empty() || !(kth_[hint] > 0.0f)) return tree_->nearest(query, hint, bound);
+std::pair<std::uint32_t, float> Target::nearest(const Eigen::Vector3f& query, std::uint32_t hint,
+                                                float bound) const {
+  if (hint >= points_.size() || kth_.empty() || !(kth_[hint] > 0.0f))
+    return tree_->nearest(query, hint, bound);
   // The tree's own sum, so that either path gives the same distance to the bit.
   const auto squared = [&](std::uint32_t j) { return tree_squared_distance(query, points_[j]); };
   const std::size_t k = std::min(normal_neighbours_, points_.size());  // as require_normals lists

@@ -158,14 +158,15 @@ TEST(MortonTree, NearestWithinABoundIsExactOrNone) {
   for (auto& p : input) p = {u(rng), u(rng), 0.05f * u(rng)};  // a slab: queries off it are far
   const Sorted s(input);
   const MortonTree tree(s.points.data(), s.keys.data(), s.points.size());
-  std::uniform_int_distribution<std::uint32_t> any(0, static_cast<std::uint32_t>(s.points.size() - 1));
+  std::uniform_int_distribution<std::uint32_t> any(0,
+                                                   static_cast<std::uint32_t>(s.points.size() - 1));
   const float inf = std::numeric_limits<float>::infinity();
   std::size_t none = 0, found = 0;
   for (int i = 0; i < 400; ++i) {
     const Eigen::Vector3f q(1.2f * u(rng), 1.2f * u(rng), 0.6f * u(rng));
     const float truth = brute_force(s.points, q, 1)[0];
-    for (const float bound : {1e-9f, 0.5f * truth, truth, std::nextafter(truth, inf), 4.0f * truth, 0.01f, inf,
-                              std::numeric_limits<float>::quiet_NaN(), 0.0f}) {
+    for (const float bound : {1e-9f, 0.5f * truth, truth, std::nextafter(truth, inf), 4.0f * truth,
+                              0.01f, inf, std::numeric_limits<float>::quiet_NaN(), 0.0f}) {
       for (const std::uint32_t hint : {any(rng), MortonTree::kNone}) {
         const auto [j, d] = tree.nearest(q, hint, bound);
         if (truth < bound || std::isnan(bound)) {

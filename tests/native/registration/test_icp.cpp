@@ -110,7 +110,8 @@ TEST(TrimmedIcp, BoundedSearchGivesTheAnswerOfTheFullSearch) {
   std::mt19937 rng(31);
   std::uniform_real_distribution<float> u(-1.0f, 1.0f);
   for (std::size_t i = 0; i < 2000; ++i) {
-    cluttered.points.push_back(Eigen::Vector3f(3.0f * u(rng), 3.0f * u(rng), 0.5f + 2.0f * std::abs(u(rng))));
+    cluttered.points.push_back(
+        Eigen::Vector3f(3.0f * u(rng), 3.0f * u(rng), 0.5f + 2.0f * std::abs(u(rng))));
   }
   const Eigen::Matrix4d far_start = pose(9.0, {1, 1, 0}, {0.05, -0.04, 0.02});
   int cases = 0;
@@ -129,8 +130,8 @@ TEST(TrimmedIcp, BoundedSearchGivesTheAnswerOfTheFullSearch) {
           o.search_reach = reach;
           const auto a = icp(source, index, start, o);
           SCOPED_TRACE(std::string(cloud == &cluttered ? "cluttered" : "plain") + " source, " +
-                       (from_far ? "far" : "near") + " start, variant " + std::to_string(variant) + ", reach " +
-                       std::to_string(reach));
+                       (from_far ? "far" : "near") + " start, variant " + std::to_string(variant) +
+                       ", reach " + std::to_string(reach));
           EXPECT_EQ(a.iterations, b.iterations);
           EXPECT_EQ(a.converged, b.converged);
           EXPECT_LT((a.T_target_source - b.T_target_source).cwiseAbs().maxCoeff(), 1e-9);
@@ -143,7 +144,8 @@ TEST(TrimmedIcp, BoundedSearchGivesTheAnswerOfTheFullSearch) {
   // And the cluttered source still lands on the truth with the overlap estimated.
   IcpOptions o = options_for(IcpMetric::kPointToPlane);
   o.auto_overlap = true;
-  const auto r = icp(to_target_frame(cluttered, index.origin()), index, Eigen::Matrix4d::Identity(), o);
+  const auto r =
+      icp(to_target_frame(cluttered, index.origin()), index, Eigen::Matrix4d::Identity(), o);
   EXPECT_TRUE(r.converged) << r.stop_reason;
   EXPECT_LT(rotation_error_deg(scene.truth, r.T_target_source), 0.1);
 }
@@ -262,7 +264,8 @@ TEST(TargetNearest, WalkAgreesWithTheTree) {
   // where the walk is sure of it whatever its distance.
   std::size_t capped = 0;
   for (std::uint32_t i = 0; i < index.size(); i += 13) {
-    const Eigen::Vector3f q = index.points()[i] + Eigen::Vector3f(0.01f, -0.01f, i % 2 == 0 ? 0.002f : 0.1f);
+    const Eigen::Vector3f q =
+        index.points()[i] + Eigen::Vector3f(0.01f, -0.01f, i % 2 == 0 ? 0.002f : 0.1f);
     const auto truth = oracle.nearest(q);
     for (const float bound : {0.25f * truth.second, 4.0f * truth.second}) {
       for (const std::uint32_t hint : {i, any(rng), Target::kNone}) {
@@ -295,10 +298,12 @@ TEST(TrimmedIcp, RejectsBadOptions) {
   o = IcpOptions();
   o.convergence.max_iterations = 0;
   EXPECT_THROW(icp(source, index, Eigen::Matrix4d::Identity(), o), std::invalid_argument);
-  for (const double reach : {-1.0, std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity()}) {
+  for (const double reach :
+       {-1.0, std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity()}) {
     o = IcpOptions();
     o.search_reach = reach;
-    EXPECT_THROW(icp(source, index, Eigen::Matrix4d::Identity(), o), std::invalid_argument) << reach;
+    EXPECT_THROW(icp(source, index, Eigen::Matrix4d::Identity(), o), std::invalid_argument)
+        << reach;
   }
   Eigen::Matrix4d scaled = Eigen::Matrix4d::Identity() * 2.0;
   scaled(3, 3) = 1.0;

@@ -55,8 +55,9 @@ class Target {
   // none gets the index kNone and the bound (the walk's certain answers come back whatever
   // their distance).
   static constexpr std::uint32_t kNone = std::numeric_limits<std::uint32_t>::max();
-  std::pair<std::uint32_t, float> nearest(const Eigen::Vector3f& query, std::uint32_t hint,
-                                          float bound = std::numeric_limits<float>::infinity()) const;
+  std::pair<std::uint32_t, float> nearest(
+      const Eigen::Vector3f& query, std::uint32_t hint,
+      float bound = std::numeric_limits<float>::infinity()) const;
 
  private:
   Eigen::Vector3d origin_;
