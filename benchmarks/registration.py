@@ -24,6 +24,7 @@ NDT+ICP and NDT+Trimmed ICP on the bunny, a TUM pair and a grabber pair.
 
 from __future__ import annotations
 
+import json
 import math
 import tempfile
 import time
@@ -120,13 +121,20 @@ def _pairs(tmp: Path, quick: bool) -> list[Pair]:
 
 def _evaluate(o3d, pair: Pair, T_abs: np.ndarray) -> dict[str, float]:
     """One evaluation for every contender: Open3D's fitness and inlier RMSE of the voxelized
-    clouds within one voxel, at the contender's transform."""
+    clouds within one voxel, at the contender's transform; and the same RMSE against the whole
+    target, whose points are far denser than the grid, so that it measures how close the
+    source's grid lies to the target's surface rather than to the target grid's samples (which
+    a point-to-point fit on those grids minimises by construction)."""
     if not hasattr(pair, "_down"):
+        target = _o3d_cloud(o3d, pair.target, pair.origin)
         pair._down = (_o3d_cloud(o3d, pair.source, pair.origin).voxel_down_sample(pair.voxel),
-                      _o3d_cloud(o3d, pair.target, pair.origin).voxel_down_sample(pair.voxel))
-    ev = o3d.pipelines.registration.evaluate_registration(pair._down[0], pair._down[1], pair.voxel,
-                                                           _local(T_abs, pair.origin))
-    out = {"fitness": float(ev.fitness), "inlier_rmse_mm": float(ev.inlier_rmse) * 1e3}
+                      target.voxel_down_sample(pair.voxel), target)
+    local = _local(T_abs, pair.origin)
+    evaluate = o3d.pipelines.registration.evaluate_registration
+    ev = evaluate(pair._down[0], pair._down[1], pair.voxel, local)
+    whole = evaluate(pair._down[0], pair._down[2], pair.voxel, local)
+    out = {"fitness": float(ev.fitness), "inlier_rmse_mm": float(ev.inlier_rmse) * 1e3,
+           "inlier_rmse_whole_target_mm": float(whole.inlier_rmse) * 1e3}
     if pair.truth is not None:
         rot, shift = pose_error(T_abs, pair.truth)
         out.update(rotation_error_deg=rot, translation_error_mm=shift * 1e3)
@@ -371,37 +379,32 @@ def _bunny_fixed_point(o3d, rounds: int = 3) -> dict[str, Any]:
         for n, a, b, t in zip(names, ours, theirs, truth)]}
 
 
-def _tum(bench: Bench, o3d) -> dict[str, Any]:
-    from verdant.core import registration, rgbd
+def tum_inputs() -> tuple[Any, list[Any], list[str], list[np.ndarray]]:
+    """TUM fr1_rpy: the sequence, its clouds (made as `register --sequence` makes them), their
+    names and the ground-truth poses."""
+    from verdant.core import rgbd
     from verdant import _native
 
-    folder = data_dir() / "tum-rgbd-fr1-rpy"
-    sequence = rgbd.find_sequence(folder)
+    sequence = rgbd.find_sequence(data_dir() / "tum-rgbd-fr1-rpy")
     calibration, _ = rgbd.calibration_for(sequence)
     truth = [f.T_world_frame for f in sequence.frames]
     clouds = [c for _, c, _ in rgbd.frames_to_clouds(sequence, calibration, _native.RgbdOptions())]
-    names = [f.depth.name for f in sequence.frames]
-    n = len(clouds)
-    case = f"TUM fr1_rpy, {n} frames as a sequence, 2 cm"
-    bench.describe_case(case, folder=str(folder), note="clouds made before timing; ATE vs groundtruth.txt")
+    return sequence, clouds, [f.depth.name for f in sequence.frames], truth
+
+
+def tum_contenders(o3d, sequence, clouds, names) -> dict[str, Any]:
+    """The TUM contenders as calls that keep their poses in the returned dict's "poses"."""
+    from verdant.core import registration
+
     held: dict[str, Any] = {}
 
     def ours():
-        held["r"] = registration.register_sequence(clouds, names, {"voxel_size_m": 0.02})
-
-    repeat = 1 if bench.quick else min(bench.repeat, 3)
-    samples = time_python(ours, repeat)
-    bench.add(case, BASELINE, sum(len(c) for c in clouds), samples)
-    ours_ate = registration.absolute_trajectory_error(held["r"]["poses"], truth)
+        held["verdant"] = registration.register_sequence(clouds, names, {"voxel_size_m": 0.02})
 
     # Consecutive pairs only (--loops-per-frame 0): the same task as the chained odometry below.
     def odometry_only():
-        held["odometry"] = registration.register_sequence(clouds, names, {"voxel_size_m": 0.02},
-                                                          {"loops_per_frame": 0})
-
-    odometry_samples = time_python(odometry_only, repeat)
-    bench.add(case, f"{BASELINE}, consecutive pairs only", sum(len(c) for c in clouds), odometry_samples)
-    odometry_ate = registration.absolute_trajectory_error(held["odometry"]["poses"], truth)
+        held["consecutive"] = registration.register_sequence(clouds, names, {"voxel_size_m": 0.02},
+                                                             {"loops_per_frame": 0})
 
     # Open3D's RGB-D odometry (Steinbruecker 2011 / Park 2017 hybrid term), chained.
     intrinsic = o3d.camera.PinholeCameraIntrinsic(640, 480, 517.3, 516.5, 318.6, 255.3)
@@ -414,24 +417,64 @@ def _tum(bench: Bench, o3d) -> dict[str, Any]:
 
     def open3d():
         poses = [np.eye(4)]
-        for k in range(1, n):
+        for k in range(1, len(images)):
             ok, T, _ = odometry.compute_rgbd_odometry(
                 images[k], images[k - 1], intrinsic, np.eye(4),
                 odometry.RGBDOdometryJacobianFromHybridTerm(), odometry.OdometryOption())
             poses.append(poses[-1] @ (T if ok else np.eye(4)))
-        held["o3d"] = poses
+        held["open3d"] = {"poses": poses}
 
-    o3d_samples = time_python(open3d, repeat)
-    bench.add(case, f"Open3D {o3d.__version__} RGB-D odometry", sum(len(c) for c in clouds), o3d_samples)
-    o3d_ate = registration.absolute_trajectory_error(held["o3d"], truth)
+    return {"verdant": ours, "consecutive": odometry_only, "open3d": open3d, "held": held}
+
+
+def _alone(contender: str, repeat: int) -> list[float]:
+    """A TUM contender timed in a fresh process of its own (benchmarks/tum_alone.py): how it runs
+    for a user, whatever the bench ran before it. Open3D's odometry is as fast as glibc's malloc
+    lets it be, and inside the bench, after other work has raised glibc's thresholds, it ran at
+    253 ms a frame against 360-430 alone."""
+    import subprocess
+    import sys
+
+    result = subprocess.run([sys.executable, "-m", "benchmarks.tum_alone", contender, str(repeat)],
+                            capture_output=True, text=True, check=False)
+    if result.returncode != 0:
+        raise RuntimeError(f"tum_alone {contender} failed: {result.stderr.strip()}")
+    return json.loads(result.stdout)["samples_ms"]
+
+
+def _tum(bench: Bench, o3d) -> dict[str, Any]:
+    from verdant.core import registration
+
+    sequence, clouds, names, truth = tum_inputs()
+    n = len(clouds)
+    case = f"TUM fr1_rpy, {n} frames as a sequence, 2 cm"
+    bench.describe_case(case, folder=str(data_dir() / "tum-rgbd-fr1-rpy"),
+                        note="clouds made before timing; ATE vs groundtruth.txt")
+    runs = tum_contenders(o3d, sequence, clouds, names)
+    held = runs["held"]
+    points = sum(len(c) for c in clouds)
+    repeat = 1 if bench.quick else min(bench.repeat, 3)
+    o3d_name = f"Open3D {o3d.__version__} RGB-D odometry"
+    samples = {}
+    for key, name in (("verdant", BASELINE), ("consecutive", f"{BASELINE}, consecutive pairs only"),
+                      ("open3d", o3d_name)):
+        samples[key] = time_python(runs[key], repeat)
+        bench.add(case, name, points, samples[key])
+    for key, name in (("verdant", BASELINE), ("open3d", o3d_name)):
+        samples[f"{key}_alone"] = _alone(key, repeat)
+        bench.add(case, f"{name}, alone in a fresh process", points, samples[f"{key}_alone"])
+    ate = {key: registration.absolute_trajectory_error(held[key]["poses"], truth)["ate_rmse_m"] * 100
+           for key in ("verdant", "consecutive", "open3d")}
     per_frame = lambda s: float(np.median(s)) / (n - 1)  # noqa: E731 - registrations per frame
     return {"case": case, "frames": n,
-            "verdant": {"ate_rmse_cm": ours_ate["ate_rmse_m"] * 100, "ms_per_frame": per_frame(samples),
-                        "pose_graph_edges": held["r"]["pose_graph"]["edges"]},
-            "verdant_consecutive": {"ate_rmse_cm": odometry_ate["ate_rmse_m"] * 100,
-                                    "ms_per_frame": per_frame(odometry_samples),
-                                    "pose_graph_edges": held["odometry"]["pose_graph"]["edges"]},
-            "open3d": {"ate_rmse_cm": o3d_ate["ate_rmse_m"] * 100, "ms_per_frame": per_frame(o3d_samples)}}
+            "verdant": {"ate_rmse_cm": ate["verdant"], "ms_per_frame": per_frame(samples["verdant"]),
+                        "ms_per_frame_alone": per_frame(samples["verdant_alone"]),
+                        "pose_graph_edges": held["verdant"]["pose_graph"]["edges"]},
+            "verdant_consecutive": {"ate_rmse_cm": ate["consecutive"],
+                                    "ms_per_frame": per_frame(samples["consecutive"]),
+                                    "pose_graph_edges": held["consecutive"]["pose_graph"]["edges"]},
+            "open3d": {"ate_rmse_cm": ate["open3d"], "ms_per_frame": per_frame(samples["open3d"]),
+                       "ms_per_frame_alone": per_frame(samples["open3d_alone"])}}
 
 
 PAPER_METHODS = ("sacia-fpfh-icp", "sacia-3dsc-icp", "sacia-shot-icp", "ndt", "ndt-icp",
@@ -493,11 +536,13 @@ def _fmt(v: Any, digits: int = 3) -> str:
 
 def accuracy_table(rows: list[dict[str, Any]]) -> str:
     lines = ["| case | contender | converged | rotation error deg | translation error mm | "
-             "fitness (1 voxel) | inlier RMSE mm |", "| --- | --- | --- | ---: | ---: | ---: | ---: |"]
+             "fitness (1 voxel) | inlier RMSE mm | against the whole target mm |",
+             "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: |"]
     for r in rows:
         lines.append(f"| {r['case']} | {r['contender']} | {_fmt(r['converged'])} | "
                      f"{_fmt(r.get('rotation_error_deg'))} | {_fmt(r.get('translation_error_mm'))} | "
-                     f"{_fmt(r['fitness'])} | {_fmt(r['inlier_rmse_mm'])} |")
+                     f"{_fmt(r['fitness'])} | {_fmt(r['inlier_rmse_mm'])} | "
+                     f"{_fmt(r.get('inlier_rmse_whole_target_mm'))} |")
     return "\n".join(lines)
 
 
@@ -569,7 +614,9 @@ def run(bench: Bench) -> None:
               f"{tum['verdant']['ms_per_frame']:.0f} ms/frame (consecutive pairs only: "
               f"{tum['verdant_consecutive']['ate_rmse_cm']:.2f} cm, "
               f"{tum['verdant_consecutive']['ms_per_frame']:.0f} ms/frame); Open3D odometry ATE "
-              f"{tum['open3d']['ate_rmse_cm']:.2f} cm, {tum['open3d']['ms_per_frame']:.0f} ms/frame")
+              f"{tum['open3d']['ate_rmse_cm']:.2f} cm, {tum['open3d']['ms_per_frame']:.0f} ms/frame; "
+              f"each alone in a fresh process: Verdant {tum['verdant']['ms_per_frame_alone']:.0f}, "
+              f"Open3D {tum['open3d']['ms_per_frame_alone']:.0f} ms/frame")
     bench.log("\nThe paper's comparison (Section III):\n")
     bench.log(paper_table(paper))
     for c in claims:
