@@ -199,7 +199,7 @@ double trim(std::vector<Pair>& pairs, std::size_t count) {
 // minimises psi(k) = e(k) / k^(1 + lambda), lambda = 2, where e(k) is the mean of the k n
 // smallest squared distances among the first `usable` pairs (those within the distance limit,
 // which come first). Each e(k) is one partial selection over what the smaller k left, in
-// ascending k, so the grid's selections together cost about four passes over the pairs instead
+// ascending k, so the grid's selections together cost about five passes over the pairs instead
 // of one each (on TUM fr1_rpy's loop closures they had taken a tenth of ICP's time). `count`
 // gets the chosen k's number of pairs (0 when no k fits within `usable`).
 double ficp_overlap(std::vector<Pair>& pairs, std::size_t usable, std::size_t n, double min_overlap,

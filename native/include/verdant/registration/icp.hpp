@@ -31,9 +31,9 @@ struct IcpOptions {
   // farthest kept pair's distance (widened by the last step), and skip the points whose distance
   // stays beyond that: the points outside the overlap, trimmed away anyway, cost a few box tests
   // instead of a search across the tree (TUM fr1_rpy's loop closures: ICP a sixth faster; at 1.5
-  // about one iteration in seven searched its capped points again, 3 gained less). Where the
-  // overlap grows past the pairs found, those beyond are searched in full, so the answer does not
-  // depend on it. 0 searches every point in full.
+  // a quarter of them searched capped points again, 3 gained less). Where the overlap grows past
+  // the pairs found, those beyond are searched in full, so the answer does not depend on it. 0
+  // searches every point in full.
   double search_reach = 2.0;
   Convergence convergence;
 };
