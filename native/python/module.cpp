@@ -15,6 +15,7 @@
 #include "bindings.hpp"
 #include "verdant/common/errors.hpp"
 #include "verdant/common/memory.hpp"
+#include "verdant/common/parallel.hpp"
 #include "verdant/common/point_cloud.hpp"
 #include "verdant/io/cloud_io.hpp"
 #include "verdant/io/crs.hpp"
@@ -437,6 +438,11 @@ PYBIND11_MODULE(_native, m) {
         return "<verdant PointCloud " + std::to_string(c.size()) + " points" + fields + ">";
       });
 
+  m.def(
+      "keep_work_on_this_thread", [](bool keep) { keep_work_on_this_thread(keep); }, py::arg("keep"),
+      "While set, native work called from this thread runs on it alone, and parallel work "
+      "called from other threads on their own threads: for callers that run other work on the "
+      "other cores at the same time. The results are the same to the bit.");
   m.def(
       "remove_non_finite",
       [](PointCloud& cloud) {

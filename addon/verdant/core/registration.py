@@ -12,6 +12,7 @@ from __future__ import annotations
 import concurrent.futures
 import math
 import os
+import threading
 import time
 from typing import Any, Callable, Iterator, Sequence
 
@@ -395,8 +396,13 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
     # estimating again the normals of targets made afresh), the least recently used dropped
     # beyond a budget of points so that a long sequence does not hold them all.
     prepared: dict[int, Any] = {}
+    prepared_lock = threading.Lock()  # the chain and the loop closures' worker both ask
 
     def target_of(k: int) -> Any:
+        with prepared_lock:
+            return prepared_target(k)
+
+    def prepared_target(k: int) -> Any:
         if k in prepared:
             prepared[k] = prepared.pop(k)  # now the most recently used
         else:
@@ -431,14 +437,14 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
         return dict(base, initial=guess.tolist(), global_search=False, auto_overlap=True,
                     max_iterations=min(base["max_iterations"], seq["loop_max_iterations"]))
 
-    def register_loops(batch: list[tuple[int, int]]) -> list[dict[str, Any]]:
-        # (target, source) pairs, registered as loop closures on every core at once.
+    def register_loops(batch: list[tuple[int, int]]) -> None:
+        # (target, source) pairs, registered as loop closures on every core at once (or on this
+        # thread alone, in the worker below); recorded afterwards, in the pairs' order.
         options = [loop_options(predicted[pair]) for pair in batch]
         results = _native.register_batch([clouds[i] for _, i in batch],
                                          [target_of(j) for j, _ in batch],
                                          [native_options(o) for o in options])
-        return [record(_report(result, effective), i, j, "loop closure", False)
-                for (j, i), result, effective in zip(batch, results, options)]
+        loop_results.update(zip(batch, zip(results, options)))
 
     def within_budget(pending: list[tuple[int, int]]) -> Iterator[list[tuple[int, int]]]:
         # (target, source) pairs in target order, in runs whose targets are held at once within
@@ -462,88 +468,170 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
                                            np.array(report["_information"]),
                                            np.array(report["_pivot"])))
 
-    for i in range(1, n):
-        velocity = np.linalg.inv(poses[i - 2]) @ poses[i - 1] if i >= 2 else np.eye(4)
-        guess = velocity  # frame i in frame i-1, moving as the last step did
-        best = attempt(i, i - 1, guess, False, "sequential")
-        # Less overlap than the fixed ratio assumes: estimate it (FICP) from the same guess,
-        # then search every orientation. Poses of one pair compare by their MSAC score.
-        for retry in ("sequential, estimated overlap", "sequential, global search"):
-            enough = (seq["estimate_overlap_below"] if retry.endswith("estimated overlap")
-                      else seq["accept_fitness"])
-            if best["converged"] and best["fitness"] >= enough:
-                continue
-            if retry.endswith("estimated overlap") and base["auto_overlap"]:
-                continue
-            found = attempt(i, i - 1, guess if "overlap" in retry else np.eye(4),
-                            retry.endswith("global search"), retry)
-            if (found["converged"], found["alignment_score"]) > (best["converged"], best["alignment_score"]):
-                best = found
-        if best["degenerate"] and not best["global_search"] and base["method"] != "icp":
-            # The data leave a direction free (a lawn, a wall): along it NDT's coarse levels drift
-            # from the guess with nothing to pull them back, and the scores of poses that differ
-            # there differ by noise. ICP alone from the guess stays near it; of the converged
-            # poses that overlap as well to within a point of fitness, the one whose source
-            # centroid lies nearest where the guess puts it is kept (the prior decides where the
-            # data cannot; Zhang, Kaess & Singh 2016 keep the prior along such directions too).
-            found = attempt(i, i - 1, guess, False, "sequential, degenerate: ICP from the guess",
-                            method="icp")
-            tried = [r for r in (best, found) if r["converged"]]
-            if tried:
-                top = max(r["fitness"] for r in tried)
-                c = np.append(_centroid(clouds[i]), 1.0)
-
-                def off_guess(r: dict[str, Any]) -> float:
-                    return float(np.linalg.norm((np.array(r["T_target_source"]) - guess) @ c))
-
-                best = min((r for r in tried if r["fitness"] >= top - 0.01), key=off_guess)
-        if not best["converged"]:
-            raise NotConvergedError(
-                f"{names[i]} could not be registered onto {names[i - 1]}: {best['stop_reason']}; "
-                "the clouds may not overlap (reorder them so that neighbours overlap)",
-                {"poses": [p.tolist() for p in poses], "pairs": _public(pairs)})
-        keep_edge(best)
-        poses.append(poses[i - 1] @ np.array(best["T_target_source"]))
-        say(f"  {names[i]} onto {names[i - 1]}: fitness {best['fitness']:.3f}, "
-            f"RMSE {best['inlier_rmse_m'] * 1e3:.2f} mm{' (global search)' if best['global_search'] else ''}")
-
     # Loop closures: pairs two or more frames apart that overlap at the poses found so far. The
     # overlap is measured there first (1,000 nearest-neighbour searches against a registration's
     # tens of thousands), and only pairs that would pass loop_min_fitness are registered: a pair
     # that overlaps less seldom converges to a pose that agrees, and when it does its edge pulls
     # the graph off (measured with every nearby pair registered and kept from 0.3, 0.5, 0.6 and
     # 0.7 overlap: TUM fr1_rpy ATE 0.72, 0.73, 0.68 and 0.65 cm; the bunny's worst pose 0.42,
-    # 0.42, 0.39 and 0.39 deg).
-    centres = [poses[k][:3, :3] @ _centroid(clouds[k]) + poses[k][:3, 3] for k in range(n)]
+    # 0.42, 0.39 and 0.39 deg). A frame's loops depend on nothing but its pose and those before
+    # it, so they can be looked for as soon as it is chained.
+    centroids = [_centroid(c) for c in clouds]
     sizes = [_diagonal(c) for c in clouds]
     inlier = base["inlier_distance_m"] or 3.0 * voxel
-    nearby = sorted((j, i) for i in range(2, n) for j in range(i - 1)
-                    if np.linalg.norm(centres[i] - centres[j]) < 0.5 * (sizes[i] + sizes[j]))
-    predicted = {(j, i): np.linalg.inv(poses[j]) @ poses[i] for j, i in nearby}
-    overlaps = {}
-    # Each measure is too small to share out, so a thread a core measures pairs side by side
-    # (the native call lets go of the interpreter). With no loops wanted none is measured (33 of
-    # the 384 ms of TUM fr1_rpy's consecutive pairs, under cProfile).
-    with concurrent.futures.ThreadPoolExecutor(max(1, os.cpu_count() or 1)) as pool:
-        for chunk in within_budget(nearby if seq["loops_per_frame"] > 0 else []):
-            gate = [(clouds[i], target_of(j), predicted[(j, i)]) for j, i in chunk]
-            measured = pool.map(lambda g: _native.overlap_at(*g, inlier, 1000), gate)
-            overlaps.update(zip(chunk, measured))
-    candidates = []
-    for i in range(2, n):
+    predicted: dict[tuple[int, int], Any] = {}
+    overlaps: dict[tuple[int, int], float] = {}
+    nearby: list[tuple[int, int]] = []
+    candidates: list[tuple[int, int]] = []
+    loop_results: dict[tuple[int, int], Any] = {}
+    wanted = seq["loops_per_frame"] > 0
+
+    def nearby_of(i: int) -> list[tuple[int, int]]:
+        def centre(k: int) -> Any:
+            return poses[k][:3, :3] @ centroids[k] + poses[k][:3, 3]
+
+        near = [(j, i) for j in range(i - 1)
+                if np.linalg.norm(centre(i) - centre(j)) < 0.5 * (sizes[i] + sizes[j])]
+        for pair in near:
+            predicted[pair] = np.linalg.inv(poses[pair[0]]) @ poses[i]
+        return near
+
+    def choose_loops(i: int) -> list[tuple[int, int]]:
         near = [j for j in range(i - 1) if overlaps.get((j, i), 0.0) >= seq["loop_min_fitness"]]
         if len(near) > seq["loops_per_frame"]:
             # The longest spans correct the most drift; the shortest are the likeliest to hold.
             picks = np.linspace(0, len(near) - 1, seq["loops_per_frame"]).round().astype(int)
             near = [near[k] for k in sorted(set(picks.tolist()))]
-        candidates += [(j, i) for j in near]
-    # The loops depend on nothing but the poses so far: they run as batches, a pair on each core
+        return [(j, i) for j in near]
+
+    # While the chain runs, a worker looks for the chained frames' loops on a core of its own,
+    # and while it works the chain's parallel work keeps to the chain's thread (both cores
+    # otherwise): a consecutive pair on both cores was only 1.58x faster than on one, and the
+    # loops had waited for the whole chain (TUM fr1_rpy with loops 35.8-36.3 -> 34.6-35.0 ms a
+    # frame, the demo's 40-frame walk 1.77 -> 1.64 s; running every chain pair on one core gained
+    # nothing). What the worker has not reached when the chain ends runs on both cores. Each
+    # result is the same to the bit on one core or two, a target serves one registration at a
+    # time (the native side holds it) and the loops are recorded in their order afterwards, so
+    # nothing depends on how the work was shared.
+    share = wanted and (os.cpu_count() or 1) >= 2 and n > 3
+    queue: list[int] = []  # chained frames whose loops no one has looked for yet
+    ready = threading.Condition()
+    chain_done = False
+    failure: list[BaseException] = []
+
+    def worker() -> None:
+        try:
+            while True:
+                with ready:
+                    while not queue and not chain_done:
+                        ready.wait()
+                    if chain_done:
+                        return
+                    i = queue.pop(0)
+                # While it works, the chain's parallel work stays on the chain's thread.
+                _native.keep_work_on_this_thread(True)
+                near = nearby_of(i)
+                for pair in near:
+                    overlaps[pair] = _native.overlap_at(clouds[i], target_of(pair[0]),
+                                                        predicted[pair], inlier, 1000)
+                nearby.extend(near)
+                chosen = choose_loops(i)
+                if chosen:
+                    register_loops(chosen)
+                candidates.extend(chosen)
+                _native.keep_work_on_this_thread(False)
+        except BaseException as error:  # re-raised on the calling thread
+            failure.append(error)
+        finally:
+            _native.keep_work_on_this_thread(False)
+
+    def chain() -> None:
+        for i in range(1, n):
+            velocity = np.linalg.inv(poses[i - 2]) @ poses[i - 1] if i >= 2 else np.eye(4)
+            guess = velocity  # frame i in frame i-1, moving as the last step did
+            best = attempt(i, i - 1, guess, False, "sequential")
+            # Less overlap than the fixed ratio assumes: estimate it (FICP) from the same guess,
+            # then search every orientation. Poses of one pair compare by their MSAC score.
+            for retry in ("sequential, estimated overlap", "sequential, global search"):
+                enough = (seq["estimate_overlap_below"] if retry.endswith("estimated overlap")
+                          else seq["accept_fitness"])
+                if best["converged"] and best["fitness"] >= enough:
+                    continue
+                if retry.endswith("estimated overlap") and base["auto_overlap"]:
+                    continue
+                found = attempt(i, i - 1, guess if "overlap" in retry else np.eye(4),
+                                retry.endswith("global search"), retry)
+                if (found["converged"], found["alignment_score"]) > (best["converged"], best["alignment_score"]):
+                    best = found
+            if best["degenerate"] and not best["global_search"] and base["method"] != "icp":
+                # The data leave a direction free (a lawn, a wall): along it NDT's coarse levels drift
+                # from the guess with nothing to pull them back, and the scores of poses that differ
+                # there differ by noise. ICP alone from the guess stays near it; of the converged
+                # poses that overlap as well to within a point of fitness, the one whose source
+                # centroid lies nearest where the guess puts it is kept (the prior decides where the
+                # data cannot; Zhang, Kaess & Singh 2016 keep the prior along such directions too).
+                found = attempt(i, i - 1, guess, False, "sequential, degenerate: ICP from the guess",
+                                method="icp")
+                tried = [r for r in (best, found) if r["converged"]]
+                if tried:
+                    top = max(r["fitness"] for r in tried)
+                    c = np.append(_centroid(clouds[i]), 1.0)
+
+                    def off_guess(r: dict[str, Any]) -> float:
+                        return float(np.linalg.norm((np.array(r["T_target_source"]) - guess) @ c))
+
+                    best = min((r for r in tried if r["fitness"] >= top - 0.01), key=off_guess)
+            if not best["converged"]:
+                raise NotConvergedError(
+                    f"{names[i]} could not be registered onto {names[i - 1]}: {best['stop_reason']}; "
+                    "the clouds may not overlap (reorder them so that neighbours overlap)",
+                    {"poses": [p.tolist() for p in poses], "pairs": _public(pairs)})
+            keep_edge(best)
+            poses.append(poses[i - 1] @ np.array(best["T_target_source"]))
+            say(f"  {names[i]} onto {names[i - 1]}: fitness {best['fitness']:.3f}, "
+                f"RMSE {best['inlier_rmse_m'] * 1e3:.2f} mm{' (global search)' if best['global_search'] else ''}")
+            if share and i >= 2:
+                with ready:
+                    queue.append(i)
+                    ready.notify()
+
+    helper = threading.Thread(target=worker, name="verdant-loops", daemon=True) if share else None
+    left = list(range(2, n))  # the frames whose loops are looked for once the chain is done
+    if helper is not None:
+        helper.start()
+    try:
+        chain()
+    finally:
+        if helper is not None:
+            with ready:
+                chain_done = True
+                left = list(queue)
+                ready.notify_all()
+            helper.join()
+    if failure:
+        raise failure[0]
+
+    rest = [pair for i in left for pair in nearby_of(i)]
+    nearby.extend(rest)
+    # Each measure is too small to share out, so a thread a core measures pairs side by side
+    # (the native call lets go of the interpreter). With no loops wanted none is measured (33 of
+    # the 384 ms of TUM fr1_rpy's consecutive pairs, under cProfile).
+    with concurrent.futures.ThreadPoolExecutor(max(1, os.cpu_count() or 1)) as pool:
+        for chunk in within_budget(sorted(rest) if wanted else []):
+            gate = [(clouds[i], target_of(j), predicted[(j, i)]) for j, i in chunk]
+            measured = pool.map(lambda g: _native.overlap_at(*g, inlier, 1000), gate)
+            overlaps.update(zip(chunk, measured))
+    rest_candidates = sorted(pair for i in left for pair in choose_loops(i)) if wanted else []
+    # These depend on nothing but the poses so far: they run as batches, a pair on each core
     # (their serial parts left the second core idle a third of the time), each batch's targets
     # within the budget of kept points.
+    for batch in within_budget(rest_candidates):
+        register_loops(batch)
+    candidates.extend(rest_candidates)
     candidates.sort()
-    reports = []
-    for batch in within_budget(candidates):
-        reports += register_loops(batch)
+    nearby.sort()
+    reports = [record(_report(*loop_results[(j, i)]), i, j, "loop closure", False)
+               for j, i in candidates]
     for (j, i), report in zip(candidates, reports):
         report["predicted_overlap"] = overlaps[(j, i)]
         correction = np.linalg.inv(predicted[(j, i)]) @ np.array(report["T_target_source"])

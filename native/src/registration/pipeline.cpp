@@ -369,7 +369,7 @@ RegistrationResult register_clouds(const PointCloud& source, const PointCloud& t
   const auto start = std::chrono::steady_clock::now();
   const Bounds source_bounds = require_points(source, "source", 10);
   check_rigid(options.initial, "the initial guess");
-  if (!(options.voxel_size_m > 0) || omp_in_parallel() || worker_count() < 2) {
+  if (!(options.voxel_size_m > 0) || work_stays_here() || worker_count() < 2) {
     const PreparedTarget prepared(target, options);
     return register_prepared(source, prepared, options, progress, start,
                              source_levels(source, source_bounds, prepared, options), false);
@@ -443,7 +443,7 @@ std::vector<RegistrationResult> register_batch(const std::vector<BatchPair>& pai
   std::stable_sort(groups.begin(), groups.end(), [](const auto& a, const auto& b) { return a.size() > b.size(); });
   std::vector<RegistrationResult> results(pairs.size());
   std::vector<std::exception_ptr> failures(pairs.size());
-#pragma omp parallel for schedule(dynamic, 1)
+#pragma omp parallel for schedule(dynamic, 1) if (!work_stays_here())
   for (std::size_t g = 0; g < groups.size(); ++g) {
     for (const std::size_t k : groups[g]) {
       try {

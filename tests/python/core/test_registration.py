@@ -333,6 +333,34 @@ def test_a_link_of_little_overlap_that_no_loop_confirms_is_reported():
     assert not [w for w in well["warnings"] if "no loop closure spans it" in w], well["warnings"]
 
 
+def test_loops_looked_for_while_the_chain_runs_give_what_waiting_for_it_gives(monkeypatch):
+    # The worker that registers the chained frames' loops on the second core shares out work,
+    # never changes it: the same poses to the bit and the same pairs in the same order as with
+    # one core, where the loops wait for the whole chain.
+    clouds, _ = windows(0.8, 6)
+    names = [f"w{k}" for k in range(6)]
+    args = (clouds, names, {"voxel_size_m": 0.08}, {"loop_min_fitness": 0.5})
+    shared = registration.register_sequence(*args)
+    monkeypatch.setattr(registration.os, "cpu_count", lambda: 1)
+    waited = registration.register_sequence(*args)
+    assert shared["loops"] == waited["loops"] and shared["loops"]["registered"] >= 4
+    assert ([(p["source"], p["target"], p["kind"], p.get("kept")) for p in shared["pairs"]]
+            == [(p["source"], p["target"], p["kind"], p.get("kept")) for p in waited["pairs"]])
+    for a, b in zip(shared["poses"], waited["poses"]):
+        assert np.array_equal(np.array(a), np.array(b))
+
+
+def test_a_failure_in_the_loops_worker_reaches_the_caller(monkeypatch):
+    clouds, _ = windows(0.8, 5)
+
+    def broken(*_args):
+        raise RuntimeError("overlap measure failed")
+
+    monkeypatch.setattr(registration._native, "overlap_at", broken)
+    with pytest.raises(RuntimeError, match="overlap measure failed"):
+        registration.register_sequence(clouds, [f"w{k}" for k in range(5)], {"voxel_size_m": 0.08})
+
+
 def test_a_sequence_within_a_small_target_budget_gives_the_same_poses(monkeypatch):
     # Targets dropped and made again, loops in runs of one target: only the memory changes.
     clouds, _ = windows(0.8, 4)
