@@ -439,7 +439,8 @@ PYBIND11_MODULE(_native, m) {
       });
 
   m.def(
-      "keep_work_on_this_thread", [](bool keep) { keep_work_on_this_thread(keep); }, py::arg("keep"),
+      "keep_work_on_this_thread", [](bool keep) { keep_work_on_this_thread(keep); },
+      py::arg("keep"),
       "While set, native work called from this thread runs on it alone, and parallel work "
       "called from other threads on their own threads: for callers that run other work on the "
       "other cores at the same time. The results are the same to the bit.");

@@ -46,9 +46,9 @@ inline bool work_stays_here() {
 }
 
 // Runs body(begin, end) over [0, n) in chunks of `grain` on every core, or on the calling thread
-// alone when that is already one of a parallel region's or keeps its work (work_stays_here). The calling thread also reports
-// progress and so may be the one that learns of a cancellation; an exception from any chunk
-// stops the remaining chunks and is rethrown here, on the calling thread.
+// alone when that is already one of a parallel region's or keeps its work (work_stays_here). The
+// calling thread also reports progress and so may be the one that learns of a cancellation; an
+// exception from any chunk stops the remaining chunks and is rethrown here, on the calling thread.
 template <typename Body>
 void parallel_for(std::size_t n, std::size_t grain, Body&& body,
                   ProgressReporter* progress = nullptr) {
@@ -68,7 +68,8 @@ void parallel_for(std::size_t n, std::size_t grain, Body&& body,
     for (std::size_t chunk = 0; chunk < chunks; ++chunk) {
       const std::size_t begin = chunk * grain;
       body(begin, std::min(n, begin + grain));
-      if (progress != nullptr) progress->update(static_cast<double>(chunk + 1) / static_cast<double>(chunks));
+      if (progress != nullptr)
+        progress->update(static_cast<double>(chunk + 1) / static_cast<double>(chunks));
     }
     return;
   }
