@@ -431,12 +431,14 @@ def _alone(contender: str, repeat: int) -> list[float]:
     """A TUM contender timed in a fresh process of its own (benchmarks/tum_alone.py): how it runs
     for a user, whatever the bench ran before it. Open3D's odometry is as fast as glibc's malloc
     lets it be, and inside the bench, after other work has raised glibc's thresholds, it ran at
-    253 ms a frame against 360-430 alone."""
+    253-256 ms a frame against 285-430 alone."""
     import subprocess
     import sys
 
+    from benchmarks.driver import ROOT
+
     result = subprocess.run([sys.executable, "-m", "benchmarks.tum_alone", contender, str(repeat)],
-                            capture_output=True, text=True, check=False)
+                            capture_output=True, text=True, check=False, cwd=ROOT)
     if result.returncode != 0:
         raise RuntimeError(f"tum_alone {contender} failed: {result.stderr.strip()}")
     return json.loads(result.stdout)["samples_ms"]
