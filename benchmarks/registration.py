@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.driver import Bench, data_dir, peer_program, time_program, time_python
+from benchmarks.driver import ROOT, Bench, data_dir, peer_program, time_program, time_python
 
 BASELINE = "Verdant (Python)"
 PCL_TEST_EXPECTED = np.array([  # PCL's test/registration/test_registration.cpp, bun0 onto bun4
@@ -434,8 +434,6 @@ def _alone(contender: str, repeat: int) -> list[float]:
     253-256 ms a frame against 285-430 alone."""
     import subprocess
     import sys
-
-    from benchmarks.driver import ROOT
 
     result = subprocess.run([sys.executable, "-m", "benchmarks.tum_alone", contender, str(repeat)],
                             capture_output=True, text=True, check=False, cwd=ROOT)
