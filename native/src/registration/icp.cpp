@@ -79,12 +79,8 @@ void correspond(const Buffer<Eigen::Vector3f>& source, const Target& target,
       previous_x = x;
       const auto [j, d] = target.nearest(x, hint, bound);
       previous = j;
-      // Capped too where the walk was sure of a point beyond the bound: then which pairs are
-      // capped does not depend on which target points have neighbour lists yet, and neither
-      // does the pose, to the bit (a sequence's targets are made afresh or kept).
-      const bool beyond = j == kNone || !(d < bound);
-      if (lower != nullptr) (*lower)[i] = (beyond ? reach : std::sqrt(d)) * kShrink;
-      if (beyond) {
+      if (lower != nullptr) (*lower)[i] = (j == kNone ? reach : std::sqrt(d)) * kShrink;
+      if (j == kNone) {
         pairs[i] = {static_cast<std::uint32_t>(i), kNone, above};
         continue;
       }

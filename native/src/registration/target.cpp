@@ -123,7 +123,11 @@ std::pair<std::uint32_t, float> Target::nearest(const Eigen::Vector3f& query, st
     // `best`; inside best's k-th-neighbour distance it is listed, and none listed is nearer.
     // (Two per cent of margin for the rounding of the distances.)
     const float reach = std::sqrt(distance) + std::sqrt(from);
-    if (reach * reach < 0.98f * kth_[best]) return {next, distance};
+    if (reach * reach < 0.98f * kth_[best]) {
+      // Beyond the bound, as the tree would say: which queries come back capped then does not
+      // depend on which points have lists yet (a sequence's targets are made afresh or kept).
+      return distance < bound ? std::pair{next, distance} : std::pair{kNone, bound};
+    }
     if (next == best) break;  // the nearest of the list, but not certainly the nearest of all
     best = next;
     if (!(kth_[best] > 0.0f)) break;  // not listed: no certificate from here

@@ -260,8 +260,8 @@ TEST(TargetNearest, WalkAgreesWithTheTree) {
     }
   }
   EXPECT_GT(checked, 10000u);
-  // Within a bound: the nearest when it is nearer, otherwise kNone and the bound, or the nearest
-  // where the walk is sure of it whatever its distance.
+  // Within a bound: the nearest when it is nearer, otherwise kNone and the bound, whether the
+  // walk or the tree found it.
   std::size_t capped = 0;
   for (std::uint32_t i = 0; i < index.size(); i += 13) {
     const Eigen::Vector3f q =
@@ -270,9 +270,10 @@ TEST(TargetNearest, WalkAgreesWithTheTree) {
     for (const float bound : {0.25f * truth.second, 4.0f * truth.second}) {
       for (const std::uint32_t hint : {i, any(rng), Target::kNone}) {
         const auto [j, d] = index.nearest(q, hint, bound);
-        if (truth.second < bound || j != Target::kNone) {
+        if (truth.second < bound) {
           ASSERT_EQ(d, truth.second) << "query " << i << ", hint " << hint << ", bound " << bound;
         } else {
+          ASSERT_EQ(j, Target::kNone) << "query " << i << ", hint " << hint << ", bound " << bound;
           ASSERT_EQ(d, bound);
           ++capped;
         }

@@ -51,9 +51,8 @@ class Target {
   // to the query than n would then be among p's neighbours, none of which is). Otherwise it
   // walks on from n while n is listed, and the tree answers where the walk cannot be sure,
   // bounded by its best so far and starting from the leaf of the walk's last point. With a
-  // finite `bound` (squared) the tree looks only for points nearer than it, and a query with
-  // none gets the index kNone and the bound (the walk's certain answers come back whatever
-  // their distance).
+  // finite `bound` (squared) only points nearer than it are looked for, and a query with none
+  // gets the index kNone and the bound, whichever way the answer was found.
   static constexpr std::uint32_t kNone = std::numeric_limits<std::uint32_t>::max();
   std::pair<std::uint32_t, float> nearest(
       const Eigen::Vector3f& query, std::uint32_t hint,
