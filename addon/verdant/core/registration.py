@@ -486,12 +486,13 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
     loop_results: dict[tuple[int, int], Any] = {}
     wanted = seq["loops_per_frame"] > 0
 
-    def nearby_of(i: int) -> list[tuple[int, int]]:
-        def centre(k: int) -> Any:
-            return poses[k][:3, :3] @ centroids[k] + poses[k][:3, 3]
+    def centre(k: int) -> Any:
+        return poses[k][:3, :3] @ centroids[k] + poses[k][:3, 3]
 
+    def nearby_of(i: int) -> list[tuple[int, int]]:
+        here = centre(i)
         near = [(j, i) for j in range(i - 1)
-                if np.linalg.norm(centre(i) - centre(j)) < 0.5 * (sizes[i] + sizes[j])]
+                if np.linalg.norm(here - centre(j)) < 0.5 * (sizes[i] + sizes[j])]
         for pair in near:
             predicted[pair] = np.linalg.inv(poses[pair[0]]) @ poses[i]
         return near

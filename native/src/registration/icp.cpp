@@ -30,6 +30,11 @@ struct Pair {
 // distance that was found), with no target.
 bool capped(const Pair& p) { return p.target == Target::kNone; }
 
+// Lower bounds of distances are kept this much short of the distance (and the slack that lowers
+// them this much long): rounding on the safe side, where a bound a millionth too low only costs
+// a search.
+constexpr float kShrink = 1.0f - 1e-6f;
+
 // Nearest target point of every transformed source point, on every core.
 // `hints` holds each source point's last match (or is empty): between ICP iterations points move
 // little, so the last match bounds the search for the new one. With a finite `bound` (squared),
@@ -45,8 +50,6 @@ void correspond(const Buffer<Eigen::Vector3f>& source, const Target& target,
                 std::vector<float>* lower = nullptr, float slack = 0.0f) {
   const float above = std::nextafter(bound, std::numeric_limits<float>::infinity());
   const float reach = std::sqrt(bound);
-  // Rounding on the safe side: a lower bound a millionth too low only costs a search.
-  constexpr float kShrink = 1.0f - 1e-6f;
   slack *= 1.0f + 1e-6f;
   pairs.resize(source.size());
   if (hints != nullptr) hints->resize(source.size(), std::numeric_limits<std::uint32_t>::max());
@@ -321,7 +324,7 @@ RegistrationResult icp(const Buffer<Eigen::Vector3f>& source, const Target& targ
           const auto [j, d] = target.nearest(R * source[i] + t, hints[i]);
           pairs[k] = {i, j, d};
           hints[i] = j;
-          lower[i] = std::sqrt(d) * (1.0f - 1e-6f);
+          lower[i] = std::sqrt(d) * kShrink;
         }
       });
       choose(usable);
