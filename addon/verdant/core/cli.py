@@ -532,9 +532,9 @@ def build_parser() -> argparse.ArgumentParser:
                           "point (default: %(default)s)")
     register.add_argument("--loops-per-frame", type=int,
                           default=registration_stage.default_sequence_options()["loops_per_frame"],
-                          metavar="N", help="with --sequence: loop closures tried per frame, onto "
-                          "earlier frames it overlaps; 0 registers consecutive frames only, as "
-                          "odometry does (default: %(default)s)")
+                          metavar="N", help="with --sequence: at most N loop closures a frame, one "
+                          "onto each run of earlier frames it overlaps; 0 registers consecutive "
+                          "frames only, as odometry does (default: %(default)s)")
     register.add_argument("--loop-min-fitness", type=float,
                           default=registration_stage.default_sequence_options()["loop_min_fitness"],
                           metavar="F", help="with --sequence: register a loop closure only "

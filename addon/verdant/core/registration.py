@@ -322,7 +322,8 @@ def default_sequence_options() -> dict[str, Any]:
         # voxels allowed, 9.4 cm with 2, as its consecutive pairs alone; TUM and the bunny
         # unchanged).
         "loop_max_translation_voxels": 2.0,
-        "loops_per_frame": 3,  # the earliest, a middle and the second-last overlapping frame
+        # At most this many a frame, one a run of the earlier frames it overlaps (loop_partners).
+        "loops_per_frame": 3,
         "loop_max_iterations": 25,
         "merged_voxel_size_m": 0.0,  # 0: the merged cloud keeps every point
     }
@@ -353,8 +354,8 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
     Each cloud is registered onto the one before it, from a constant-velocity guess; when that
     leaves little overlap a global search over every orientation runs instead. Pairs further
     apart that overlap by ``loop_min_fitness`` at the poses found so far are registered too
-    (loop closures), and a pose graph over all kept pairs, weighted by their information
-    matrices, gives the final poses. Returns ``poses`` (one 4x4 ``T_world_frame`` per cloud),
+    (loop closures, one a run of overlapping frames: :func:`loop_partners`), and a pose graph
+    over all kept pairs, weighted by their information matrices, gives the final poses. Returns ``poses`` (one 4x4 ``T_world_frame`` per cloud),
     ``pairs`` (every registration tried, kept or not; a loop's with its ``predicted_overlap``),
     ``loops`` (how many pairs were near, overlapping, registered and kept) and ``pose_graph``.
     Raises :class:`NotConvergedError` when a cloud cannot be joined to the ones before it.
@@ -498,12 +499,9 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
         return near
 
     def choose_loops(i: int) -> list[tuple[int, int]]:
-        near = [j for j in range(i - 1) if overlaps.get((j, i), 0.0) >= seq["loop_min_fitness"]]
-        if len(near) > seq["loops_per_frame"]:
-            # The longest spans correct the most drift; the shortest are the likeliest to hold.
-            picks = np.linspace(0, len(near) - 1, seq["loops_per_frame"]).round().astype(int)
-            near = [near[k] for k in sorted(set(picks.tolist()))]
-        return [(j, i) for j in near]
+        found = {j: overlaps[(j, i)] for j in range(i - 1) if (j, i) in overlaps}
+        return [(j, i) for j in loop_partners(i, found, seq["loop_min_fitness"],
+                                              seq["loops_per_frame"])]
 
     # While the chain runs, a worker looks for the chained frames' loops on a core of its own,
     # and while it works the chain's parallel work keeps to the chain's thread (both cores
@@ -680,6 +678,38 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
         "sequence_options": seq,
         "timings_ms": {"total": round((time.perf_counter() - started) * 1e3, 3)},
     }
+
+
+def loop_partners(frame: int, overlaps: dict[int, float], min_overlap: float,
+                  most: int) -> list[int]:
+    """The earlier frames a frame's loop closures go to, ascending.
+
+    ``overlaps`` holds the predicted overlap of ``frame`` with earlier frames (those missing do
+    not overlap). The frames before ``frame - 1`` that overlap by ``min_overlap`` fall in runs,
+    newest first: the run that goes on from ``frame - 1`` (the frames the camera has just left)
+    and, past frames that do not overlap, runs it comes back to. One loop a run, at most
+    ``most``: in the first, its newest frame (the shortest span: the most overlap, the least
+    sliding where the data leave a direction free); in a run come back to, the frame that
+    overlaps most. Every nearby overlapping frame had been a candidate before (up to three: the
+    earliest, a middle and the second-last): spans of three to eight frames on the demo's
+    40-frame walk slid along its lawn by 6 to 23 cm at fitness 0.71-0.97 and pulled the graph
+    off (ATE 4.26 cm, its chain alone 4.32; 1.08 with this choice), and TUM fr1_rpy's long spans
+    held its ATE at 0.667 cm (0.605 with this choice, from 10 loops instead of 18); the bunny's
+    worst poses 0.384 and 0.249 -> 0.396 and 0.281 deg.
+    """
+    runs: list[list[int]] = []
+    gap = True
+    for j in range(frame - 2, -1, -1):
+        if overlaps.get(j, 0.0) < min_overlap:
+            gap = True
+            continue
+        if gap:
+            runs.append([])
+            gap = False
+        runs[-1].append(j)
+    picks = [run[0] if k == 0 and run[0] == frame - 2 else max(run, key=lambda j: (overlaps[j], j))
+             for k, run in enumerate(runs)]
+    return sorted(picks[:most])
 
 
 def _unconfirmed_links(pairs: list[dict[str, Any]], names: Sequence[str],

@@ -309,6 +309,26 @@ def test_sequence_registers_only_the_loops_that_overlap_enough():
         registration.register_sequence(clouds, names, options, {"loop_min_fitness": 1.5})
 
 
+@pytest.mark.parametrize("overlaps, most, expected", [
+    # Frame 9. Everything back to 0 overlaps: one run, its newest (the shortest span).
+    ({j: 0.9 for j in range(9)}, 3, [7]),
+    # 7 and 6 go on from 8; 5 and 4 do not overlap; the camera comes back to 3 and 2, where 2
+    # overlaps most; 0 is past another gap.
+    ({7: 0.8, 6: 0.9, 3: 0.75, 2: 0.95, 0: 0.85}, 3, [0, 2, 7]),
+    # The same, two at most: the newest runs.
+    ({7: 0.8, 6: 0.9, 3: 0.75, 2: 0.95, 0: 0.85}, 2, [2, 7]),
+    # 7 does not overlap: no run goes on from 8, and 6..4 is one come back to (5 overlaps most).
+    ({6: 0.8, 5: 0.9, 4: 0.7}, 3, [5]),
+    # Below the threshold is a gap; a tie in overlap goes to the newer frame.
+    ({7: 0.69, 6: 0.8, 5: 0.8}, 3, [6]),
+    ({}, 3, []),
+    ({7: 0.9}, 0, []),
+])
+def test_loop_partners_take_one_frame_a_run_of_overlapping_frames(overlaps, most, expected):
+    # frame - 1 (8) is the chain's own pair and never a partner, whatever its overlap.
+    assert registration.loop_partners(9, {**overlaps, 8: 1.0}, 0.7, most) == expected
+
+
 def test_a_link_of_little_overlap_that_no_loop_confirms_is_reported():
     # Strips 2 m apart: neighbours share half their area, two apart nothing, so no loop can
     # confirm a link; 0.8 m apart every link overlaps by 80 %.
