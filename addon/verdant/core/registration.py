@@ -309,8 +309,14 @@ def default_sequence_options() -> dict[str, Any]:
         # Below this fitness the fixed overlap ratio is wrong for the pair: register again from
         # the same guess with the overlap estimated (FICP).
         "estimate_overlap_below": 0.9,
-        # A sequential result is kept without a global search when it overlaps this much.
+        # A sequential result is kept without a global search when it overlaps this much...
         "accept_fitness": 0.7,
+        # ...and its inliers lie this close to the target's surface: its alignment_score over
+        # its fitness, the mean of max(0, 1 - (r / voxel)^2) over the inliers' point-to-plane
+        # residuals r (1 on the surface, 0.5 about 0.7 voxel off). The bunny's 090 scan onto
+        # 045 at 2.5 mm voxels converged 5 degrees off at fitness 0.704 and closeness 0.40,
+        # where the right poses of the bunny, TUM fr1_rpy and the demo's walk lie at 0.71-0.98.
+        "accept_closeness": 0.5,
         # Loop closures: pairs two or more frames apart that overlap this much at the poses found
         # so far are registered from those poses, and kept when they converge with this much
         # overlap and agree with the poses.
@@ -370,7 +376,7 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
     seq = with_defaults(default_sequence_options(), sequence_options, "sequence")
     _integer(seq, "loops_per_frame", 0)
     _integer(seq, "loop_max_iterations", 1)
-    for key in ("estimate_overlap_below", "accept_fitness", "loop_min_fitness"):
+    for key in ("estimate_overlap_below", "accept_fitness", "accept_closeness", "loop_min_fitness"):
         _number(seq, key, 0.0, 1.0)
     for key in ("loop_max_rotation_deg", "loop_max_translation_voxels", "merged_voxel_size_m"):
         _number(seq, key, 0.0)
@@ -568,7 +574,8 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
             for retry in ("sequential, estimated overlap", "sequential, global search"):
                 enough = (seq["estimate_overlap_below"] if retry.endswith("estimated overlap")
                           else seq["accept_fitness"])
-                if best["converged"] and best["fitness"] >= enough:
+                if best["converged"] and best["fitness"] >= enough and (
+                        _closeness(best) >= seq["accept_closeness"]):
                     continue
                 if retry.endswith("estimated overlap") and base["auto_overlap"]:
                     continue
@@ -692,6 +699,11 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
         "sequence_options": seq,
         "timings_ms": {"total": round((time.perf_counter() - started) * 1e3, 3)},
     }
+
+
+def _closeness(report: dict[str, Any]) -> float:
+    """How close to the target's surface a result's inliers lie on average (0 to 1)."""
+    return report["alignment_score"] / report["fitness"] if report["fitness"] > 0 else 0.0
 
 
 def loop_partners(frame: int, overlaps: dict[int, float], min_overlap: float,

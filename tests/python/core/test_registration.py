@@ -496,6 +496,28 @@ def test_bunny_045_onto_000_from_the_identity():
     assert rot < 0.1 and shift < 3e-4, (rot, shift)
 
 
+def test_a_consecutive_pose_off_the_surface_is_searched_again():
+    # The bunny's 000, 045 and 090 scans at 2.5 mm voxels: 090 onto 045 from the constant-velocity
+    # guess converges 5 degrees off at fitness 0.70, enough overlap, but its inliers lie far from
+    # the surface (closeness 0.40); the global search finds the pose whose inliers lie on it.
+    names = ["bun000.ply", "bun045.ply", "bun090.ply"]
+    clouds = [registration.load(shared_file(f"stanford-bunny-scans/{n}"))[0] for n in names]
+    errors = {}
+    for closeness in (0.5, 0.0):  # the default, and the test switched off
+        report = registration.register_sequence(clouds, names, {"voxel_size_m": 0.0025},
+                                                {"accept_closeness": closeness})
+        kept = [p for p in report["pairs"] if p.get("kept") and p["source"] == 2]
+        assert len(kept) == 1
+        errors[closeness] = (pose_error(report["poses"][2], bunny_truth("bun090.ply"))[0],
+                             kept[0]["kind"], kept[0]["alignment_score"] / kept[0]["fitness"])
+    rot, kind, closeness = errors[0.5]
+    assert kind == "sequential, global search" and closeness > 0.8 and rot < 0.2, errors
+    rot, kind, closeness = errors[0.0]
+    assert kind == "sequential" and closeness < 0.5 and rot > 2.0, errors
+    with pytest.raises(UsageError, match="accept_closeness"):
+        registration.register_sequence(clouds, names, {}, {"accept_closeness": 2.0})
+
+
 @pytest.mark.parametrize("method, limit_deg", [("ndt", 3.0), ("ndt-icp", 2.0), ("ndt-trimmed-icp", 3.0)])
 def test_tum_frame_4_onto_0_stays_in_the_right_basin(method, limit_deg):
     """Frames 4 and 0 of fr1_rpy are 0.13 s apart and overlap partly: NDT from the identity
