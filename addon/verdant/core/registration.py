@@ -679,7 +679,7 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
     if not graph["converged"]:
         warnings.append(f"the pose graph did not converge ({graph['stop_reason']}): the poses "
                         "are its last iterate")
-    warnings += _unconfirmed_links(pairs, names, seq["accept_fitness"])
+    warnings += _unconfirmed_links(pairs, names, seq["accept_fitness"], seq["accept_closeness"])
     return {
         "voxel_size_m": voxel,
         "warnings": warnings,
@@ -739,13 +739,15 @@ def loop_partners(frame: int, overlaps: dict[int, float], min_overlap: float,
 
 
 def _unconfirmed_links(pairs: list[dict[str, Any]], names: Sequence[str],
-                       accept_fitness: float) -> list[str]:
-    """Warnings for consecutive links kept below accept_fitness that no kept loop spans.
+                       accept_fitness: float, accept_closeness: float) -> list[str]:
+    """Warnings for consecutive links kept below accept_fitness or accept_closeness that no
+    kept loop spans.
 
-    Such a pose rests on one registration of little overlap, which every retry may have got
-    wrong the same way (the bunny's 090 and 180 scans share under half their surface: an NDT
-    level's sampling moved bun180 25 degrees off at fitness 0.46 in a trial, with nothing in
-    the sequence to contradict it), so the user should hear of it rather than find it later.
+    Such a pose rests on one registration of little overlap, or one whose inliers lie off the
+    surface, which every retry may have got wrong the same way (the bunny's 090 and 180 scans
+    share under half their surface: an NDT level's sampling moved bun180 25 degrees off at
+    fitness 0.46 in a trial, with nothing in the sequence to contradict it), so the user should
+    hear of it rather than find it later.
     """
     spans = [(p["target"], p["source"]) for p in pairs
              if p["kind"] == "loop closure" and p.get("kept")]
@@ -754,11 +756,18 @@ def _unconfirmed_links(pairs: list[dict[str, Any]], names: Sequence[str],
         if not (p["kind"].startswith("sequential") and p.get("kept")):
             continue
         target, source = p["target"], p["source"]
-        if p["fitness"] < accept_fitness and not any(j <= target and i >= source for j, i in spans):
+        if any(j <= target and i >= source for j, i in spans):
+            continue
+        weak = []
+        if p["fitness"] < accept_fitness:
+            weak.append(f"at fitness {p['fitness']:.3f} (below accept_fitness {accept_fitness})")
+        if _closeness(p) < accept_closeness:
+            weak.append(f"with its inliers off the surface (closeness {_closeness(p):.2f}, "
+                        f"below accept_closeness {accept_closeness})")
+        if weak:
             out.append(f"{names[source]} rests on its registration onto {names[target]} alone, "
-                       f"at fitness {p['fitness']:.3f} (below accept_fitness {accept_fitness}), "
-                       "and no loop closure spans it: check that pose, or add a scan that "
-                       "overlaps both")
+                       f"{' and '.join(weak)}, and no loop closure spans it: check that pose, or "
+                       "add a scan that overlaps both")
     return out
 
 

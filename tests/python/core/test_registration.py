@@ -514,6 +514,11 @@ def test_a_consecutive_pose_off_the_surface_is_searched_again():
     assert kind == "sequential, global search" and closeness > 0.8 and rot < 0.2, errors
     rot, kind, closeness = errors[0.0]
     assert kind == "sequential" and closeness < 0.5 and rot > 2.0, errors
+    # Where no retry reaches the closeness asked for, the user hears of it.
+    strict = registration.register_sequence(clouds, names, {"voxel_size_m": 0.0025},
+                                            {"accept_closeness": 0.95})
+    assert any(w.startswith("bun090.ply rests on its registration onto bun045.ply alone")
+               and "inliers off the surface" in w for w in strict["warnings"]), strict["warnings"]
     with pytest.raises(UsageError, match="accept_closeness"):
         registration.register_sequence(clouds, names, {}, {"accept_closeness": 2.0})
 
