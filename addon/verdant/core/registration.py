@@ -714,14 +714,14 @@ def loop_partners(frame: int, overlaps: dict[int, float], min_overlap: float,
     not overlap). The frames before ``frame - 1`` that overlap by ``min_overlap`` fall in runs,
     newest first: the run that goes on from ``frame - 1`` (the frames the camera has just left)
     and, past frames that do not overlap, runs it comes back to. One loop a run, at most
-    ``most``: in the first, its newest frame (the shortest span: the most overlap, the least
-    sliding where the data leave a direction free); in a run come back to, the frame that
-    overlaps most. Every nearby overlapping frame had been a candidate before (up to three: the
-    earliest, a middle and the second-last): spans of three to eight frames on the demo's
-    40-frame walk slid along its lawn by 6 to 23 cm at fitness 0.71-0.97 and pulled the graph
-    off (ATE 4.26 cm, its chain alone 4.32; 1.08 with this choice), and TUM fr1_rpy's long spans
-    held its ATE at 0.667 cm (0.605 with this choice, from 10 loops instead of 18); the bunny's
-    worst poses 0.384 and 0.249 -> 0.396 and 0.281 deg.
+    ``most``: in the first, its newest frame (the shortest span, the likeliest to hold); in a
+    run come back to, the frame that overlaps most. Every nearby overlapping frame had been a candidate before (up to three: the
+    earliest, a middle and the second-last), and scored against the ground truth the long spans
+    were the bad loops: on the demo's 40-frame walk the kept loops spanning 5, 7 and 8 frames
+    were on average 2.9, 4.3 and 16.9 cm off at fitness 0.71-0.89, those spanning 2 and 3
+    frames 0.13 and 0.05 cm; TUM fr1_rpy's ATE 0.667 -> 0.605 cm from 10 loops instead of 18
+    (at 1.5, 2.5 and 3 cm voxels 0.625, 0.656, 0.748 -> 0.543, 0.580, 0.588); the bunny's worst
+    poses 0.384 and 0.249 -> 0.396 and 0.281 deg.
     """
     runs: list[list[int]] = []
     gap = True
