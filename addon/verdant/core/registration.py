@@ -583,6 +583,20 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
                                 retry.endswith("global search"), retry)
                 if (found["converged"], found["alignment_score"]) > (best["converged"], best["alignment_score"]):
                     best = found
+            # An attempt that ran out of iterations (FICP's estimate of the overlap can crawl)
+            # with the source lying closer to the surface than every converged attempt's goes
+            # on where it stopped, by ICP alone: the bunny's 180 scan onto 090 at 1.5 mm voxels
+            # was capped 3.7 deg off at score 0.31, and the global search's converged pose, 129
+            # deg off at 0.15, had been kept (resumed: 0.58 deg at 0.35).
+            capped = max((r for r in pairs if r["source"] == i and r["target"] == i - 1
+                          and not r["converged"] and r["stop_reason"].startswith("iteration cap")),
+                         key=lambda r: r["alignment_score"], default=None)
+            if capped is not None and (not best["converged"]
+                                       or capped["alignment_score"] > best["alignment_score"]):
+                found = attempt(i, i - 1, np.array(capped["T_target_source"]), False,
+                                "sequential, resumed", method="icp")
+                if (found["converged"], found["alignment_score"]) > (best["converged"], best["alignment_score"]):
+                    best = found
             if best["degenerate"] and not best["global_search"] and base["method"] != "icp":
                 # The data leave a direction free (a lawn, a wall): along it NDT's coarse levels drift
                 # from the guess with nothing to pull them back, and the scores of poses that differ

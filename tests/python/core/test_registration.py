@@ -523,6 +523,26 @@ def test_a_consecutive_pose_off_the_surface_is_searched_again():
         registration.register_sequence(clouds, names, {}, {"accept_closeness": 2.0})
 
 
+def test_an_attempt_that_ran_out_of_iterations_closer_to_the_surface_goes_on():
+    # The bunny's 000 to 180 scans at 1.5 mm voxels: 180 onto 090 (under half their surface in
+    # common) with the overlap estimated is capped at 50 iterations 3.7 deg off, while the global
+    # search converges 129 deg off with its inliers further from the surface; ICP goes on from the
+    # capped pose and that result is kept.
+    names = ["bun000.ply", "bun045.ply", "bun090.ply", "bun180.ply"]
+    clouds = [registration.load(shared_file(f"stanford-bunny-scans/{n}"))[0] for n in names]
+    report = registration.register_sequence(clouds, names, {"voxel_size_m": 0.0015})
+    tried = {p["kind"]: p for p in report["pairs"] if p["source"] == 3}
+    capped = tried["sequential, estimated overlap"]
+    assert not capped["converged"] and capped["stop_reason"].startswith("iteration cap"), capped
+    resumed = tried["sequential, resumed"]
+    assert resumed["kept"] and resumed["converged"], resumed
+    assert resumed["alignment_score"] > capped["alignment_score"]
+    assert resumed["alignment_score"] > tried["sequential, global search"]["alignment_score"]
+    # Without the ring's last scans no loop closes on 180, so its pose is that pair's (0.6 deg).
+    for name, pose in zip(names, report["poses"]):
+        assert pose_error(pose, bunny_truth(name))[0] < 1.0, name
+
+
 @pytest.mark.parametrize("method, limit_deg", [("ndt", 3.0), ("ndt-icp", 2.0), ("ndt-trimmed-icp", 3.0)])
 def test_tum_frame_4_onto_0_stays_in_the_right_basin(method, limit_deg):
     """Frames 4 and 0 of fr1_rpy are 0.13 s apart and overlap partly: NDT from the identity
