@@ -361,9 +361,10 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
     leaves little overlap a global search over every orientation runs instead. Pairs further
     apart that overlap by ``loop_min_fitness`` at the poses found so far are registered too
     (loop closures, one a run of overlapping frames: :func:`loop_partners`), and a pose graph
-    over all kept pairs, weighted by their information matrices, gives the final poses. Returns ``poses`` (one 4x4 ``T_world_frame`` per cloud),
-    ``pairs`` (every registration tried, kept or not; a loop's with its ``predicted_overlap``),
-    ``loops`` (how many pairs were near, overlapping, registered and kept) and ``pose_graph``.
+    over all kept pairs, weighted by their information matrices, gives the final poses. Returns
+    ``poses`` (one 4x4 ``T_world_frame`` per cloud), ``pairs`` (every registration tried, kept
+    or not; a loop's with its ``predicted_overlap``), ``loops`` (how many pairs were near,
+    overlapping, registered and kept) and ``pose_graph``.
     Raises :class:`NotConvergedError` when a cloud cannot be joined to the ones before it.
     """
     np = _np()
@@ -595,7 +596,8 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
                                        or capped["alignment_score"] > best["alignment_score"]):
                 found = attempt(i, i - 1, np.array(capped["T_target_source"]), False,
                                 "sequential, resumed", method="icp")
-                if (found["converged"], found["alignment_score"]) > (best["converged"], best["alignment_score"]):
+                if found["converged"] and (not best["converged"] or found["alignment_score"]
+                                           > best["alignment_score"]):
                     best = found
             if best["degenerate"] and not best["global_search"] and base["method"] != "icp":
                 # The data leave a direction free (a lawn, a wall): along it NDT's coarse levels drift
@@ -729,13 +731,13 @@ def loop_partners(frame: int, overlaps: dict[int, float], min_overlap: float,
     newest first: the run that goes on from ``frame - 1`` (the frames the camera has just left)
     and, past frames that do not overlap, runs it comes back to. One loop a run, at most
     ``most``: in the first, its newest frame (the shortest span, the likeliest to hold); in a
-    run come back to, the frame that overlaps most. Every nearby overlapping frame had been a candidate before (up to three: the
-    earliest, a middle and the second-last), and scored against the ground truth the long spans
-    were the bad loops: on the demo's 40-frame walk the kept loops spanning 5, 7 and 8 frames
-    were on average 2.9, 4.3 and 16.9 cm off at fitness 0.71-0.89, those spanning 2 and 3
-    frames 0.13 and 0.05 cm; TUM fr1_rpy's ATE 0.667 -> 0.605 cm from 10 loops instead of 18
-    (at 1.5, 2.5 and 3 cm voxels 0.625, 0.656, 0.748 -> 0.543, 0.580, 0.588); the bunny's worst
-    poses 0.384 and 0.249 -> 0.396 and 0.281 deg.
+    run come back to, the frame that overlaps most. Every nearby overlapping frame had been a
+    candidate before (up to three: the earliest, a middle and the second-last), and scored
+    against the ground truth the long spans were the bad loops: on the demo's 40-frame walk the
+    kept loops spanning 5, 7 and 8 frames were on average 2.9, 4.3 and 16.9 cm off at fitness
+    0.71-0.89, those spanning 2 and 3 frames 0.13 and 0.05 cm; TUM fr1_rpy's ATE 0.667 ->
+    0.605 cm from 10 loops instead of 18 (at 1.5, 2.5 and 3 cm voxels 0.625, 0.656, 0.748 ->
+    0.543, 0.580, 0.588); the bunny's worst poses 0.384 and 0.249 -> 0.396 and 0.281 deg.
     """
     runs: list[list[int]] = []
     gap = True
