@@ -570,6 +570,7 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
             velocity = np.linalg.inv(poses[i - 2]) @ poses[i - 1] if i >= 2 else np.eye(4)
             guess = velocity  # frame i in frame i-1, moving as the last step did
             best = attempt(i, i - 1, guess, False, "sequential")
+            tried = [best]
             # Less overlap than the fixed ratio assumes: estimate it (FICP) from the same guess,
             # then search every orientation. Poses of one pair compare by their MSAC score.
             for retry in ("sequential, estimated overlap", "sequential, global search"):
@@ -582,6 +583,7 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
                     continue
                 found = attempt(i, i - 1, guess if "overlap" in retry else np.eye(4),
                                 retry.endswith("global search"), retry)
+                tried.append(found)
                 if (found["converged"], found["alignment_score"]) > (best["converged"], best["alignment_score"]):
                     best = found
             # An attempt that ran out of iterations (FICP's estimate of the overlap can crawl)
@@ -589,8 +591,8 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
             # on where it stopped, by ICP alone: the bunny's 180 scan onto 090 at 1.5 mm voxels
             # was capped 3.7 deg off at score 0.31, and the global search's converged pose, 129
             # deg off at 0.15, had been kept (resumed: 0.58 deg at 0.35).
-            capped = max((r for r in pairs if r["source"] == i and r["target"] == i - 1
-                          and not r["converged"] and r["stop_reason"].startswith("iteration cap")),
+            capped = max((r for r in tried if not r["converged"]
+                          and r["stop_reason"].startswith("iteration cap")),
                          key=lambda r: r["alignment_score"], default=None)
             if capped is not None and (not best["converged"]
                                        or capped["alignment_score"] > best["alignment_score"]):
