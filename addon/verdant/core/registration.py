@@ -389,12 +389,30 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
     grid = _native.VoxelGridOptions()
     grid.voxel_size_m = fine
     full_clouds = clouds
-    clouds = [_native.voxel_grid(c, grid)[0] for c in full_clouds]
+    n = len(full_clouds)
+    # Each grid is made when first wanted (by the chain, or ahead of it by the loops' worker
+    # below while it has nothing chained to look at), with its centroid and size.
+    grids: list[Any] = [None] * n
+    centroids: list[Any] = [None] * n
+    sizes = [0.0] * n
+    grid_gates = [threading.Lock() for _ in range(n)]
+
+    def cloud_of(k: int) -> Any:
+        if grids[k] is None:
+            with grid_gates[k]:
+                if grids[k] is None:
+                    try:
+                        made = _native.voxel_grid(full_clouds[k], grid)[0]
+                    except ValueError as error:
+                        raise type(error)(f"{names[k]}: {error}") from None
+                    centroids[k], sizes[k] = _centroid(made), _diagonal(made)
+                    grids[k] = made
+        return grids[k]
+
     # Neighbours overlap by about the fixed ratio; pairs further apart by anything, so the
     # loop closures and global searches estimate it (FICP).
     base = dict(effective, initial=None, global_search=False, voxel_size_m=voxel,
                 fine_voxel_size_m=fine)
-    n = len(clouds)
     poses = [np.eye(4)]
     pairs: list[dict[str, Any]] = []
     edges = []
@@ -424,7 +442,7 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
             # shifted by their own bounds merged neighbours and thinned every target (TUM
             # consecutive pairs: ATE 0.81 -> 0.72 cm without it).
             o.reduce_target = False
-            made = _native.RegistrationTarget(clouds[k], o)
+            made = _native.RegistrationTarget(cloud_of(k), o)
             with prepared_lock:
                 while prepared and (sum(len(t) for t in prepared.values()) + len(made)
                                     > _TARGET_CACHE_POINTS):
@@ -437,7 +455,7 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
                 **override: Any) -> dict[str, Any]:
         opts = dict(base, initial=guess.tolist(), global_search=global_search,
                     auto_overlap=base["auto_overlap"] or kind != "sequential", **override)
-        return record(register(clouds[source], target_of(target), opts), source, target, kind,
+        return record(register(cloud_of(source), target_of(target), opts), source, target, kind,
                       global_search)
 
     def record(report: dict[str, Any], source: int, target: int, kind: str,
@@ -457,7 +475,7 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
         # (target, source) pairs, registered as loop closures on every core at once (or on this
         # thread alone, in the worker below); recorded afterwards, in the pairs' order.
         options = [loop_options(predicted[pair]) for pair in batch]
-        results = _native.register_batch([clouds[i] for _, i in batch],
+        results = _native.register_batch([cloud_of(i) for _, i in batch],
                                          [target_of(j) for j, _ in batch],
                                          [native_options(o) for o in options])
         loop_results.update(zip(batch, zip(results, options)))
@@ -468,7 +486,7 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
         chunk: list[tuple[int, int]] = []
         held: set[int] = set()
         for j, i in pending:
-            if chunk and j not in held and (sum(len(clouds[k]) for k in held) + len(clouds[j])
+            if chunk and j not in held and (sum(len(cloud_of(k)) for k in held) + len(cloud_of(j))
                                             > _TARGET_CACHE_POINTS):
                 yield chunk
                 chunk, held = [], set()
@@ -492,8 +510,6 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
     # 0.7 overlap: TUM fr1_rpy ATE 0.72, 0.73, 0.68 and 0.65 cm; the bunny's worst pose 0.42,
     # 0.42, 0.39 and 0.39 deg). A frame's loops depend on nothing but its pose and those before
     # it, so they can be looked for as soon as it is chained.
-    centroids = [_centroid(c) for c in clouds]
-    sizes = [_diagonal(c) for c in clouds]
     inlier = base["inlier_distance_m"] or 3.0 * voxel
     predicted: dict[tuple[int, int], Any] = {}
     overlaps: dict[tuple[int, int], float] = {}
@@ -503,6 +519,7 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
     wanted = seq["loops_per_frame"] > 0
 
     def centre(k: int) -> Any:
+        cloud_of(k)  # for its centroid
         return poses[k][:3, :3] @ centroids[k] + poses[k][:3, 3]
 
     def nearby_of(i: int) -> list[tuple[int, int]]:
@@ -537,22 +554,30 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
         try:
             while True:
                 with ready:
-                    while not queue and not chain_done:
+                    while not queue and not chain_done and None not in grids:
                         ready.wait()
                     if chain_done:
                         return
-                    i = queue.pop(0)
+                    i = queue.pop(0) if queue else None
                 # While it works, the chain's parallel work stays on the chain's thread.
                 _native.keep_work_on_this_thread(True)
-                # First the target the chain's pair after this one will want (the frame it
-                # registers now is that pair's source): made here, it is off the chain's path
-                # (TUM fr1_rpy 30.0 -> 29.4 ms a frame).
+                if i is None:
+                    # Nothing chained to look at yet: grid the next frame the chain will want.
+                    ahead = next((k for k, g in enumerate(grids) if g is None), None)
+                    if ahead is not None:
+                        cloud_of(ahead)
+                    _native.keep_work_on_this_thread(False)
+                    continue
+                # First what the chain's pair after this one will want (the frame it registers
+                # now is that pair's source): made here, it is off the chain's path (the target:
+                # TUM fr1_rpy 30.0 -> 29.4 ms a frame).
                 upcoming = len(poses)
                 if upcoming <= n - 2:
+                    cloud_of(upcoming + 1)
                     target_of(upcoming)
                 near = nearby_of(i)
                 for pair in near:
-                    overlaps[pair] = _native.overlap_at(clouds[i], target_of(pair[0]),
+                    overlaps[pair] = _native.overlap_at(cloud_of(i), target_of(pair[0]),
                                                         predicted[pair], inlier, 1000)
                 nearby.extend(near)
                 chosen = choose_loops(i)
@@ -567,6 +592,8 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
 
     def chain() -> None:
         for i in range(1, n):
+            if failure:
+                return  # the worker's error (a frame it gridded ahead) is raised below
             velocity = np.linalg.inv(poses[i - 2]) @ poses[i - 1] if i >= 2 else np.eye(4)
             guess = velocity  # frame i in frame i-1, moving as the last step did
             best = attempt(i, i - 1, guess, False, "sequential")
@@ -613,7 +640,7 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
                 tried = [r for r in (best, found) if r["converged"]]
                 if tried:
                     top = max(r["fitness"] for r in tried)
-                    c = np.append(_centroid(clouds[i]), 1.0)
+                    c = np.append(centroids[i], 1.0)
 
                     def off_guess(r: dict[str, Any]) -> float:
                         return float(np.linalg.norm((np.array(r["T_target_source"]) - guess) @ c))
@@ -656,7 +683,7 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
     # the 384 ms of TUM fr1_rpy's consecutive pairs, under cProfile).
     with concurrent.futures.ThreadPoolExecutor(max(1, os.cpu_count() or 1)) as pool:
         for chunk in within_budget(sorted(rest) if wanted else []):
-            gate = [(clouds[i], target_of(j), predicted[(j, i)]) for j, i in chunk]
+            gate = [(cloud_of(i), target_of(j), predicted[(j, i)]) for j, i in chunk]
             measured = pool.map(lambda g: _native.overlap_at(*g, inlier, 1000), gate)
             overlaps.update(zip(chunk, measured))
     rest_candidates = sorted(pair for i in left for pair in choose_loops(i)) if wanted else []
