@@ -443,7 +443,10 @@ std::vector<RegistrationResult> register_batch(const std::vector<BatchPair>& pai
   std::stable_sort(groups.begin(), groups.end(), [](const auto& a, const auto& b) { return a.size() > b.size(); });
   std::vector<RegistrationResult> results(pairs.size());
   std::vector<std::exception_ptr> failures(pairs.size());
-#pragma omp parallel for schedule(dynamic, 1) if (!work_stays_here())
+  // One target's group runs outside a team, so that its registrations share out their own work
+  // on every core instead of keeping to one while the other waits (a sequence's last frame's
+  // loop closure, after the chain: TUM fr1_rpy's took 26 ms).
+#pragma omp parallel for schedule(dynamic, 1) if (groups.size() > 1 && !work_stays_here())
   for (std::size_t g = 0; g < groups.size(); ++g) {
     for (const std::size_t k : groups[g]) {
       try {

@@ -342,6 +342,15 @@ TEST(Pipeline, ABatchGivesWhatEachRegistrationGivesAlone) {
     }
   }
   EXPECT_TRUE(register_batch({}).empty());
+  // One target's pairs alone run outside a team, each on every core: the same results.
+  const std::vector<RegistrationResult> one_target = register_batch({batch[0], batch[2], batch[3]});
+  ASSERT_EQ(one_target.size(), 3u);
+  for (std::size_t j = 0; j < 3; ++j) {
+    const std::size_t k = std::vector<std::size_t>{0, 2, 3}[j];
+    EXPECT_EQ((one_target[j].T_target_source - together[k].T_target_source).cwiseAbs().maxCoeff(), 0.0)
+        << "pair " << k;
+    EXPECT_EQ(one_target[j].iterations, together[k].iterations) << "pair " << k;
+  }
   // A pair that cannot run fails the batch with its own error, once the others have run.
   PointCloud few;
   for (int i = 0; i < 5; ++i) few.points.emplace_back(0.1f * i, 0.0f, 0.0f);
