@@ -347,7 +347,8 @@ TEST(Pipeline, ABatchGivesWhatEachRegistrationGivesAlone) {
   ASSERT_EQ(one_target.size(), 3u);
   for (std::size_t j = 0; j < 3; ++j) {
     const std::size_t k = std::vector<std::size_t>{0, 2, 3}[j];
-    EXPECT_EQ((one_target[j].T_target_source - together[k].T_target_source).cwiseAbs().maxCoeff(), 0.0)
+    EXPECT_EQ((one_target[j].T_target_source - together[k].T_target_source).cwiseAbs().maxCoeff(),
+              0.0)
         << "pair " << k;
     EXPECT_EQ(one_target[j].iterations, together[k].iterations) << "pair " << k;
   }
