@@ -27,6 +27,7 @@ add_executable(verdant_tests
   registration/test_ndt.cpp
   registration/test_pipeline.cpp
   registration/test_pose_graph.cpp
+  registration/test_target.cpp
   surface/test_comparisons.cpp
   surface/test_mesh.cpp
   surface/test_screened_poisson.cpp

@@ -390,20 +390,25 @@ def _write_frame(job: tuple[Any, np.ndarray, tuple[int, int], Path, str]) -> int
 
 def generate_walk(out_dir: str | Path, site: Any, origin: tuple[float, float, float],
                   frames: int = 40, seed: int = 7, span: float = 1.0,
-                  first: int = 0) -> dict[str, Any]:
-    """Write the walk as a TUM RGB-D folder; returns a summary. ``first`` > 0 writes only the
-    frames from that one on, the same bytes as in the whole walk (a stretch of it for tests)."""
+                  first: int = 0, last: int | None = None) -> dict[str, Any]:
+    """Write the walk as a TUM RGB-D folder; returns a summary. ``first`` > 0 or ``last`` (the
+    frame after the stretch) write only the frames from ``first`` to before ``last``, the same
+    bytes as in the whole walk (a stretch of it for tests)."""
     if not 2 <= frames <= 1000:
         raise ValueError(f"a walk of {frames} frames: give 2 to 1000")
     if not 0 <= first <= frames - 2:
         raise ValueError(f"a walk from frame {first} of {frames}: give 0 to {frames - 2}")
+    end = frames if last is None else last
+    if not first + 2 <= end <= frames:
+        raise ValueError(f"a walk from frame {first} to before {end} of {frames}: give at least "
+                         f"two frames, ending by {frames}")
     out = Path(out_dir)
     (out / "depth").mkdir(parents=True, exist_ok=True)
     (out / "rgb").mkdir(parents=True, exist_ok=True)
     if not 0 < span <= 1:
         raise ValueError(f"a walk span of {span}: give a share of the way in (0, 1]")
-    poses = walk_poses(site, frames, span)[first:]
-    stamps = [f"{1700000000.0 + k * FRAME_INTERVAL_S:.6f}" for k in range(first, frames)]
+    poses = walk_poses(site, frames, span)[first:end]
+    stamps = [f"{1700000000.0 + k * FRAME_INTERVAL_S:.6f}" for k in range(first, end)]
     jobs = [(site, poses[k], (seed, first + k), out, stamps[k]) for k in range(len(poses))]
     # Frames are independent: ray-cast them on every core (each is seeded by its number, so
     # the bytes do not depend on how many cores there are).

@@ -48,12 +48,13 @@ inline bool smallest_eigenpair(const Eigen::Matrix3d& C, double& lambda, Eigen::
   return true;
 }
 
-// Normal and curvature l0 / (l0 + l1 + l2) of the points `idx[0..found)` around `p0`. Returns
-// false for a neighbourhood without a plane (fewer than 3 points, a line, a repeated point).
+// Normal and curvature l0 / (l0 + l1 + l2) of the points `idx[0..found)` around `p0`, and where
+// their centroid lies from the query (`offset`). Returns false for a neighbourhood without a
+// plane (fewer than 3 points, a line, a repeated point).
 template <typename PointAt>
 bool pca_normal(const PointAt& point_at, const std::uint32_t* idx, std::size_t found,
                 const Eigen::Vector3f& query, PcaCentre centre, Eigen::Vector3f& normal,
-                double* curvature = nullptr) {
+                double* curvature = nullptr, Eigen::Vector3d* offset = nullptr) {
   if (found < 3) return false;
   // In double, relative to the query point for conditioning.
   const Eigen::Vector3d p0 = query.cast<double>();
@@ -65,6 +66,7 @@ bool pca_normal(const PointAt& point_at, const std::uint32_t* idx, std::size_t f
     second.noalias() += d * d.transpose();
   }
   mean /= static_cast<double>(found);
+  if (offset != nullptr) *offset = mean;
   Eigen::Matrix3d covariance = second / static_cast<double>(found);
   if (centre == PcaCentre::kCentroid) covariance -= mean * mean.transpose();
   double lambda0 = 0.0;

@@ -122,9 +122,17 @@ Eigen::Matrix4d solve_point_to_point(const Buffer<Eigen::Vector3f>& source, cons
 }
 
 // Point-to-plane (Chen & Medioni 1992), linearised about the current pose: a 6x6 system in a
-// small rotation w and translation v, with residual ((R s + t) - q) . n.
+// small rotation w and translation v, with residual ((R s + t) - q) . n. Pairs onto the
+// target's boundary are left out (Turk & Levoy 1994, "Zippered polygon meshes from range
+// images"): a source point beyond the target's edge has its nearest point on the edge, and
+// such pairs, kept while the overlap is below the trimmed share, pull the source back toward
+// where the clouds' edges meet. On frames 5 to 10 of the demo's Kinect walk at 8 cm voxels,
+// whose camera moves along ground that constrains the motion little, they held frame 8 onto 7
+// 9.4 cm off at fitness 1.0; without them every pair of the stretch is within 0.25 cm. They
+// stay in when fewer than a few pairs would be left (`leave_edge_out` false keeps them all).
 Eigen::Matrix4d solve_point_to_plane(const Buffer<Eigen::Vector3f>& source, const Target& target,
-                                     const Eigen::Matrix4d& T, const Pair* pairs, std::size_t n) {
+                                     const Eigen::Matrix4d& T, const Pair* pairs, std::size_t n,
+                                     bool leave_edge_out) {
   const Eigen::Matrix3d R = T.block<3, 3>(0, 0);
   const Eigen::Vector3d t = T.block<3, 1>(0, 3);
   // Sums per fixed chunk, added in chunk order: on both cores, and the same bits on one.
@@ -133,12 +141,13 @@ Eigen::Matrix4d solve_point_to_plane(const Buffer<Eigen::Vector3f>& source, cons
   struct Sums {
     Eigen::Matrix<double, 6, 6> A = Eigen::Matrix<double, 6, 6>::Zero();
     Eigen::Matrix<double, 6, 1> b = Eigen::Matrix<double, 6, 1>::Zero();
+    std::size_t count = 0;
   };
-  std::vector<Sums> partial(chunks);
+  std::vector<Sums> partial(chunks), edge(chunks);  // inside the target's boundary, and on it
   parallel_for(chunks, 1, [&](std::size_t first, std::size_t last) {
     for (std::size_t c = first; c < last; ++c) {
       // In locals, stored once: neighbouring chunks' sums share a cache line (see ndt.cpp).
-      Sums sums;
+      Sums sums, on_edge;
       for (std::size_t k = c * kChunk; k < std::min(n, (c + 1) * kChunk); ++k) {
         const Eigen::Vector3d nq = target.normals()[pairs[k].target].cast<double>();
         if (nq.squaredNorm() < 0.5) continue;  // unknown normal
@@ -147,17 +156,29 @@ Eigen::Matrix4d solve_point_to_plane(const Buffer<Eigen::Vector3f>& source, cons
         Eigen::Matrix<double, 6, 1> J;
         J << s.cross(nq), nq;
         const double r = (s - q).dot(nq);
-        sums.A.noalias() += J * J.transpose();
-        sums.b.noalias() -= J * r;
+        Sums& into = target.on_boundary(pairs[k].target) ? on_edge : sums;
+        into.A.noalias() += J * J.transpose();
+        into.b.noalias() -= J * r;
+        ++into.count;
       }
       partial[c] = sums;
+      edge[c] = on_edge;
     }
   });
   Eigen::Matrix<double, 6, 6> A = Eigen::Matrix<double, 6, 6>::Zero();
   Eigen::Matrix<double, 6, 1> b = Eigen::Matrix<double, 6, 1>::Zero();
+  std::size_t inside = 0;
   for (const Sums& sums : partial) {
     A += sums.A;
     b += sums.b;
+    inside += sums.count;
+  }
+  // Six unknowns: with fewer pairs inside the boundary than a dozen, the edge's are wanted too.
+  if (!leave_edge_out || inside < 12) {
+    for (const Sums& sums : edge) {
+      A += sums.A;
+      b += sums.b;
+    }
   }
   const Eigen::Matrix<double, 6, 1> x = A.ldlt().solve(b);
   if (!x.allFinite()) return T;
@@ -270,6 +291,11 @@ RegistrationResult icp(const Buffer<Eigen::Vector3f>& source, const Target& targ
   std::vector<std::uint32_t>& hints = matches != nullptr ? *matches : own_hints;
   hints.clear();
   std::vector<Eigen::Matrix4d> recent;  // the poses of the last iterations but one
+  // With the overlap estimated (FICP) the pairs beyond it are trimmed away already; with a
+  // fixed share above the true overlap some are kept, and those reach the target's edge. Left
+  // out under FICP too, the edge pairs of a small overlap were much of what held it (the bunny's
+  // 180 scan onto 090 at 1.8 mm voxels went 171 deg off); plain ICP is left as published.
+  const bool leave_edge_out = !options.auto_overlap && options.overlap < 1.0;
   double previous_error = std::numeric_limits<double>::infinity();
   // The correspondences' search bound (squared): none at first, then from the last iteration.
   float bound = std::numeric_limits<float>::infinity();
@@ -341,9 +367,11 @@ RegistrationResult icp(const Buffer<Eigen::Vector3f>& source, const Target& targ
     float kept_max = 0.0f;
     for (std::size_t k = 0; k < keep; ++k) kept_max = std::max(kept_max, pairs[k].squared);
     if (options.metric == IcpMetric::kPointToPlane) require_normals(target, pairs, keep);
-    const Eigen::Matrix4d next = options.metric == IcpMetric::kPointToPoint
-                                     ? solve_point_to_point(source, target, result.T_target_source, pairs.data(), keep)
-                                     : solve_point_to_plane(source, target, result.T_target_source, pairs.data(), keep);
+    const Eigen::Matrix4d next =
+        options.metric == IcpMetric::kPointToPoint
+            ? solve_point_to_point(source, target, result.T_target_source, pairs.data(), keep)
+            : solve_point_to_plane(source, target, result.T_target_source, pairs.data(), keep,
+                                   leave_edge_out);
     const Eigen::Matrix4d step = next * result.T_target_source.inverse();
     // The step moved no point farther than this: x' - x = (dR - I) x + dt with
     // |(dR - I) x| <= angle |x|, and x = R s + t.

@@ -72,6 +72,7 @@ void Target::require_normals(const std::vector<std::uint32_t>& indices) const {
   if (neighbours_.empty() && !missing.empty()) {
     neighbours_.assign(points_.size() * k, 0);
     kth_.assign(points_.size(), 0.0f);
+    boundary_.assign(points_.size(), 0);
   }
   parallel_for(missing.size(), 512, [&](std::size_t begin, std::size_t end) {
     std::vector<std::uint32_t> idx(k);
@@ -89,10 +90,17 @@ void Target::require_normals(const std::vector<std::uint32_t>& indices) const {
         kth_[i] = dist[k - 1];
       }
       Eigen::Vector3f normal;
-      normals_[i] = preprocess::pca_normal(point_at, idx.data(), found, points_[i],
-                                           preprocess::PcaCentre::kCentroid, normal)
-                        ? normal
-                        : Eigen::Vector3f::Zero();
+      Eigen::Vector3d offset;
+      const bool planar =
+          preprocess::pca_normal(point_at, idx.data(), found, points_[i],
+                                 preprocess::PcaCentre::kCentroid, normal, nullptr, &offset);
+      normals_[i] = planar ? normal : Eigen::Vector3f::Zero();
+      if (planar && found == k) {
+        const Eigen::Vector3d along =
+            offset - offset.dot(normal.cast<double>()) * normal.cast<double>();
+        const double limit = static_cast<double>(kBoundaryOffset) * kBoundaryOffset * dist[k - 1];
+        boundary_[i] = along.squaredNorm() > limit ? 1 : 0;
+      }
     }
   });
 }

@@ -175,6 +175,23 @@ TEST(TrimmedIcp, PairsBeyondTheDistanceLimitNeverCount) {
   EXPECT_NE(r.stop_reason.find("too few correspondences"), std::string::npos);
 }
 
+TEST(PointToPlaneIcp, ATargetThatIsAllEdgeStillAligns) {
+  // Twenty points of ground: a point's 16 neighbours are most of the patch, so all but a few
+  // near its middle lie on the boundary, and the pairs the solve leaves out are nearly all
+  // there is; it takes them back.
+  const PointCloud target = terrain(20, 12, -0.6f, 0.6f);
+  const Target index(target);
+  const Eigen::Matrix4d truth = pose(1.0, {0, 0, 1}, {0.01, -0.005, 0.002});
+  const auto r = icp(to_target_frame(transformed(target, truth.inverse()), index.origin()), index,
+                     Eigen::Matrix4d::Identity(), options_for(IcpMetric::kPointToPlane, 0.95));
+  std::size_t edge = 0;
+  for (std::uint32_t i = 0; i < index.size(); ++i) edge += index.on_boundary(i) ? 1 : 0;
+  EXPECT_GE(edge, index.size() - 3) << "the case needs all but a few points on the edge";
+  EXPECT_TRUE(r.converged) << r.stop_reason;
+  EXPECT_LT(rotation_error_deg(truth, r.T_target_source), 1e-3);
+  EXPECT_LT(translation_error_m(truth, r.T_target_source), 1e-5);
+}
+
 TEST(Evaluate, FlatGroundIsDegenerateAlongThePlane) {
   PointCloud plane;
   for (int i = 0; i < 60; ++i) {

@@ -144,6 +144,29 @@ def test_loop_closures_do_not_pull_the_walk_off_its_chain(tmp_path):
             assert pair["fitness"] >= 0.7
 
 
+def test_pairs_onto_the_targets_edge_do_not_hold_the_walk_back(tmp_path):
+    # Frames 5 to 10 of the demo's 40-frame walk, the same bytes: the camera moves 15 cm a frame
+    # along ground that constrains that motion little, and the source points beyond the target
+    # frame's edge, paired with its edge, had held frame 8 onto 7 9.4 cm off at fitness 1.0.
+    # Such pairs are left out of the point-to-plane solve (Turk & Levoy 1994).
+    from verdant.core import registration
+
+    demo_kinect.generate_walk(tmp_path / "walk", demo_site.DemoSite(), demo_site.SITE_ORIGIN,
+                              40, 7, first=5, last=11)
+    clouds, names, truth = registration.load_sequence([tmp_path / "walk"])
+    assert len(clouds) == 6
+    walk = registration.register_sequence(clouds, names, {"voxel_size_m": 0.08},
+                                          {"loops_per_frame": 0})
+    for pair in walk["pairs"]:
+        if pair.get("kept"):
+            true = np.linalg.inv(truth[pair["target"]]) @ truth[pair["source"]]
+            error = np.linalg.inv(true) @ np.array(pair["T_target_source"])
+            assert np.linalg.norm(error[:3, 3]) < 0.01, (pair["source"], error[:3, 3])
+    with pytest.raises(ValueError, match="at least two frames"):
+        demo_kinect.generate_walk(tmp_path / "bad", demo_site.DemoSite(), demo_site.SITE_ORIGIN,
+                                  40, 7, first=5, last=6)
+
+
 def test_a_pair_that_leaves_a_direction_free_keeps_the_guess_along_it(tmp_path):
     # The last five frames of the demo's 40-frame walk, the same bytes: frame 38 looks at ground
     # that leaves one translation free, and NDT from the constant-velocity guess (1 cm off) slid

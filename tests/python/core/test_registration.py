@@ -518,26 +518,26 @@ def test_bunny_045_onto_000_from_the_identity():
 
 
 def test_a_consecutive_pose_off_the_surface_is_searched_again():
-    # The bunny's 000, 045 and 090 scans at 2.5 mm voxels: 090 onto 045 from the constant-velocity
-    # guess converges 5 degrees off at fitness 0.70, enough overlap, but its inliers lie far from
-    # the surface (closeness 0.40); the global search finds the pose whose inliers lie on it.
+    # The bunny's 000, 045 and 090 scans at 2.5 mm voxels. 090 onto 045 from the constant-velocity
+    # guess had converged 5 degrees off at fitness 0.70, enough overlap, with its inliers far from
+    # the surface (closeness 0.40), and the closeness test sent it to the global search; since
+    # pairs onto the target's edge are left out of the solve, that attempt no longer converges at
+    # all, and the search finds the pose whose inliers lie on the surface either way.
     names = ["bun000.ply", "bun045.ply", "bun090.ply"]
     clouds = [registration.load(shared_file(f"stanford-bunny-scans/{n}"))[0] for n in names]
-    errors = {}
-    for closeness in (0.5, 0.0):  # the default, and the test switched off
-        report = registration.register_sequence(clouds, names, {"voxel_size_m": 0.0025},
-                                                {"accept_closeness": closeness})
-        kept = [p for p in report["pairs"] if p.get("kept") and p["source"] == 2]
-        assert len(kept) == 1
-        errors[closeness] = (pose_error(report["poses"][2], bunny_truth("bun090.ply"))[0],
-                             kept[0]["kind"], kept[0]["alignment_score"] / kept[0]["fitness"])
-    rot, kind, closeness = errors[0.5]
-    assert kind == "sequential, global search" and closeness > 0.8 and rot < 0.2, errors
-    rot, kind, closeness = errors[0.0]
-    assert kind == "sequential" and closeness < 0.5 and rot > 2.0, errors
-    # Where no retry reaches the closeness asked for, the user hears of it.
+    report = registration.register_sequence(clouds, names, {"voxel_size_m": 0.0025})
+    kept = [p for p in report["pairs"] if p.get("kept") and p["source"] == 2]
+    assert len(kept) == 1 and kept[0]["kind"] == "sequential, global search", kept
+    assert kept[0]["alignment_score"] / kept[0]["fitness"] > 0.8
+    assert pose_error(report["poses"][2], bunny_truth("bun090.ply"))[0] < 0.2
+    # 045 onto 000 converges on the surface (closeness 0.8-0.9): kept at once by default, but
+    # searched again when more closeness is asked for, and the user hears when no retry reaches it.
+    first = [p["kind"] for p in report["pairs"] if p["source"] == 1]
+    assert first == ["sequential"], first
     strict = registration.register_sequence(clouds, names, {"voxel_size_m": 0.0025},
                                             {"accept_closeness": 0.95})
+    retried = [p["kind"] for p in strict["pairs"] if p["source"] == 1]
+    assert retried[0] == "sequential" and "sequential, global search" in retried, retried
     assert any(w.startswith("bun090.ply rests on its registration onto bun045.ply alone")
                and "inliers off the surface" in w for w in strict["warnings"]), strict["warnings"]
     with pytest.raises(UsageError, match="accept_closeness"):

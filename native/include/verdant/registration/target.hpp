@@ -43,6 +43,15 @@ class Target {
   void require_normals(const std::vector<std::uint32_t>& indices) const;
   // Zero vectors where unknown or degenerate.
   const Buffer<Eigen::Vector3f>& normals() const { return normals_; }
+  // Whether point i lies on the cloud's boundary (an edge of the scanned surface), as judged
+  // when its normal was estimated (require_normals): its k nearest lie to one side of it, their
+  // centroid more than kBoundaryOffset of the k-th neighbour distance away along the surface.
+  // A point with no estimate (a normal of the cloud's own, or none yet) is not on it.
+  bool on_boundary(std::uint32_t i) const { return !boundary_.empty() && boundary_[i] != 0; }
+  // An even sampling puts the centroid of a point's neighbours on it, give or take a tenth of
+  // their radius; a half-disc's centroid lies 4/(3 pi) = 0.42 of it from its centre, on the
+  // edge. A quarter takes the edge and the row within it.
+  static constexpr float kBoundaryOffset = 0.25f;
 
   // The nearest point to `query` (index, squared distance), faster when `hint` is near the
   // answer (the last match of a query that moved a little). From a point p whose k nearest
@@ -72,6 +81,7 @@ class Target {
   // a page fault per 4 KiB (TUM fr1_rpy: 320 faults a frame fewer, 35.0 -> 32.7 ms a frame).
   mutable Buffer<std::uint32_t> neighbours_;
   mutable Buffer<float> kth_;
+  mutable std::vector<std::uint8_t> boundary_;  // 1 on the boundary (see on_boundary)
 };
 
 // The source's points moved by `moved` (absolute, e.g. the initial guess) into the target's
