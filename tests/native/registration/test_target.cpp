@@ -21,7 +21,8 @@ PointCloud square(int n, float spacing, float jitter, std::vector<int>& ring) {
   ring.clear();
   for (int a = 0; a < n; ++a) {
     for (int b = 0; b < n; ++b) {
-      cloud.points.emplace_back((a + u(rng)) * spacing, (b + u(rng)) * spacing, 0.0f);
+      cloud.points.emplace_back((static_cast<float>(a) + u(rng)) * spacing,
+                                (static_cast<float>(b) + u(rng)) * spacing, 0.0f);
       ring.push_back(std::min({a, b, n - 1 - a, n - 1 - b}));
     }
   }
@@ -50,8 +51,12 @@ TEST(TargetBoundary, ASquaresOutermostRowIsItsBoundaryAndItsInsideIsNot) {
   estimate_all(target);
   for (std::uint32_t i = 0; i < target.size(); ++i) {
     const int r = ring_of(target.points()[i], n, spacing);
-    if (r == 0) EXPECT_TRUE(target.on_boundary(i)) << "edge point " << i;
-    if (r >= 3) EXPECT_FALSE(target.on_boundary(i)) << "inner point " << i << " in ring " << r;
+    if (r == 0) {
+      EXPECT_TRUE(target.on_boundary(i)) << "edge point " << i;
+    }
+    if (r >= 3) {
+      EXPECT_FALSE(target.on_boundary(i)) << "inner point " << i << " in ring " << r;
+    }
   }
 }
 
@@ -66,7 +71,9 @@ TEST(TargetBoundary, AnUnevenSamplingKeepsItsInsideOffTheBoundary) {
   std::size_t edge = 0, edge_flagged = 0;
   for (std::uint32_t i = 0; i < target.size(); ++i) {
     const int r = ring_of(target.points()[i], n, spacing);
-    if (r >= 3) EXPECT_FALSE(target.on_boundary(i)) << "inner point " << i << " in ring " << r;
+    if (r >= 3) {
+      EXPECT_FALSE(target.on_boundary(i)) << "inner point " << i << " in ring " << r;
+    }
     if (r == 0) {
       ++edge;
       edge_flagged += target.on_boundary(i) ? 1 : 0;
