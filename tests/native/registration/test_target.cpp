@@ -12,18 +12,19 @@
 namespace verdant::registration {
 namespace {
 
-// A square of n x n points `spacing` apart on z = 0, each moved by up to `jitter` spacings in x
-// and y; `ring[i]` is how many rows point i lies in from the square's edge.
-PointCloud square(int n, float spacing, float jitter, std::vector<int>& ring) {
+// A square of 41 x 41 points 1 cm apart on z = 0, each moved by up to `jitter` spacings in x
+// and y.
+constexpr int kSide = 41;
+constexpr float kSpacing = 0.01f;
+
+PointCloud square(int n, float spacing, float jitter) {
   std::mt19937 rng(11);
   std::uniform_real_distribution<float> u(-jitter, jitter);
   PointCloud cloud;
-  ring.clear();
   for (int a = 0; a < n; ++a) {
     for (int b = 0; b < n; ++b) {
       cloud.points.emplace_back((static_cast<float>(a) + u(rng)) * spacing,
                                 (static_cast<float>(b) + u(rng)) * spacing, 0.0f);
-      ring.push_back(std::min({a, b, n - 1 - a, n - 1 - b}));
     }
   }
   return cloud;
@@ -36,50 +37,44 @@ void estimate_all(const Target& target) {
   target.require_normals(all);
 }
 
-// The target reorders its points (Morton order): ring of each by position.
-int ring_of(const Eigen::Vector3f& p, int n, float spacing) {
-  const int a = static_cast<int>(std::lround(p.x() / spacing)),
-            b = static_cast<int>(std::lround(p.y() / spacing));
-  return std::min({a, b, n - 1 - a, n - 1 - b});
+// How the square's points were judged: those of its outermost row, how many of them lie on
+// the boundary, and how many of the points three or more rows in do (the target reorders its
+// points, so each one's row comes from its position).
+struct Judged {
+  std::size_t edge = 0, edge_on_boundary = 0, inside_on_boundary = 0;
+};
+
+Judged judge_square(float jitter) {
+  const Target target(square(kSide, kSpacing, jitter));
+  estimate_all(target);
+  Judged judged;
+  for (std::uint32_t i = 0; i < target.size(); ++i) {
+    const Eigen::Vector3f& p = target.points()[i];
+    const int a = static_cast<int>(std::lround(p.x() / kSpacing)),
+              b = static_cast<int>(std::lround(p.y() / kSpacing));
+    const int ring = std::min({a, b, kSide - 1 - a, kSide - 1 - b});
+    if (ring == 0) {
+      ++judged.edge;
+      judged.edge_on_boundary += target.on_boundary(i) ? 1 : 0;
+    }
+    if (ring >= 3) judged.inside_on_boundary += target.on_boundary(i) ? 1 : 0;
+  }
+  return judged;
 }
 
 TEST(TargetBoundary, ASquaresOutermostRowIsItsBoundaryAndItsInsideIsNot) {
-  const int n = 41;
-  const float spacing = 0.01f;
-  std::vector<int> ring;
-  const Target target(square(n, spacing, 0.0f, ring));
-  estimate_all(target);
-  for (std::uint32_t i = 0; i < target.size(); ++i) {
-    const int r = ring_of(target.points()[i], n, spacing);
-    if (r == 0) {
-      EXPECT_TRUE(target.on_boundary(i)) << "edge point " << i;
-    }
-    if (r >= 3) {
-      EXPECT_FALSE(target.on_boundary(i)) << "inner point " << i << " in ring " << r;
-    }
-  }
+  const Judged judged = judge_square(0.0f);
+  EXPECT_EQ(judged.edge, 4u * (kSide - 1));
+  EXPECT_EQ(judged.edge_on_boundary, judged.edge);
+  EXPECT_EQ(judged.inside_on_boundary, 0u);
 }
 
 TEST(TargetBoundary, AnUnevenSamplingKeepsItsInsideOffTheBoundary) {
   // Points moved by up to a third of their spacing: the neighbours' centroid wanders, but not
   // by a quarter of their radius.
-  const int n = 41;
-  const float spacing = 0.01f;
-  std::vector<int> ring;
-  const Target target(square(n, spacing, 0.33f, ring));
-  estimate_all(target);
-  std::size_t edge = 0, edge_flagged = 0;
-  for (std::uint32_t i = 0; i < target.size(); ++i) {
-    const int r = ring_of(target.points()[i], n, spacing);
-    if (r >= 3) {
-      EXPECT_FALSE(target.on_boundary(i)) << "inner point " << i << " in ring " << r;
-    }
-    if (r == 0) {
-      ++edge;
-      edge_flagged += target.on_boundary(i) ? 1 : 0;
-    }
-  }
-  EXPECT_GE(edge_flagged, edge * 9 / 10);
+  const Judged judged = judge_square(0.33f);
+  EXPECT_EQ(judged.inside_on_boundary, 0u);
+  EXPECT_GE(judged.edge_on_boundary, judged.edge * 9 / 10);
 }
 
 TEST(TargetBoundary, AClosedSurfaceHasNone) {
@@ -99,8 +94,7 @@ TEST(TargetBoundary, AClosedSurfaceHasNone) {
 
 TEST(TargetBoundary, NoneWhereTheCloudBringsItsNormals) {
   // Its neighbours are never listed, so nothing is judged.
-  std::vector<int> ring;
-  PointCloud with_normals = square(21, 0.01f, 0.0f, ring);
+  PointCloud with_normals = square(21, kSpacing, 0.0f);
   with_normals.normals.assign(with_normals.size(), Eigen::Vector3f::UnitZ());
   const Target given(with_normals);
   estimate_all(given);
