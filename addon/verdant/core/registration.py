@@ -322,12 +322,18 @@ def default_sequence_options() -> dict[str, Any]:
         # overlap and agree with the poses.
         "loop_min_fitness": 0.7,
         "loop_max_rotation_deg": 3.0,
-        # A loop starts at the poses so far, so it moves them by the drift over its span; one that
-        # moves them by voxels has slid along a weakly constrained direction instead (the demo's
-        # 40-frame walk kept loops off by 23-40 cm with fitness above 0.9; ATE 22.7 cm with 5
-        # voxels allowed, 9.4 cm with 2, as its consecutive pairs alone; TUM and the bunny
-        # unchanged).
-        "loop_max_translation_voxels": 2.0,
+        # A loop starts at the poses so far, so it moves them by the chain's drift over its span;
+        # one that moves them further has slid along a weakly constrained direction instead.
+        # This many voxels for a loop two frames long, growing with the square root of its length
+        # (each consecutive pair adds an independent error, so the drift grows as a random walk's):
+        # see loop_translation_limit. The demo's 40-frame walk, whose span-2 loops slide 1-7
+        # voxels along the lawn at fitness above 0.95 even from the true poses, kept those within
+        # the 2 voxels once allowed to every loop: its graph at 5, 7, 8, 9, 10 and 12 cm voxels
+        # 0.66, 1.28, 0.71, 2.30, 1.69 and 2.85 cm against its chain's 0.59, 1.04, 0.71, 1.13,
+        # 1.11 and 1.22; at 0.75 0.45, 0.92, 0.50, 0.98, 0.90 and 1.21. TUM fr1_rpy's corrections
+        # reach 0.66 voxel (every loop kept, as before) and the bunny's span-5 loop 0.47 of its
+        # 1.19.
+        "loop_max_translation_voxels": 0.75,
         # At most this many a frame, one a run of the earlier frames it overlaps (loop_partners).
         "loops_per_frame": 3,
         "loop_max_iterations": 25,
@@ -700,9 +706,9 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
     for (j, i), report in zip(candidates, reports):
         report["predicted_overlap"] = overlaps[(j, i)]
         correction = np.linalg.inv(predicted[(j, i)]) @ np.array(report["T_target_source"])
-        limit = seq["loop_max_translation_voxels"] * voxel
-        agrees = (_angle_deg(correction) <= seq["loop_max_rotation_deg"]
-                  and np.linalg.norm(correction[:3, 3]) <= limit)
+        limit = loop_translation_limit(seq["loop_max_translation_voxels"] * voxel, i - j)
+        moved = float(np.linalg.norm(correction[:3, 3]))
+        agrees = _angle_deg(correction) <= seq["loop_max_rotation_deg"] and moved <= limit
         if report["converged"] and report["fitness"] >= seq["loop_min_fitness"] and agrees:
             keep_edge(report)
             say(f"  loop {names[i]} onto {names[j]}: fitness {report['fitness']:.3f}, correction "
@@ -713,7 +719,9 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
                 "did not converge" if not report["converged"] else
                 f"fitness {report['fitness']:.3f} below {seq['loop_min_fitness']}"
                 if report["fitness"] < seq["loop_min_fitness"] else
-                "disagrees with the sequential poses")
+                f"disagrees with the sequential poses: it moves them {moved:.4g} m and "
+                f"{_angle_deg(correction):.2f} deg, where {limit:.4g} m and "
+                f"{seq['loop_max_rotation_deg']:g} deg are allowed over {i - j} frames")
 
     graph_options = _native.PoseGraphOptions()
     graph = _native.optimize_pose_graph([p for p in poses], edges, graph_options)
@@ -744,6 +752,13 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
         "sequence_options": seq,
         "timings_ms": {"total": round((time.perf_counter() - started) * 1e3, 3)},
     }
+
+
+def loop_translation_limit(per_two_frames_m: float, span: int) -> float:
+    """How far a loop closure `span` frames long may move the chain's poses: `per_two_frames_m`
+    for the shortest loop, two frames, and in proportion to the square root of the span beyond,
+    as the drift of a chain of independent errors grows."""
+    return per_two_frames_m * math.sqrt(span / 2.0)
 
 
 def _closeness(report: dict[str, Any]) -> float:

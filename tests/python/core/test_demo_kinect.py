@@ -126,22 +126,30 @@ def test_a_bad_placement_is_refused_clearly(survey, tmp_path):
 
 
 def test_loop_closures_do_not_pull_the_walk_off_its_chain(tmp_path):
-    # 16 frames over two fifths of the walk: the lawn lets a loop slide along it by several
-    # voxels at high fitness; such loops are rejected as disagreeing, so the pose graph ends at
-    # least as close to the truth as the consecutive pairs alone (with 5 voxels allowed, as
-    # before: 0.9 cm against the chain's 0.5).
+    # 16 frames over two fifths of the walk: the lawn lets a loop slide along it by a voxel or
+    # more at high fitness; such loops are rejected as disagreeing, so the pose graph ends at
+    # least as close to the truth as the consecutive pairs alone. With 2 voxels allowed to every
+    # loop, as before, three loops 14-17 cm off were kept at 12 cm voxels (graph 8.3 cm against
+    # the chain's 0.5) and one 9 cm off at 9 cm (1.3 against 0.8).
     demo_site.generate(tmp_path, seed=5, density_per_m2=20.0, kinect_frames=16, kinect_span=0.4)
     from verdant.core import registration
 
     clouds, names, truth = registration.load_sequence([tmp_path / "kinect_walk"])
-    walk = registration.register_sequence(clouds, names, {"voxel_size_m": 0.08})
-    assert walk["loops"]["kept"] > 0
-    graph = registration.absolute_trajectory_error(walk["poses"], truth)["ate_rmse_m"]
-    chain = registration.absolute_trajectory_error(walk["sequential_poses"], truth)["ate_rmse_m"]
-    assert graph <= chain + 0.001, (graph, chain)
-    for pair in walk["pairs"]:
-        if pair["kind"] == "loop closure" and pair.get("kept"):
-            assert pair["fitness"] >= 0.7
+    for voxel in (0.08, 0.09, 0.12):
+        walk = registration.register_sequence(clouds, names, {"voxel_size_m": voxel})
+        assert walk["loops"]["kept"] > 0
+        graph = registration.absolute_trajectory_error(walk["poses"], truth)["ate_rmse_m"]
+        chain = registration.absolute_trajectory_error(walk["sequential_poses"], truth)["ate_rmse_m"]
+        assert graph <= chain + 0.001, (voxel, graph, chain)
+        for pair in walk["pairs"]:
+            if pair["kind"] == "loop closure" and pair.get("kept"):
+                assert pair["fitness"] >= 0.7
+                true = np.linalg.inv(truth[pair["target"]]) @ truth[pair["source"]]
+                error = np.linalg.inv(true) @ np.array(pair["T_target_source"])
+                assert np.linalg.norm(error[:3, 3]) < 0.02, (voxel, pair["source"], pair["target"])
+            elif pair["kind"] == "loop closure" and pair["converged"]:
+                why = pair["rejected_because"]  # how far it moved the poses, and what was allowed
+                assert "below" in why or ("moves them" in why and "frames" in why), why
 
 
 def test_pairs_onto_the_targets_edge_do_not_hold_the_walk_back(tmp_path):

@@ -309,6 +309,14 @@ def test_sequence_registers_only_the_loops_that_overlap_enough():
         registration.register_sequence(clouds, names, options, {"loop_min_fitness": 1.5})
 
 
+def test_a_loops_allowance_grows_with_the_square_root_of_its_span():
+    # The chain's drift over a span of independent pair errors grows as a random walk's.
+    assert registration.loop_translation_limit(0.03, 2) == pytest.approx(0.03)
+    assert registration.loop_translation_limit(0.03, 8) == pytest.approx(0.06)
+    assert registration.loop_translation_limit(0.03, 32) == pytest.approx(0.12)
+    assert registration.loop_translation_limit(0.0, 8) == 0.0
+
+
 @pytest.mark.parametrize("overlaps, most, expected", [
     # Frame 9. Everything back to 0 overlaps: one run, its newest (the shortest span).
     ({j: 0.9 for j in range(9)}, 3, [7]),
