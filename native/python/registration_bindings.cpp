@@ -45,6 +45,7 @@ py::dict result_dict(const registration::RegistrationResult& r) {
   d["inlier_distance_m"] = r.inlier_distance_m;
   d["mean_squared_distance_m2"] = r.mean_squared_distance_m2;
   d["alignment_score"] = r.alignment_score;
+  d["overlap"] = r.overlap;
   d["degenerate"] = r.degenerate;
   d["weak_directions"] = r.weak_directions;
   d["condition_number"] = r.condition_number;

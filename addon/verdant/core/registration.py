@@ -193,6 +193,8 @@ def result_report(result: dict[str, Any]) -> dict[str, Any]:
         "inlier_distance_m": float(result["inlier_distance_m"]),
         "mean_squared_distance_m2": float(result["mean_squared_distance_m2"]),
         "alignment_score": float(result["alignment_score"]),
+        # The fine stage's trimmed share (k of Eq. 2, given or estimated); None without one.
+        "overlap": round(float(result["overlap"]), 6) if result["overlap"] > 0 else None,
         "iterations": int(result["iterations"]),
         "degenerate": bool(result["degenerate"]),
         "weak_directions": list(result["weak_directions"]),

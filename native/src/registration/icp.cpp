@@ -363,6 +363,7 @@ RegistrationResult icp(const Buffer<Eigen::Vector3f>& source, const Target& targ
       result.timings_ms["icp"] = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
       return result;
     }
+    result.overlap = overlap;
     const double error = trim(pairs, keep);  // S / N of the paper
     float kept_max = 0.0f;
     for (std::size_t k = 0; k < keep; ++k) kept_max = std::max(kept_max, pairs[k].squared);

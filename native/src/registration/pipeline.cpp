@@ -158,10 +158,19 @@ RegistrationResult run_stages(const Prepared& p, const PipelineOptions& options,
     result.iterations += fine.iterations;
     result.converged = fine.converged;
     result.stop_reason = fine.stop_reason;
+    result.overlap = fine.overlap;
     result.timings_ms["icp"] = ms_since(stage);
-    result.stages.push_back(std::string(options.method == Method::kNdtTrimmedIcp ? "trimmed ICP" : "ICP") + " on " +
-                            std::to_string(fine_source.size()) + " points: " + std::to_string(fine.iterations) +
-                            " iterations, " + fine.stop_reason);
+    std::string kept;
+    if (options.method == Method::kNdtTrimmedIcp) {
+      char share[64];
+      std::snprintf(share, sizeof(share), " at %s overlap %.2f",
+                    icp_options.auto_overlap ? "an estimated" : "the given", fine.overlap);
+      kept = share;
+    }
+    result.stages.push_back(
+        std::string(options.method == Method::kNdtTrimmedIcp ? "trimmed ICP" : "ICP") + " on " +
+        std::to_string(fine_source.size()) + " points" + kept + ": " +
+        std::to_string(fine.iterations) + " iterations, " + fine.stop_reason);
   }
 
   stage = std::chrono::steady_clock::now();

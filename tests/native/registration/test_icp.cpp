@@ -86,6 +86,9 @@ TEST(TrimmedIcp, TrimmingRecoversWhatPlainIcpCannot) {
   EXPECT_LT(trimmed_error, 0.1) << b.stop_reason << " after " << b.iterations;
   EXPECT_GT(plain_error, 5 * trimmed_error) << a.stop_reason << " after " << a.iterations;
   EXPECT_LT(translation_error_m(scene.truth, b.T_target_source), 2e-3);
+  // Each reports the share it kept: all of it, and the k it was given.
+  EXPECT_EQ(a.overlap, 1.0);
+  EXPECT_EQ(b.overlap, 0.65);
 }
 
 TEST(TrimmedIcp, AutomaticOverlapFindsTheSharedPart) {
@@ -96,6 +99,9 @@ TEST(TrimmedIcp, AutomaticOverlapFindsTheSharedPart) {
   const auto r = icp(to_target_frame(scene.source, index.origin()), index, Eigen::Matrix4d::Identity(), o);
   EXPECT_TRUE(r.converged) << r.stop_reason;
   EXPECT_LT(rotation_error_deg(scene.truth, r.T_target_source), 0.1);
+  // The source's x runs over [-1, 1] and the target's over [-1, 0.4]: 0.7 of it is shared, and
+  // the estimate (in steps of 0.05) is reported.
+  EXPECT_NEAR(r.overlap, 0.7, 0.1);
 }
 
 // The bounded correspondence search must not change the answer: the same iterations and pose

@@ -125,6 +125,10 @@ def test_known_pose_is_recovered_and_its_inverse_is_the_inverse():
     for key in ("fitness", "inlier_rmse_m", "rmse_xyz_m", "stop_reason", "degenerate",
                 "timings_ms", "iterations"):
         assert key in forward, key
+    # The trimmed share the fine stage kept (k of Eq. 2); NDT alone has no fine stage.
+    assert forward["overlap"] == pytest.approx(0.95)
+    assert registration.register(source, target, {"voxel_size_m": 0.08,
+                                                  "method": "ndt"})["overlap"] is None
 
 
 def test_a_prepared_target_serves_several_registrations_with_the_same_answer():
@@ -302,6 +306,8 @@ def test_sequence_registers_only_the_loops_that_overlap_enough():
         # Measured before the registration, at the poses so far; the registration agrees.
         assert 0.5 <= p["predicted_overlap"] < 0.8 and p["kept"], p
         assert abs(p["fitness"] - p["predicted_overlap"]) < 0.05, p
+        # Estimated (FICP): the two share 60 %, and lambda = 2 trims a little tighter.
+        assert 0.45 <= p["overlap"] <= 0.65, p
     for estimated, expected in zip(lower["poses"], truth):
         rot, shift = pose_error(estimated, expected)
         assert rot < 0.1 and shift < 0.01, (rot, shift)

@@ -27,6 +27,9 @@ struct RegistrationResult {
   std::string stop_reason;  // "converged (...)", "iteration cap", "no overlap", ...
   int iterations = 0;
   bool no_overlap = false;  // a stage found nothing of the source near the target
+  // The share of the source the fine stage kept at its last step: k of Eq. 2 as given, or as
+  // FICP estimated it (auto_overlap); 1 for plain ICP; 0 where no fine stage ran.
+  double overlap = 0.0;
   // Evaluated at the end over the source points with a target neighbour within the inlier
   // distance: their share (fitness), RMS distance and per-axis RMS.
   double fitness = 0.0;
