@@ -275,6 +275,7 @@ def register_files(source_path: str | os.PathLike[str], target_path: str | os.Pa
         report["warnings"].append(
             "the alignment is ill-conditioned: the data leave " +
             ", ".join(report["weak_directions"]) + " free (flat or featureless overlap)")
+    report["warnings"] += _overlap_warnings(report, effective)
     if not report["converged"]:
         raise NotConvergedError(f"registration did not converge: {report['stop_reason']}", report)
     import numpy as np
@@ -296,6 +297,22 @@ def register_files(source_path: str | os.PathLike[str], target_path: str | os.Pa
                                       "input had them")
     report["outputs"] = written
     return report
+
+
+def _overlap_warnings(report: dict[str, Any], effective: dict[str, Any]) -> list[str]:
+    """A fixed trimmed share well above the share of the source that overlaps: pairs beyond the
+    overlap were kept and can pull the pose off (a sequence registers such a pair again with the
+    overlap estimated; a single pair says so)."""
+    k = report.get("overlap")
+    if effective["method"] != "ndt-trimmed-icp" or effective["auto_overlap"] or k is None:
+        return []
+    if report["fitness"] >= k - 0.05:
+        return []
+    return [f"only {report['fitness']:.0%} of the source lies within "
+            f"{report['inlier_distance_m']:.3g} m of the target, yet the fine stage kept the "
+            f"nearest {k:.0%} of its pairs: pairs beyond the overlap were among them and can pull "
+            f"the pose off; register again with --auto-overlap (or --overlap "
+            f"{report['fitness']:.2f}) to check"]
 
 
 def _ply_options(comment: str) -> Any:

@@ -214,6 +214,26 @@ def test_cli_register_writes_aligned_and_merged(tmp_path):
     assert len(merged) == 2 * len(points)
 
 
+def test_a_fixed_overlap_above_the_clouds_share_is_warned_of(tmp_path):
+    # The source's x runs over [1.6, 5.6] and the target's over [0, 4]: 60 % of it overlaps.
+    points = terrain(0, 5.6, 0, 4)
+    T = rigid((0.1, -0.2, 1.0), 3.0, (0.05, 0.02, 0.0))
+    inverse = np.linalg.inv(T)
+    source = write(tmp_path / "source.ply", points[points[:, 0] >= 1.6] @ inverse[:3, :3].T
+                   + inverse[:3, 3])
+    target = write(tmp_path / "target.ply", points[points[:, 0] < 4.0])
+    fixed = registration.register_files(source, target, {"voxel_size_m": 0.08})
+    assert fixed["overlap"] == pytest.approx(0.95) and fixed["fitness"] < 0.7
+    [warning] = [w for w in fixed["warnings"] if "--auto-overlap" in w]
+    assert "kept the nearest 95%" in warning and f"--overlap {fixed['fitness']:.2f}" in warning
+    estimated = registration.register_files(source, target, {"voxel_size_m": 0.08,
+                                                             "auto_overlap": True})
+    assert estimated["overlap"] < 0.7
+    assert not [w for w in estimated["warnings"] if "--auto-overlap" in w]
+    rot, shift = pose_error(estimated["T_target_source"], T)
+    assert rot < 0.1 and shift < 0.005, (rot, shift)
+
+
 def test_cli_not_converged_writes_the_report_and_no_outputs(tmp_path):
     a = write(tmp_path / "a.ply", terrain(0, 3, 0, 3))
     b = write(tmp_path / "b.ply", terrain(0, 3, 0, 3) + (40.0, 0.0, 0.0))
