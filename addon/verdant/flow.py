@@ -228,6 +228,8 @@ def register_objects(scene: bpy.types.Scene, target: bpy.types.Object,
                             "fitness": report["fitness"], "inlier_rmse_m": report["inlier_rmse_m"],
                             "iterations": report["iterations"],
                             "degenerate": report["degenerate"],
+                            "overlap": report["overlap"],
+                            "warnings": core_registration.pair_warnings(report, options),
                             "ms": report["timings_ms"].get("total"),
                             "T_target_source": report["T_target_source"]})
         return results

@@ -229,6 +229,9 @@ class VERDANT_OT_register_scans(_Step, bpy.types.Operator):
                             "left where it was: move it closer by hand or try Global Search")
         if not moved:
             return {"CANCELLED"}
+        for r in moved:
+            for warning in r["warnings"]:
+                self.report({"WARNING"}, f"{r['source']}: {warning}")
         self.report({"INFO"}, "Registered " + ", ".join(
             f"{r['source']} (fitness {r['fitness']:.2f}, RMSE {r['inlier_rmse_m'] * 1e3:.1f} mm)"
             for r in moved) + f" onto {results[0]['target']}")

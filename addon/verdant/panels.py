@@ -77,7 +77,8 @@ class VIEW3D_PT_verdant_register(_VerdantPanel, bpy.types.Panel):
         layout = self.layout
         r = context.scene.verdant.register
         column = layout.column(align=True)
-        for name in ("method", "voxel_size_m", "overlap", "max_iterations", "global_search"):
+        for name in ("method", "voxel_size_m", "overlap", "auto_overlap", "max_iterations",
+                     "global_search"):
             column.prop(r, name)
         layout.label(text="Select the scans, the target last (active)")
         layout.operator(VERDANT_OT_register_scans.bl_idname, icon="SNAP_ON")

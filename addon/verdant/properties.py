@@ -151,6 +151,10 @@ class VerdantRegisterSettings(bpy.types.PropertyGroup):
     overlap: bpy.props.FloatProperty(
         name="Overlap", description="Share of the source expected to overlap the target (the "
         "trimming of Trimmed ICP)", default=_registration_defaults["overlap"], min=0.01, max=1.0)
+    auto_overlap: bpy.props.BoolProperty(
+        name="Estimate Overlap", description="Estimate the share of the source that overlaps "
+        "the target at every step (FICP) instead of trimming to Overlap: for scans that overlap "
+        "partly, by an unknown amount", default=_registration_defaults["auto_overlap"])
     max_iterations: bpy.props.IntProperty(
         name="Max Iterations", description="Iteration cap of the fine stage",
         default=_registration_defaults["max_iterations"], min=1)
@@ -163,7 +167,8 @@ def registration_options(settings: Any) -> dict[str, Any]:
     r = settings.register
     return core_registration.check_options({
         "method": r.method, "voxel_size_m": r.voxel_size_m, "overlap": r.overlap,
-        "max_iterations": r.max_iterations, "global_search": r.global_search})
+        "auto_overlap": r.auto_overlap, "max_iterations": r.max_iterations,
+        "global_search": r.global_search})
 
 
 _SITE_SOURCES = [

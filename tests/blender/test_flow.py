@@ -23,9 +23,10 @@ from verdant.core.native import _native
 ORIGIN = (512000.0, 3500000.0, 3.0)  # UTM-sized, so float32 alone would lose the detail
 
 
-def site_cloud(seed=0, n=40000, noise=0.003):
+def site_cloud(seed=0, n=40000, noise=0.003, x_within=(0.0, 40.0)):
     """A 40 m x 30 m lawn with relief, a 6 m x 4 m block and a low wall (so registration has
-    something to hold on to in every direction), green, the block grey."""
+    something to hold on to in every direction), green, the block grey; the part of it whose x
+    lies within `x_within`."""
     rng = np.random.default_rng(seed)
     x, y = rng.uniform(0, 40, n), rng.uniform(0, 30, n)
     z = 0.4 * np.sin(x / 6.0) + 0.3 * np.cos(y / 5.0)
@@ -36,7 +37,8 @@ def site_cloud(seed=0, n=40000, noise=0.003):
     wall = (x > 25) & (x < 25.4) & (y > 5) & (y < 25)
     z[wall] += 1.2
     points = np.column_stack([x, y, z + rng.normal(0, noise, n)])
-    return _native.PointCloud(points, colors=colours, origin=ORIGIN)
+    inside = (x >= x_within[0]) & (x <= x_within[1])
+    return _native.PointCloud(points[inside], colors=colours[inside], origin=ORIGIN)
 
 
 def add_scan(name, cloud):
@@ -155,6 +157,34 @@ def test_register_moves_the_scan_back_onto_the_target(tmp_path):
 def _v(a):
     from mathutils import Vector
     return Vector(tuple(float(v) for v in a))
+
+
+def test_register_of_a_partial_overlap_warns_and_can_estimate_it(tmp_path):
+    use_work_folder(tmp_path)
+    # The source's x runs over [12, 40] and the target's over [0, 28]: 57 % of it overlaps.
+    target = add_scan("target", site_cloud(seed=1, x_within=(0.0, 28.0)))
+    source = add_scan("source", site_cloud(seed=2, x_within=(12.0, 40.0)))
+    true_matrix = source.matrix_world.copy()
+    knock = Matrix.Translation((0.3, -0.2, 0.05)) @ Matrix.Rotation(math.radians(2), 4, "Z")
+    source.matrix_world = knock @ true_matrix
+    source.select_set(True)
+    target.select_set(True)
+    bpy.context.view_layer.objects.active = target
+    settings = bpy.context.scene.verdant.register
+    assert not settings.auto_overlap  # the paper's fixed share by default
+    assert bpy.ops.verdant.register_scans() == {"FINISHED"}
+    fixed = flow.recalled(bpy.context.scene, "register")["pairs"][0]
+    assert fixed["overlap"] == pytest.approx(0.95)
+    assert any("Estimate Overlap" in w for w in fixed["warnings"]), fixed["warnings"]
+    source.matrix_world = knock @ true_matrix
+    settings.auto_overlap = True
+    assert bpy.ops.verdant.register_scans() == {"FINISHED"}
+    estimated = flow.recalled(bpy.context.scene, "register")["pairs"][0]
+    assert estimated["overlap"] < 0.8, estimated
+    assert not [w for w in estimated["warnings"] if "Estimate Overlap" in w], estimated
+    for c in ((15, 5, 0), (25, 25, 1)):
+        error = (source.matrix_world @ _v(c)) - (true_matrix @ _v(c))
+        assert error.length < 0.01, error
 
 
 def test_register_that_cannot_converge_leaves_the_scan_where_it_was(tmp_path):

@@ -271,11 +271,7 @@ def register_files(source_path: str | os.PathLike[str], target_path: str | os.Pa
     report["target"] = target_info
     report["warnings"] = (source_info["warnings"] + target_info["warnings"]
                           + _unit_warnings([source_info, target_info]))
-    if report["degenerate"]:
-        report["warnings"].append(
-            "the alignment is ill-conditioned: the data leave " +
-            ", ".join(report["weak_directions"]) + " free (flat or featureless overlap)")
-    report["warnings"] += _overlap_warnings(report, effective)
+    report["warnings"] += pair_warnings(report, effective)
     if not report["converged"]:
         raise NotConvergedError(f"registration did not converge: {report['stop_reason']}", report)
     import numpy as np
@@ -299,20 +295,25 @@ def register_files(source_path: str | os.PathLike[str], target_path: str | os.Pa
     return report
 
 
-def _overlap_warnings(report: dict[str, Any], effective: dict[str, Any]) -> list[str]:
-    """A fixed trimmed share well above the share of the source that overlaps: pairs beyond the
-    overlap were kept and can pull the pose off (a sequence registers such a pair again with the
-    overlap estimated; a single pair says so)."""
+def pair_warnings(report: dict[str, Any], effective: dict[str, Any]) -> list[str]:
+    """What a pair's report (from :func:`register` with the options :func:`check_options` made)
+    asks its user to check: a direction the data leave free, and a fixed trimmed share well above
+    the share of the source that overlaps, so that pairs beyond the overlap were kept and can pull
+    the pose off (a sequence registers such a pair again with the overlap estimated)."""
+    warnings = []
+    if report["degenerate"]:
+        warnings.append("the alignment is ill-conditioned: the data leave " +
+                        ", ".join(report["weak_directions"]) + " free (flat or featureless overlap)")
     k = report.get("overlap")
-    if effective["method"] != "ndt-trimmed-icp" or effective["auto_overlap"] or k is None:
-        return []
-    if report["fitness"] >= k - 0.05:
-        return []
-    return [f"only {report['fitness']:.0%} of the source lies within "
+    if (effective["method"] == "ndt-trimmed-icp" and not effective["auto_overlap"]
+            and k is not None and report["fitness"] < k - 0.05):
+        warnings.append(
+            f"only {report['fitness']:.0%} of the source lies within "
             f"{report['inlier_distance_m']:.3g} m of the target, yet the fine stage kept the "
             f"nearest {k:.0%} of its pairs: pairs beyond the overlap were among them and can pull "
-            f"the pose off; register again with --auto-overlap (or --overlap "
-            f"{report['fitness']:.2f}) to check"]
+            f"the pose off; register again with the overlap estimated (--auto-overlap, or "
+            f"Estimate Overlap in Blender) or set to {report['fitness']:.2f} to check")
+    return warnings
 
 
 def _ply_options(comment: str) -> Any:

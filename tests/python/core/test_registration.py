@@ -225,7 +225,7 @@ def test_a_fixed_overlap_above_the_clouds_share_is_warned_of(tmp_path):
     fixed = registration.register_files(source, target, {"voxel_size_m": 0.08})
     assert fixed["overlap"] == pytest.approx(0.95) and fixed["fitness"] < 0.7
     [warning] = [w for w in fixed["warnings"] if "--auto-overlap" in w]
-    assert "kept the nearest 95%" in warning and f"--overlap {fixed['fitness']:.2f}" in warning
+    assert "kept the nearest 95%" in warning and f"set to {fixed['fitness']:.2f}" in warning
     estimated = registration.register_files(source, target, {"voxel_size_m": 0.08,
                                                              "auto_overlap": True})
     assert estimated["overlap"] < 0.7
