@@ -302,8 +302,9 @@ def pair_warnings(report: dict[str, Any], effective: dict[str, Any]) -> list[str
     the pose off (a sequence registers such a pair again with the overlap estimated)."""
     warnings = []
     if report["degenerate"]:
-        warnings.append("the alignment is ill-conditioned: the data leave " +
-                        ", ".join(report["weak_directions"]) + " free (flat or featureless overlap)")
+        warnings.append("the alignment is ill-conditioned: the data leave "
+                        + ", ".join(report["weak_directions"])
+                        + " free (flat or featureless overlap)")
     k = report.get("overlap")
     if (effective["method"] == "ndt-trimmed-icp" and not effective["auto_overlap"]
             and k is not None and report["fitness"] < k - 0.05):
@@ -312,7 +313,7 @@ def pair_warnings(report: dict[str, Any], effective: dict[str, Any]) -> list[str
             f"{report['inlier_distance_m']:.3g} m of the target, yet the fine stage kept the "
             f"nearest {k:.0%} of its pairs: pairs beyond the overlap were among them and can pull "
             f"the pose off; register again with the overlap estimated (--auto-overlap, or "
-            f"Estimate Overlap in Blender) or set to {report['fitness']:.2f} to check")
+            f"Estimate Overlap in Blender), or with it set to {report['fitness']:.2f}, and compare")
     return warnings
 
 

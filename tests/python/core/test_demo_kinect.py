@@ -138,8 +138,9 @@ def test_loop_closures_do_not_pull_the_walk_off_its_chain(tmp_path):
     for voxel in (0.08, 0.09, 0.12):
         walk = registration.register_sequence(clouds, names, {"voxel_size_m": voxel})
         assert walk["loops"]["kept"] > 0
-        graph = registration.absolute_trajectory_error(walk["poses"], truth)["ate_rmse_m"]
-        chain = registration.absolute_trajectory_error(walk["sequential_poses"], truth)["ate_rmse_m"]
+        ate = registration.absolute_trajectory_error
+        graph = ate(walk["poses"], truth)["ate_rmse_m"]
+        chain = ate(walk["sequential_poses"], truth)["ate_rmse_m"]
         assert graph <= chain + 0.001, (voxel, graph, chain)
         for pair in walk["pairs"]:
             if pair["kind"] == "loop closure" and pair.get("kept"):
