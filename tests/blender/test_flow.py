@@ -127,17 +127,25 @@ def test_panels_are_in_the_order_of_the_flow():
         assert "UNDO" in getattr(bpy.types, f"VERDANT_OT_{op}").bl_options
 
 
-def test_register_moves_the_scan_back_onto_the_target(tmp_path):
-    use_work_folder(tmp_path)
-    target = add_scan("target", site_cloud(seed=1))
-    source = add_scan("source", site_cloud(seed=2))
+def knocked_onto(target_cloud, source_cloud, shift, degrees):
+    """Scans "target" and "source", the source knocked `degrees` about z and `shift` aside as a
+    rough hand placement would leave it, both selected and the target active: the two objects,
+    the source's true matrix and the knock."""
+    target = add_scan("target", target_cloud)
+    source = add_scan("source", source_cloud)
     true_matrix = source.matrix_world.copy()
-    # Knocked 3 degrees about z and 0.4 m aside, as a rough hand placement would leave it.
-    knock = Matrix.Translation((0.4, -0.3, 0.05)) @ Matrix.Rotation(math.radians(3), 4, "Z")
+    knock = Matrix.Translation(shift) @ Matrix.Rotation(math.radians(degrees), 4, "Z")
     source.matrix_world = knock @ true_matrix
     source.select_set(True)
     target.select_set(True)
     bpy.context.view_layer.objects.active = target
+    return target, source, true_matrix, knock
+
+
+def test_register_moves_the_scan_back_onto_the_target(tmp_path):
+    use_work_folder(tmp_path)
+    target, source, true_matrix, _ = knocked_onto(site_cloud(seed=1), site_cloud(seed=2),
+                                                  (0.4, -0.3, 0.05), 3)
     # Large native buffers kept for reuse, as a job before this one would leave them.
     big = _native.PointCloud(np.random.default_rng(0).uniform(0, 9, (300_000, 3)).astype(np.float32))
     _native.voxel_grid(big, _native.VoxelGridOptions())
@@ -162,14 +170,9 @@ def _v(a):
 def test_register_of_a_partial_overlap_warns_and_can_estimate_it(tmp_path):
     use_work_folder(tmp_path)
     # The source's x runs over [12, 40] and the target's over [0, 28]: 57 % of it overlaps.
-    target = add_scan("target", site_cloud(seed=1, x_within=(0.0, 28.0)))
-    source = add_scan("source", site_cloud(seed=2, x_within=(12.0, 40.0)))
-    true_matrix = source.matrix_world.copy()
-    knock = Matrix.Translation((0.3, -0.2, 0.05)) @ Matrix.Rotation(math.radians(2), 4, "Z")
-    source.matrix_world = knock @ true_matrix
-    source.select_set(True)
-    target.select_set(True)
-    bpy.context.view_layer.objects.active = target
+    _, source, true_matrix, knock = knocked_onto(site_cloud(seed=1, x_within=(0.0, 28.0)),
+                                                 site_cloud(seed=2, x_within=(12.0, 40.0)),
+                                                 (0.3, -0.2, 0.05), 2)
     settings = bpy.context.scene.verdant.register
     assert not settings.auto_overlap  # the paper's fixed share by default
     assert bpy.ops.verdant.register_scans() == {"FINISHED"}
