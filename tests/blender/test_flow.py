@@ -423,7 +423,7 @@ def _select_only(obj, indices):
 def test_designer_edits_go_into_the_layout_and_survive_reseed_and_export(tmp_path):
     import bmesh
 
-    settings = plan_ready(tmp_path)
+    plan_ready(tmp_path)
     work = tmp_path / "work"
     assert bpy.ops.verdant.generate_planting() == {"FINISHED"}
     doc = json.loads((work / "layout" / "layout.json").read_text())
