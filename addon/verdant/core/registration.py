@@ -733,7 +733,7 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
         if report["converged"] and report["fitness"] >= seq["loop_min_fitness"] and agrees:
             keep_edge(report)
             say(f"  loop {names[i]} onto {names[j]}: fitness {report['fitness']:.3f}, correction "
-                f"{_angle_deg(correction):.2f} deg")
+                f"{_angle_deg(correction):.2f} deg, {moved * 1e3:.1f} mm")
         else:
             report["kept"] = False
             report["rejected_because"] = (
@@ -743,6 +743,7 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
                 f"disagrees with the sequential poses: it moves them {moved:.4g} m and "
                 f"{_angle_deg(correction):.2f} deg, where {limit:.4g} m and "
                 f"{seq['loop_max_rotation_deg']:g} deg are allowed over {i - j} frames")
+            say(f"  loop {names[i]} onto {names[j]} left out: {report['rejected_because']}")
 
     graph_options = _native.PoseGraphOptions()
     graph = _native.optimize_pose_graph([p for p in poses], edges, graph_options)

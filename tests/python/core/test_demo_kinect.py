@@ -136,7 +136,9 @@ def test_loop_closures_do_not_pull_the_walk_off_its_chain(tmp_path):
 
     clouds, names, truth = registration.load_sequence([tmp_path / "kinect_walk"])
     for voxel in (0.08, 0.09, 0.12):
-        walk = registration.register_sequence(clouds, names, {"voxel_size_m": voxel})
+        said: list[str] = []
+        walk = registration.register_sequence(clouds, names, {"voxel_size_m": voxel},
+                                              log=said.append)
         assert walk["loops"]["kept"] > 0
         ate = registration.absolute_trajectory_error
         graph = ate(walk["poses"], truth)["ate_rmse_m"]
@@ -151,6 +153,7 @@ def test_loop_closures_do_not_pull_the_walk_off_its_chain(tmp_path):
             elif pair["kind"] == "loop closure" and pair["converged"]:
                 why = pair["rejected_because"]  # how far it moved the poses, and what was allowed
                 assert "below" in why or ("moves them" in why and "frames" in why), why
+                assert f"left out: {why}" in "\n".join(said)
 
 
 def test_pairs_onto_the_targets_edge_do_not_hold_the_walk_back(tmp_path):
