@@ -728,12 +728,12 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
         report["predicted_overlap"] = overlaps[(j, i)]
         correction = np.linalg.inv(predicted[(j, i)]) @ np.array(report["T_target_source"])
         limit = loop_translation_limit(seq["loop_max_translation_voxels"] * voxel, i - j)
-        moved = float(np.linalg.norm(correction[:3, 3]))
-        agrees = _angle_deg(correction) <= seq["loop_max_rotation_deg"] and moved <= limit
+        moved, turned = float(np.linalg.norm(correction[:3, 3])), _angle_deg(correction)
+        agrees = turned <= seq["loop_max_rotation_deg"] and moved <= limit
         if report["converged"] and report["fitness"] >= seq["loop_min_fitness"] and agrees:
             keep_edge(report)
             say(f"  loop {names[i]} onto {names[j]}: fitness {report['fitness']:.3f}, correction "
-                f"{_angle_deg(correction):.2f} deg, {moved * 1e3:.1f} mm")
+                f"{turned:.2f} deg, {moved * 1e3:.1f} mm")
         else:
             report["kept"] = False
             report["rejected_because"] = (
@@ -741,7 +741,7 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
                 f"fitness {report['fitness']:.3f} below {seq['loop_min_fitness']}"
                 if report["fitness"] < seq["loop_min_fitness"] else
                 f"disagrees with the sequential poses: it moves them {moved:.4g} m and "
-                f"{_angle_deg(correction):.2f} deg, where {limit:.4g} m and "
+                f"{turned:.2f} deg, where {limit:.4g} m and "
                 f"{seq['loop_max_rotation_deg']:g} deg are allowed over {i - j} frames")
             say(f"  loop {names[i]} onto {names[j]} left out: {report['rejected_because']}")
 
