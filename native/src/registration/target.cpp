@@ -68,12 +68,19 @@ void Target::require_normals(const std::vector<std::uint32_t>& indices) const {
       missing.push_back(i);
     }
   }
+  if (missing.empty()) return;
   const std::size_t k = std::min(normal_neighbours_, points_.size());
-  if (neighbours_.empty() && !missing.empty()) {
-    neighbours_.assign(points_.size() * k, 0);
-    kth_.assign(points_.size(), 0.0f);
-    boundary_.assign(points_.size(), 0);
-  }
+  // Lists only for the points estimated, in the order they were asked for. One for every point
+  // of the cloud took 64 bytes a point: 4.4 MB zeroed for a Kinect frame's 5 mm grid of 68,700
+  // points when a registration asked for 10,000 of its normals (about a millisecond of the
+  // pair's 30), and 640 MB for a survey of ten million points.
+  if (slot_.empty()) slot_.assign(points_.size(), kNone);
+  const std::size_t first = kth_.size();
+  kth_.resize(first + missing.size(), 0.0f);
+  boundary_.resize(first + missing.size(), 0);
+  lists_.resize((first + missing.size()) * k);
+  for (std::size_t m = 0; m < missing.size(); ++m)
+    slot_[missing[m]] = static_cast<std::uint32_t>(first + m);
   parallel_for(missing.size(), 512, [&](std::size_t begin, std::size_t end) {
     std::vector<std::uint32_t> idx(k);
     std::vector<float> dist(k);
@@ -83,11 +90,12 @@ void Target::require_normals(const std::vector<std::uint32_t>& indices) const {
     float bound = std::numeric_limits<float>::infinity();
     for (std::size_t m = begin; m < end; ++m) {
       const std::uint32_t i = missing[m];
+      const std::size_t s = first + m;
       const std::size_t found = tree_->knn(points_[i], k, idx.data(), dist.data(), bound, i);
       if (found == k) {
         bound = 1.44f * dist[k - 1];
-        std::copy(idx.begin(), idx.end(), neighbours_.begin() + static_cast<std::ptrdiff_t>(i * k));
-        kth_[i] = dist[k - 1];
+        std::copy(idx.begin(), idx.end(), lists_.begin() + static_cast<std::ptrdiff_t>(s * k));
+        kth_[s] = dist[k - 1];
       }
       Eigen::Vector3f normal;
       Eigen::Vector3d offset;
@@ -99,25 +107,36 @@ void Target::require_normals(const std::vector<std::uint32_t>& indices) const {
         const Eigen::Vector3d along =
             offset - offset.dot(normal.cast<double>()) * normal.cast<double>();
         const double limit = static_cast<double>(kBoundaryOffset) * kBoundaryOffset * dist[k - 1];
-        boundary_[i] = along.squaredNorm() > limit ? 1 : 0;
+        boundary_[s] = along.squaredNorm() > limit ? 1 : 0;
       }
     }
   });
 }
 
+bool Target::on_boundary(std::uint32_t i) const {
+  if (slot_.empty() || slot_[i] == kNone) return false;
+  return boundary_[slot_[i]] != 0;
+}
+
 std::pair<std::uint32_t, float> Target::nearest(const Eigen::Vector3f& query, std::uint32_t hint,
                                                 float bound) const {
-  if (hint >= points_.size() || kth_.empty() || !(kth_[hint] > 0.0f))
+  // The listed slot of a point, or kNone where it has no list of k neighbours.
+  const auto listed_slot = [&](std::uint32_t i) {
+    const std::uint32_t s = slot_[i];
+    return s != kNone && kth_[s] > 0.0f ? s : kNone;
+  };
+  if (hint >= points_.size() || slot_.empty() || listed_slot(hint) == kNone)
     return tree_->nearest(query, hint, bound);
   // The tree's own sum, so that either path gives the same distance to the bit.
   const auto squared = [&](std::uint32_t j) { return tree_squared_distance(query, points_[j]); };
   const std::size_t k = std::min(normal_neighbours_, points_.size());  // as require_normals lists
   std::uint32_t best = hint;
+  std::uint32_t slot = listed_slot(hint);
   float distance = squared(hint);
   // A few steps suffice between ICP iterations; a query that needs more has moved far, and the
   // tree is the quicker way there.
   for (int step = 0; step < 8; ++step) {
-    const std::uint32_t* listed = neighbours_.data() + static_cast<std::size_t>(best) * k;
+    const std::uint32_t* listed = lists_.data() + static_cast<std::size_t>(slot) * k;
     const float from = distance;  // the query's squared distance to `best`, whose list this is
     std::uint32_t next = best;
     for (std::size_t j = 0; j < k; ++j) {
@@ -131,14 +150,15 @@ std::pair<std::uint32_t, float> Target::nearest(const Eigen::Vector3f& query, st
     // `best`; inside best's k-th-neighbour distance it is listed, and none listed is nearer.
     // (Two per cent of margin for the rounding of the distances.)
     const float reach = std::sqrt(distance) + std::sqrt(from);
-    if (reach * reach < 0.98f * kth_[best]) {
+    if (reach * reach < 0.98f * kth_[slot]) {
       // Beyond the bound, as the tree would say: which queries come back capped then does not
       // depend on which points have lists yet (a sequence's targets are made afresh or kept).
       return distance < bound ? std::pair{next, distance} : std::pair{kNone, bound};
     }
     if (next == best) break;  // the nearest of the list, but not certainly the nearest of all
     best = next;
-    if (!(kth_[best] > 0.0f)) break;  // not listed: no certificate from here
+    slot = listed_slot(best);
+    if (slot == kNone) break;  // not listed: no certificate from here
   }
   return tree_->nearest(query, best, bound);
 }

@@ -47,7 +47,7 @@ class Target {
   // when its normal was estimated (require_normals): its k nearest lie to one side of it, their
   // centroid more than kBoundaryOffset of the k-th neighbour distance away along the surface.
   // A point with no estimate (a normal of the cloud's own, or none yet) is not on it.
-  bool on_boundary(std::uint32_t i) const { return !boundary_.empty() && boundary_[i] != 0; }
+  bool on_boundary(std::uint32_t i) const;
   // An even sampling puts the centroid of a point's neighbours on it, give or take a tenth of
   // their radius; a half-disc's centroid lies 4/(3 pi) = 0.42 of it from its centre, on the
   // edge. A quarter takes the edge and the row within it.
@@ -75,13 +75,15 @@ class Target {
   std::size_t normal_neighbours_;
   mutable Buffer<Eigen::Vector3f> normals_;
   mutable std::vector<std::uint8_t> known_;  // 1 once normals_[i] holds its estimate
-  // Each point's k nearest (itself first) and its squared k-th distance, where the normals'
-  // estimation found k of them; 0 where not (yet) listed.
-  // In huge pages: a Kinect frame's lists take megabytes, and zeroing them in small pages took
-  // a page fault per 4 KiB (TUM fr1_rpy: 320 faults a frame fewer, 35.0 -> 32.7 ms a frame).
-  mutable Buffer<std::uint32_t> neighbours_;
+  // Each estimated point's slot in the three arrays below (kNone for the rest): its k nearest
+  // (itself first), its squared k-th distance (0 where fewer than k were found) and whether it
+  // lies on the boundary (see on_boundary).
+  // In huge pages: zeroing them in small pages took a page fault per 4 KiB (TUM fr1_rpy: 320
+  // faults a frame fewer, 35.0 -> 32.7 ms a frame, when every point had its list).
+  mutable Buffer<std::uint32_t> slot_;
+  mutable Buffer<std::uint32_t> lists_;
   mutable Buffer<float> kth_;
-  mutable std::vector<std::uint8_t> boundary_;  // 1 on the boundary (see on_boundary)
+  mutable std::vector<std::uint8_t> boundary_;
 };
 
 // The source's points moved by `moved` (absolute, e.g. the initial guess) into the target's
