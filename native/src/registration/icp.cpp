@@ -432,8 +432,9 @@ RegistrationResult icp(const Buffer<Eigen::Vector3f>& source, const Target& targ
 
 namespace {
 
-double score_of(const Buffer<Eigen::Vector3f>& source, const Target& target, const Eigen::Matrix4d& T,
-                double tau_m, const std::vector<Pair>& pairs) {
+// The MSAC score of `pairs`, summed (the caller divides by the source's size).
+double score_sum(const Buffer<Eigen::Vector3f>& source, const Target& target,
+                 const Eigen::Matrix4d& T, double tau_m, const std::vector<Pair>& pairs) {
   const float limit = static_cast<float>(tau_m * tau_m);
   require_normals(target, pairs, pairs.size(), limit);
   const Eigen::Matrix3f R = T.block<3, 3>(0, 0).cast<float>();
@@ -447,7 +448,7 @@ double score_of(const Buffer<Eigen::Vector3f>& source, const Target& target, con
     const double r2 = n.squaredNorm() > 0.5 ? static_cast<double>(n.dot(d)) * n.dot(d) : p.squared;
     sum += std::max(0.0, 1.0 - r2 / (tau_m * tau_m));
   }
-  return sum / static_cast<double>(source.size());
+  return sum;
 }
 
 }  // namespace
@@ -467,7 +468,7 @@ double alignment_score(const Buffer<Eigen::Vector3f>& source, const Target& targ
   if (source.empty() || !(tau_m > 0)) return 0.0;
   std::vector<Pair> pairs;
   correspond(source, target, T, pairs);
-  return score_of(source, target, T, tau_m, pairs);
+  return score_sum(source, target, T, tau_m, pairs) / static_cast<double>(source.size());
 }
 
 void evaluate(const Buffer<Eigen::Vector3f>& source, const Target& target, double inlier_distance_m,
@@ -475,10 +476,6 @@ void evaluate(const Buffer<Eigen::Vector3f>& source, const Target& target, doubl
   std::vector<Pair> pairs;
   const bool hinted = hints != nullptr && hints->size() == source.size();
   correspond(source, target, result.T_target_source, pairs, hinted ? hints : nullptr);
-  // The score from the same correspondences: one nearest-neighbour pass instead of two.
-  if (score_tau_m > 0 && !source.empty()) {
-    result.alignment_score = score_of(source, target, result.T_target_source, score_tau_m, pairs);
-  }
   const double limit = inlier_distance_m * inlier_distance_m;
   double all = 0.0;
   Eigen::Vector3d axes = Eigen::Vector3d::Zero();
@@ -501,6 +498,12 @@ void evaluate(const Buffer<Eigen::Vector3f>& source, const Target& target, doubl
   result.inlier_distance_m = inlier_distance_m;
   result.mean_squared_distance_m2 = pairs.empty() ? 0.0 : all / static_cast<double>(pairs.size());
   result.fitness = source.empty() ? 0.0 : static_cast<double>(inliers) / static_cast<double>(source.size());
+  // A score reaching beyond the inliers needs every pair (below, it comes from the inliers').
+  const bool score_all = score_tau_m > inlier_distance_m;
+  if (score_all) {
+    result.alignment_score = score_sum(source, target, result.T_target_source, score_tau_m, pairs) /
+                             static_cast<double>(source.size());
+  }
   if (inliers == 0) return;
   result.inlier_rmse_m = std::sqrt(inlier_sum / static_cast<double>(inliers));
   result.rmse_xyz_m = (axes / static_cast<double>(inliers)).cwiseSqrt();
@@ -517,6 +520,16 @@ void evaluate(const Buffer<Eigen::Vector3f>& source, const Target& target, doubl
     if (seen++ % stride == 0) sample.push_back(pairs[k]);
   }
   require_normals(target, sample, sample.size());
+  // The score from the same sample: every pair within its tau (a voxel) is an inlier (within
+  // three), so the sample's inliers estimate its sum over them. Scoring every pair needed the
+  // normals of all the matches, which after a point-to-point ICP are not known yet: they had
+  // taken a grabber frame's evaluation from 1 to 5 ms.
+  if (score_tau_m > 0 && !score_all) {
+    const double scale = static_cast<double>(inliers) / static_cast<double>(sample.size());
+    result.alignment_score = std::min(
+        1.0, scale * score_sum(source, target, result.T_target_source, score_tau_m, sample) /
+                 static_cast<double>(source.size()));
+  }
   for (const Pair& p : sample) {
     const Eigen::Vector3d n = target.normals()[p.target].cast<double>();
     if (n.squaredNorm() < 0.5) continue;

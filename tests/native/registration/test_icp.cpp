@@ -246,10 +246,35 @@ TEST(Evaluate, ScoreAndFitnessAreTheStandaloneOnes) {
     EXPECT_GT(r.fitness, 0.0);
     EXPECT_DOUBLE_EQ(fitness_at(local, index, T, 0.02), r.fitness);
   }
+  // A score reaching beyond the inlier distance comes from every pair, exactly.
+  RegistrationResult wide;
+  wide.T_target_source = pose(2.0, {0, 0, 1}, {0.01, 0.0, 0.0});
+  evaluate(local, index, 0.005, wide, 0.01);
+  EXPECT_DOUBLE_EQ(wide.alignment_score, alignment_score(local, index, wide.T_target_source, 0.01));
   RegistrationResult unscored;
   evaluate(local, index, 0.02, unscored);
   EXPECT_EQ(unscored.alignment_score, RegistrationResult().alignment_score);
   EXPECT_EQ(fitness_at({}, index, Eigen::Matrix4d::Identity(), 0.02), 0.0);
+}
+
+// Beyond 8,192 inliers the score is estimated from the degeneracy test's even sample of them:
+// within a hundredth of the exact score, and still telling a close pose from a loose one.
+TEST(Evaluate, ScoreOfALargeSourceIsEstimatedWithinAHundredth) {
+  const PointCloud target = terrain(60000, 8);
+  const PointCloud source = terrain(40000, 9);
+  const Target index(target);
+  const auto local = to_target_frame(source, index.origin());
+  double previous = 2.0;
+  for (const double shift : {0.0, 0.004, 0.008}) {
+    const Eigen::Matrix4d T = pose(1.0, {0, 1, 1}, {0.0, 0.0, shift});
+    RegistrationResult r;
+    r.T_target_source = T;
+    evaluate(local, index, 0.03, r, 0.01);
+    const double exact = alignment_score(local, index, T, 0.01);
+    EXPECT_NEAR(r.alignment_score, exact, 0.01) << "shifted " << shift << " m";
+    EXPECT_LT(r.alignment_score, previous);
+    previous = r.alignment_score;
+  }
 }
 
 // The target's walk over the neighbour lists the normals left must give the nearest point for

@@ -49,8 +49,10 @@ RegistrationResult icp(const Buffer<Eigen::Vector3f>& source, const Target& targ
 
 // Fills fitness, RMSE per axis, PCL-style mean squared distance and the degeneracy test of a
 // result, for pairs within `inlier_distance_m`; with `score_tau_m` > 0 also its
-// alignment_score (below) from the same correspondences. `hints` (ICP's matches, or empty)
-// only speed the nearest-neighbour searches, and are updated.
+// alignment_score (below) from the same correspondences: exact below 8,192 inliers and
+// estimated from an even sample of them beyond (the degeneracy test's), when `score_tau_m`
+// lies within `inlier_distance_m`. `hints` (ICP's matches, or empty) only speed the
+// nearest-neighbour searches, and are updated.
 void evaluate(const Buffer<Eigen::Vector3f>& source, const Target& target, double inlier_distance_m,
               RegistrationResult& result, double score_tau_m = 0.0,
               std::vector<std::uint32_t>* hints = nullptr);
