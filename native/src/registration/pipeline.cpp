@@ -522,7 +522,9 @@ SourceLevels source_levels(const PointCloud& source, const Bounds& bounds,
     preprocess::VoxelGridOptions grid;
     grid.voxel_size_m = voxel;
     levels.reduced = preprocess::voxel_grid(local_source, grid).cloud;
-    if (!options.fine_on_full_source) {
+    if (!options.fine_on_full_source && fine_voxel == voxel) {
+      levels.fine.points = levels.reduced.points;  // one grid for both stages, as stock PCL's
+    } else if (!options.fine_on_full_source) {
       grid.voxel_size_m = fine_voxel;
       levels.fine = preprocess::voxel_grid(local_source, grid).cloud;
     }
