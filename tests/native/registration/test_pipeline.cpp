@@ -154,19 +154,32 @@ TEST(Pipeline, CloudsInDifferentUnitsAreNotConverged) {
   EXPECT_FALSE(r.converged) << r.stop_reason;
 }
 
+// How many points the fine stage ran on, from its line in the stage log ("trimmed ICP on N
+// points ..."), and how many the coarse grid kept ("voxel grid V m: N -> M points").
+unsigned long fine_points(const RegistrationResult& r) {
+  for (const std::string& stage : r.stages) {
+    const auto at = stage.find(" on ");
+    if (stage.rfind("trimmed ICP", 0) == 0 && at != std::string::npos)
+      return std::stoul(stage.substr(at + 4));
+  }
+  return 0ul;
+}
+
+unsigned long coarse_points(const RegistrationResult& r) {
+  for (const std::string& stage : r.stages) {
+    const auto at = stage.find(" -> ");
+    if (stage.rfind("voxel grid", 0) == 0 && at != std::string::npos)
+      return std::stoul(stage.substr(at + 4));
+  }
+  return 0ul;
+}
+
 // The fine stage on a thinned grid: the stage log names the points it ran on, and the pose is
 // that of the whole grid's to within the data's noise.
 TEST(Pipeline, FineStageThinnedToItsCapKeepsThePose) {
   const PointCloud target = terrain(15000, 21, -1.0f, 1.0f, 0.001f);
   const Eigen::Matrix4d truth = pose(8.0, {0.2, -0.4, 1.0}, {0.06, 0.04, -0.02});
   const PointCloud source = transformed(terrain(15000, 22, -1.0f, 1.0f, 0.001f), truth.inverse());
-  const auto fine_points = [](const RegistrationResult& r) {
-    for (const std::string& stage : r.stages) {
-      const auto at = stage.find(" on ");
-      if (stage.rfind("trimmed ICP", 0) == 0 && at != std::string::npos) return std::stoul(stage.substr(at + 4));
-    }
-    return 0ul;
-  };
   PipelineOptions all;
   all.fine_max_points = 0;
   const auto whole = register_clouds(source, target, all);
@@ -180,6 +193,24 @@ TEST(Pipeline, FineStageThinnedToItsCapKeepsThePose) {
   EXPECT_LT(translation_error_m(truth, thinned.T_target_source), 2e-3);
   EXPECT_LT(rotation_error_deg(whole.T_target_source, thinned.T_target_source), 0.05);
   EXPECT_GT(thinned.fitness, 0.95);
+}
+
+// The fine stage at the coarse voxel, as stock PCL runs its ICP: on the coarse grid itself,
+// point-to-point, landing on the known pose.
+TEST(Pipeline, FineStageAtTheCoarseVoxelRunsOnTheCoarseGrid) {
+  const PointCloud target = terrain(15000, 21, -1.0f, 1.0f, 0.001f);
+  const Eigen::Matrix4d truth = pose(8.0, {0.2, -0.4, 1.0}, {0.06, 0.04, -0.02});
+  const PointCloud source = transformed(terrain(15000, 22, -1.0f, 1.0f, 0.001f), truth.inverse());
+  PipelineOptions o;
+  o.voxel_size_m = 0.03;
+  o.fine_voxel_size_m = 0.03;
+  o.icp.metric = IcpMetric::kPointToPoint;
+  const auto r = register_clouds(source, target, o);
+  ASSERT_GT(coarse_points(r), 1000u) << ::testing::PrintToString(r.stages);
+  EXPECT_EQ(fine_points(r), coarse_points(r)) << ::testing::PrintToString(r.stages);
+  EXPECT_TRUE(r.converged) << r.stop_reason;
+  EXPECT_LT(rotation_error_deg(truth, r.T_target_source), 0.2);
+  EXPECT_LT(translation_error_m(truth, r.T_target_source), 3e-3);
 }
 
 // A source ten times denser than the target (its grids thin it to a twentieth or less) still
