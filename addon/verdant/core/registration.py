@@ -359,11 +359,27 @@ def default_sequence_options() -> dict[str, Any]:
         "loops_per_frame": 3,
         "loop_max_iterations": 25,
         "merged_voxel_size_m": 0.0,  # 0: the merged cloud keeps every point
+        # A dense cloud's fine grid is made from every grid_thinning-th point when the thinned
+        # grid still averages grid_min_points_per_cell points a cell (1: every point, always). A
+        # Kinect frame puts nine points in each 1 cm cell on average: from every fourth the
+        # cells' centroids barely move, and the gridding and the fine stage's points shrink where
+        # the frame is sparse (TUM fr1_rpy 26.6 -> 24.2-25.5 ms a frame, ATE 0.586 -> 0.522 cm;
+        # the demo's 40-frame walk at 5 / 7 / 8 / 9 / 10 / 12 cm voxels 0.45 / 0.92 / 0.50 / 0.98 /
+        # 0.90 / 1.21 -> 0.16 / 0.67 / 0.84 / 1.00 / 1.23 / 2.86 cm, the last with frame 1 16 cm
+        # off where the lawn leaves NDT from the identity short of the pose). A sparse cloud (a
+        # bunny scan at 2 mm) keeps every point.
+        "grid_thinning": 4,
+        "grid_min_points_per_cell": 2.0,
+        # A sequential pair that lands this many voxels from its constant-velocity guess is
+        # registered again by ICP alone from the guess, and the better-scoring pose is kept (0:
+        # never).
+        "retry_beyond_voxels": 2.0,
     }
 
 
-# Points of prepared sequence targets kept at once: about 105 bytes each (the points twice, by
-# point and by axis, the normals and the neighbour lists), so about a gigabyte.
+# Points of prepared sequence targets kept at once: about 45 bytes each (the points twice, by
+# point and by axis, and their normals) and 70 more for each whose normal was estimated (its
+# neighbour list), so at most about a gigabyte.
 _TARGET_CACHE_POINTS = 10_000_000
 
 
@@ -371,6 +387,24 @@ def _np():
     import numpy as np
 
     return np
+
+
+def _fine_grid(cloud: PointCloud, grid: Any, thinning: int, min_points_per_cell: float) -> Any:
+    """The voxel grid of a sequence's cloud, made from every ``thinning``-th point when that
+    grid still averages ``min_points_per_cell`` of them a cell (see default_sequence_options),
+    else from every point."""
+    if thinning > 1 and len(cloud) >= thinning * 1000:
+        np = _np()
+        every = np.ascontiguousarray(np.asarray(cloud.points)[::thinning])
+        # A cloud's own normals go with its points (the target uses them); colours do not matter
+        # to registration, and the merged cloud is made from the full clouds.
+        normals = (np.ascontiguousarray(np.asarray(cloud.normals)[::thinning])
+                   if cloud.has_normals else None)
+        thinned = _native.PointCloud(every, normals=normals, origin=cloud.origin)
+        made = _native.voxel_grid(thinned, grid)[0]
+        if len(every) >= min_points_per_cell * len(made):
+            return made
+    return _native.voxel_grid(cloud, grid)[0]
 
 
 def _angle_deg(T: Any) -> float:
@@ -404,9 +438,11 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
     seq = with_defaults(default_sequence_options(), sequence_options, "sequence")
     _integer(seq, "loops_per_frame", 0)
     _integer(seq, "loop_max_iterations", 1)
+    _integer(seq, "grid_thinning", 1)
     for key in ("estimate_overlap_below", "accept_fitness", "accept_closeness", "loop_min_fitness"):
         _number(seq, key, 0.0, 1.0)
-    for key in ("loop_max_rotation_deg", "loop_max_translation_voxels", "merged_voxel_size_m"):
+    for key in ("loop_max_rotation_deg", "loop_max_translation_voxels", "merged_voxel_size_m",
+                "grid_min_points_per_cell", "retry_beyond_voxels"):
         _number(seq, key, 0.0)
     started = time.perf_counter()
     # One voxel size for every pair (from the first cloud unless given), and every cloud reduced
@@ -429,7 +465,8 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
             with grid_gates[k]:
                 if grids[k] is None:
                     try:
-                        made = _native.voxel_grid(full_clouds[k], grid)[0]
+                        made = _fine_grid(full_clouds[k], grid, seq["grid_thinning"],
+                                          seq["grid_min_points_per_cell"])
                     except ValueError as error:
                         raise type(error)(f"{names[k]}: {error}") from None
                     centroids[k], sizes[k] = _centroid(made), _diagonal(made)
@@ -655,6 +692,23 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
                 if found["converged"] and (not best["converged"] or found["alignment_score"]
                                            > best["alignment_score"]):
                     best = found
+            c = np.append(centroids[i], 1.0)
+
+            def off_guess(r: dict[str, Any]) -> float:
+                return float(np.linalg.norm((np.array(r["T_target_source"]) - guess) @ c))
+
+            beyond = seq["retry_beyond_voxels"]
+            if (beyond > 0 and i >= 2 and not best["degenerate"] and not best["global_search"]
+                    and base["method"] != "icp" and off_guess(best) > beyond * voxel):
+                # NDT's coarse levels carried the source far from where the last step's motion
+                # puts it: ICP alone from that guess too, and the better score is kept. The demo's
+                # walk, its frames gridded from every second point at 12 cm voxels, had frame 38
+                # land 4.4 voxels from the guess and 52 cm off at score 0.81; from the guess ICP
+                # converged 1 cm from it at 0.94.
+                found = attempt(i, i - 1, guess, False,
+                                "sequential, far from the guess: ICP from the guess", method="icp")
+                if found["converged"] and found["alignment_score"] > best["alignment_score"]:
+                    best = found
             if best["degenerate"] and not best["global_search"] and base["method"] != "icp":
                 # The data leave a direction free (a lawn, a wall): along it NDT's coarse levels drift
                 # from the guess with nothing to pull them back, and the scores of poses that differ
@@ -667,11 +721,6 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
                 tried = [r for r in (best, found) if r["converged"]]
                 if tried:
                     top = max(r["fitness"] for r in tried)
-                    c = np.append(centroids[i], 1.0)
-
-                    def off_guess(r: dict[str, Any]) -> float:
-                        return float(np.linalg.norm((np.array(r["T_target_source"]) - guess) @ c))
-
                     best = min((r for r in tried if r["fitness"] >= top - 0.01), key=off_guess)
             if not best["converged"]:
                 raise NotConvergedError(

@@ -310,6 +310,63 @@ def windows(step: float, count: int) -> tuple[list, list[np.ndarray]]:
     return clouds, truth
 
 
+def test_a_dense_cloud_is_gridded_from_every_fourth_point_and_a_sparse_one_from_all():
+    points = np.random.default_rng(3).uniform(0.0, 1.0, (40000, 3)) * [1.0, 1.0, 0.0]
+    dense = cloud(points)
+    grid = _native.VoxelGridOptions()
+
+    def grid_of(c):
+        return np.asarray(_native.voxel_grid(c, grid)[0].points)
+
+    # 5 cm cells: 400 of them, 25 points each from every fourth point.
+    grid.voxel_size_m = 0.05
+    thinned = np.asarray(registration._fine_grid(dense, grid, 4, 2.0).points)
+    np.testing.assert_array_equal(thinned, grid_of(cloud(points[::4])))
+    assert not np.array_equal(thinned, grid_of(dense))
+    # Every point where thinning is off...
+    np.testing.assert_array_equal(registration._fine_grid(dense, grid, 1, 2.0).points, grid_of(dense))
+    # ...and where every fourth point would leave fewer than two a cell (1 cm cells: 10,000
+    # points in about 6,300 of them).
+    grid.voxel_size_m = 0.01
+    np.testing.assert_array_equal(registration._fine_grid(dense, grid, 4, 2.0).points,
+                                  grid_of(dense))
+
+
+def test_a_pair_carried_far_from_its_guess_is_registered_again_from_it(monkeypatch):
+    # The coarse stage may carry a frame into another basin of a self-similar surface (the demo's
+    # walk: frame 38 52 cm off at a poorer score): here frame 2's first registration is moved
+    # half a metre at nine tenths of its score (close enough to the surface to be accepted), and
+    # ICP alone from the constant-velocity guess finds it.
+    clouds, truth = windows(0.2, 4)  # neighbours overlap by 95 %
+    names = [f"w{k}" for k in range(4)]
+    real = registration.register
+    calls = []
+
+    def astray(source, target, options, *args, **kwargs):
+        report = real(source, target, options, *args, **kwargs)
+        calls.append(options.get("method"))
+        if len(calls) == 2:  # frame 2's first attempt (the loops go through register_batch)
+            T = np.array(report["T_target_source"])
+            T[0, 3] += 0.5
+            report.update(T_target_source=T.tolist(), alignment_score=0.9 * report["alignment_score"])
+        return report
+
+    monkeypatch.setattr(registration, "register", astray)
+    report = registration.register_sequence(clouds, names, {"voxel_size_m": 0.08},
+                                            {"loops_per_frame": 0})
+    kinds = [p["kind"] for p in report["pairs"] if p["source"] == 2]
+    assert kinds == ["sequential", "sequential, far from the guess: ICP from the guess"]
+    relative = np.linalg.inv(truth[1]) @ truth[2]
+    kept = np.linalg.inv(report["poses"][1]) @ np.array(report["poses"][2])
+    assert pose_error(kept, relative)[1] < 0.01
+    # Without the retry the moved pose stays.
+    calls.clear()
+    report = registration.register_sequence(clouds, names, {"voxel_size_m": 0.08},
+                                            {"loops_per_frame": 0, "retry_beyond_voxels": 0.0})
+    kept = np.linalg.inv(report["poses"][1]) @ np.array(report["poses"][2])
+    assert pose_error(kept, relative)[1] > 0.4
+
+
 def test_sequence_registers_only_the_loops_that_overlap_enough():
     # Strips 0.8 m apart: neighbours share 80 % of their area, two apart 60 %, three apart 40 %.
     clouds, truth = windows(0.8, 4)
@@ -423,13 +480,13 @@ def test_a_cloud_that_cannot_be_gridded_is_named_and_stops_the_sequence(monkeypa
     clouds, _ = windows(0.8, 6)
     clouds[4] = cloud(np.full((50, 3), np.nan))
     gridded = []
-    real = registration._native.voxel_grid
+    real = registration._fine_grid
 
     def spy(source, *args):
         gridded.append(next(k for k, c in enumerate(clouds) if c is source))
         return real(source, *args)
 
-    monkeypatch.setattr(registration._native, "voxel_grid", spy)
+    monkeypatch.setattr(registration, "_fine_grid", spy)
     with pytest.raises(ValueError, match="^w4: .*non-finite"):
         registration.register_sequence(clouds, [f"w{k}" for k in range(6)], {"voxel_size_m": 0.08})
     assert {0, 1, 2, 3, 4} <= set(gridded)
@@ -637,8 +694,10 @@ def test_tum_sequence_with_loop_closures_beats_chained_odometry():
     loop = loops[0]
     j, i = loop["target"], loop["source"]
     grid = _native.VoxelGridOptions()
-    grid.voxel_size_m = 0.01  # the fine grid: half the voxel
-    fine = {k: _native.voxel_grid(clouds[k], grid)[0] for k in (i, j)}
+    grid.voxel_size_m = 0.01  # the fine grid: half the voxel, as the sequence thins it
+    seq = registration.default_sequence_options()
+    fine = {k: registration._fine_grid(clouds[k], grid, seq["grid_thinning"],
+                                       seq["grid_min_points_per_cell"]) for k in (i, j)}
     poses = [np.array(p) for p in report["sequential_poses"]]
     native = registration.native_options(registration.check_options({
         "voxel_size_m": 0.02, "fine_voxel_size_m": 0.01, "auto_overlap": True, "max_iterations": 25,
