@@ -500,7 +500,7 @@ void evaluate(const Buffer<Eigen::Vector3f>& source, const Target& target, doubl
   result.fitness = source.empty() ? 0.0 : static_cast<double>(inliers) / static_cast<double>(source.size());
   // A score reaching beyond the inliers needs every pair (below, it comes from the inliers').
   const bool score_all = score_tau_m > inlier_distance_m;
-  if (score_all) {
+  if (score_all && !source.empty()) {
     result.alignment_score = score_sum(source, target, result.T_target_source, score_tau_m, pairs) /
                              static_cast<double>(source.size());
   }

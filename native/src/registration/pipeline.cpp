@@ -149,10 +149,10 @@ RegistrationResult run_stages(const Prepared& p, const PipelineOptions& options,
       icp_options.convergence.translation_eps_m = options.tolerance_voxels * p.voxel;
       icp_options.convergence.rotation_eps_rad = icp_options.convergence.translation_eps_m / p.radius;
     }
-  if (options.method != Method::kNdtTrimmedIcp) icp_options.overlap = 1.0;  // plain ICP
-  if (icp_options.max_correspondence_m <= 0 && options.method != Method::kNdtTrimmedIcp) {
-    icp_options.max_correspondence_m = 5.0 * p.voxel;  // plain ICP needs a distance limit
-  }
+    if (options.method != Method::kNdtTrimmedIcp) icp_options.overlap = 1.0;  // plain ICP
+    if (icp_options.max_correspondence_m <= 0 && options.method != Method::kNdtTrimmedIcp) {
+      icp_options.max_correspondence_m = 5.0 * p.voxel;  // plain ICP needs a distance limit
+    }
     const RegistrationResult fine = icp(fine_source, p.index, T, icp_options, progress, &matches);
     result.T_target_source = fine.T_target_source;
     result.iterations += fine.iterations;

@@ -251,6 +251,10 @@ TEST(Evaluate, ScoreAndFitnessAreTheStandaloneOnes) {
   wide.T_target_source = pose(2.0, {0, 0, 1}, {0.01, 0.0, 0.0});
   evaluate(local, index, 0.005, wide, 0.01);
   EXPECT_DOUBLE_EQ(wide.alignment_score, alignment_score(local, index, wide.T_target_source, 0.01));
+  RegistrationResult none;
+  evaluate({}, index, 0.005, none, 0.01);
+  EXPECT_EQ(none.alignment_score, 0.0);
+  EXPECT_EQ(none.fitness, 0.0);
   RegistrationResult unscored;
   evaluate(local, index, 0.02, unscored);
   EXPECT_EQ(unscored.alignment_score, RegistrationResult().alignment_score);
