@@ -361,14 +361,16 @@ def default_sequence_options() -> dict[str, Any]:
         "merged_voxel_size_m": 0.0,  # 0: the merged cloud keeps every point
         # A dense cloud's fine grid is made from every grid_thinning-th point when the thinned
         # grid still averages grid_min_points_per_cell points a cell (1: every point, always). A
-        # Kinect frame puts 7-13 points in each 1 cm cell: from every second the cells'
-        # centroids barely move and the gridding halves (TUM fr1_rpy 28.3-29.0 -> 26.2-26.6 ms
-        # a frame, ATE 0.581 -> 0.544 cm, both with the retry below; the
-        # demo's 40-frame walk at 5 / 7 / 8 / 9 / 10 / 12 cm voxels 0.45 / 0.92 / 0.50 / 0.98 /
-        # 0.90 / 1.21 -> 0.21 / 0.58 / 0.48 / 0.85 / 1.22 / 1.15 cm). From every fourth, TUM
-        # 24.2-24.5 ms at 0.522 cm, but the walk at 8 cm voxels, the demo's, 0.50 -> 0.84 cm. A
+        # Kinect frame puts 7-13 points in each 1 cm cell: from every fourth the cells'
+        # centroids barely move and the gridding takes a quarter (TUM fr1_rpy 28.3-29.0 ->
+        # 24.2-24.5 ms a frame, ATE 0.581 -> 0.522 cm, both with the retry below). The demo's
+        # 40-frame walk, whose lawn leaves coarse voxels near failure, at 5 / 7 / 8 / 9 / 10 / 12
+        # cm voxels 0.45 / 0.92 / 0.50 / 0.98 / 0.90 / 1.21 -> 0.16 / 0.67 / 0.84 / 1.00 / 1.23 /
+        # 2.86 cm (at 12 cm frame 1, registered from the identity, lands 16 cm off at fitness
+        # 1.0). From every second point TUM took 26.2-26.6 ms at 0.544 cm and the walk did better
+        # at 8 and 12 cm, but the tests' 16-frame walk at 12 cm had its frame 1 22 cm off so. A
         # sparse cloud (a bunny scan at 2 mm) keeps every point.
-        "grid_thinning": 2,
+        "grid_thinning": 4,
         "grid_min_points_per_cell": 2.0,
         # A sequential pair that lands this many voxels from its constant-velocity guess is
         # registered again by ICP alone from the guess, and the better-scoring pose is kept (0:
