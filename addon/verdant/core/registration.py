@@ -374,7 +374,7 @@ def default_sequence_options() -> dict[str, Any]:
         "grid_min_points_per_cell": 2.0,
         # A sequential pair that lands this many voxels from its constant-velocity guess is
         # registered again by ICP alone from the guess, and the better-scoring pose is kept (0:
-        # never).
+        # never). From the third frame on: the second has only the identity to start from.
         "retry_beyond_voxels": 2.0,
     }
 
@@ -394,7 +394,8 @@ def _np():
 def _fine_grid(cloud: PointCloud, grid: Any, thinning: int, min_points_per_cell: float) -> Any:
     """The voxel grid of a sequence's cloud, made from every ``thinning``-th point when that
     grid still averages ``min_points_per_cell`` of them a cell (see default_sequence_options),
-    else from every point."""
+    else from every point. A cloud of fewer than a thousand points a step is gridded whole: too
+    small for the thinning to save anything."""
     if thinning > 1 and len(cloud) >= thinning * 1000:
         np = _np()
         every = np.ascontiguousarray(np.asarray(cloud.points)[::thinning])

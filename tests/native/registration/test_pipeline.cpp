@@ -154,24 +154,24 @@ TEST(Pipeline, CloudsInDifferentUnitsAreNotConverged) {
   EXPECT_FALSE(r.converged) << r.stop_reason;
 }
 
-// How many points the fine stage ran on, from its line in the stage log ("trimmed ICP on N
-// points ..."), and how many the coarse grid kept ("voxel grid V m: N -> M points").
-unsigned long fine_points(const RegistrationResult& r) {
-  for (const std::string& stage : r.stages) {
-    const auto at = stage.find(" on ");
-    if (stage.rfind("trimmed ICP", 0) == 0 && at != std::string::npos)
-      return std::stoul(stage.substr(at + 4));
+// The number after `marker` on the stage log's line that starts with `stage` (0 if none).
+unsigned long logged_count(const RegistrationResult& r, const std::string& stage,
+                           const std::string& marker) {
+  for (const std::string& line : r.stages) {
+    const auto at = line.find(marker);
+    if (line.rfind(stage, 0) == 0 && at != std::string::npos)
+      return std::stoul(line.substr(at + marker.size()));
   }
   return 0ul;
 }
 
+// How many points the fine stage ran on ("trimmed ICP on N points ..."), and how many the
+// coarse grid kept ("voxel grid V m: N -> M points").
+unsigned long fine_points(const RegistrationResult& r) {
+  return logged_count(r, "trimmed ICP", " on ");
+}
 unsigned long coarse_points(const RegistrationResult& r) {
-  for (const std::string& stage : r.stages) {
-    const auto at = stage.find(" -> ");
-    if (stage.rfind("voxel grid", 0) == 0 && at != std::string::npos)
-      return std::stoul(stage.substr(at + 4));
-  }
-  return 0ul;
+  return logged_count(r, "voxel grid", " -> ");
 }
 
 // The fine stage on a thinned grid: the stage log names the points it ran on, and the pose is

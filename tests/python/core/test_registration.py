@@ -324,7 +324,8 @@ def test_a_dense_cloud_is_gridded_from_every_fourth_point_and_a_sparse_one_from_
     np.testing.assert_array_equal(thinned, grid_of(cloud(points[::4])))
     assert not np.array_equal(thinned, grid_of(dense))
     # Every point where thinning is off...
-    np.testing.assert_array_equal(registration._fine_grid(dense, grid, 1, 2.0).points, grid_of(dense))
+    np.testing.assert_array_equal(registration._fine_grid(dense, grid, 1, 2.0).points,
+                                  grid_of(dense))
     # ...and where every fourth point would leave fewer than two a cell (1 cm cells: 10,000
     # points in about 6,300 of them).
     grid.voxel_size_m = 0.01
@@ -348,7 +349,8 @@ def test_a_pair_carried_far_from_its_guess_is_registered_again_from_it(monkeypat
         if len(calls) == 2:  # frame 2's first attempt (the loops go through register_batch)
             T = np.array(report["T_target_source"])
             T[0, 3] += 0.5
-            report.update(T_target_source=T.tolist(), alignment_score=0.9 * report["alignment_score"])
+            report.update(T_target_source=T.tolist(),
+                          alignment_score=0.9 * report["alignment_score"])
         return report
 
     monkeypatch.setattr(registration, "register", astray)
