@@ -31,19 +31,24 @@ std::string error_of(const PointCloud& source, const PointCloud& target, const P
   return "no error";
 }
 
+// Two noisy samplings of one terrain, 8 degrees and 7.5 cm apart: the pair most tests here align.
+struct NoisyPair {
+  PointCloud target = terrain(15000, 21, -1.0f, 1.0f, 0.001f);
+  Eigen::Matrix4d truth = pose(8.0, {0.2, -0.4, 1.0}, {0.06, 0.04, -0.02});
+  PointCloud source = transformed(terrain(15000, 22, -1.0f, 1.0f, 0.001f), truth.inverse());
+};
+
 class Methods : public ::testing::TestWithParam<Method> {};
 
 TEST_P(Methods, RecoverAKnownPose) {
-  const PointCloud target = terrain(15000, 21, -1.0f, 1.0f, 0.001f);
-  const Eigen::Matrix4d truth = pose(8.0, {0.2, -0.4, 1.0}, {0.06, 0.04, -0.02});
-  const PointCloud source = transformed(terrain(15000, 22, -1.0f, 1.0f, 0.001f), truth.inverse());
+  const NoisyPair pair;
   PipelineOptions o;
   o.method = GetParam();
   o.sacia.iterations = 200;  // each of PCL's SAC-IA hypotheses costs milliseconds
-  const auto r = register_clouds(source, target, o);
+  const auto r = register_clouds(pair.source, pair.target, o);
   EXPECT_TRUE(r.converged) << r.stop_reason << " " << ::testing::PrintToString(r.stages);
-  EXPECT_LT(rotation_error_deg(truth, r.T_target_source), 0.1) << to_string(GetParam());
-  EXPECT_LT(translation_error_m(truth, r.T_target_source), 2e-3) << to_string(GetParam());
+  EXPECT_LT(rotation_error_deg(pair.truth, r.T_target_source), 0.1) << to_string(GetParam());
+  EXPECT_LT(translation_error_m(pair.truth, r.T_target_source), 2e-3) << to_string(GetParam());
   EXPECT_GT(r.fitness, 0.95);
   EXPECT_LT(r.inlier_rmse_m, 0.012);  // two random samplings 1.6 cm apart: about half that
   EXPECT_GT(r.timings_ms.at("total"), 0.0);
@@ -177,20 +182,18 @@ unsigned long coarse_points(const RegistrationResult& r) {
 // The fine stage on a thinned grid: the stage log names the points it ran on, and the pose is
 // that of the whole grid's to within the data's noise.
 TEST(Pipeline, FineStageThinnedToItsCapKeepsThePose) {
-  const PointCloud target = terrain(15000, 21, -1.0f, 1.0f, 0.001f);
-  const Eigen::Matrix4d truth = pose(8.0, {0.2, -0.4, 1.0}, {0.06, 0.04, -0.02});
-  const PointCloud source = transformed(terrain(15000, 22, -1.0f, 1.0f, 0.001f), truth.inverse());
+  const NoisyPair pair;
   PipelineOptions all;
   all.fine_max_points = 0;
-  const auto whole = register_clouds(source, target, all);
+  const auto whole = register_clouds(pair.source, pair.target, all);
   PipelineOptions capped;
   capped.fine_max_points = 4000;
-  const auto thinned = register_clouds(source, target, capped);
+  const auto thinned = register_clouds(pair.source, pair.target, capped);
   ASSERT_GT(fine_points(whole), 4000u) << ::testing::PrintToString(whole.stages);
   EXPECT_EQ(fine_points(thinned), 4000u) << ::testing::PrintToString(thinned.stages);
   EXPECT_TRUE(thinned.converged) << thinned.stop_reason;
-  EXPECT_LT(rotation_error_deg(truth, thinned.T_target_source), 0.1);
-  EXPECT_LT(translation_error_m(truth, thinned.T_target_source), 2e-3);
+  EXPECT_LT(rotation_error_deg(pair.truth, thinned.T_target_source), 0.1);
+  EXPECT_LT(translation_error_m(pair.truth, thinned.T_target_source), 2e-3);
   EXPECT_LT(rotation_error_deg(whole.T_target_source, thinned.T_target_source), 0.05);
   EXPECT_GT(thinned.fitness, 0.95);
 }
@@ -198,19 +201,17 @@ TEST(Pipeline, FineStageThinnedToItsCapKeepsThePose) {
 // The fine stage at the coarse voxel, as stock PCL runs its ICP: on the coarse grid itself,
 // point-to-point, landing on the known pose.
 TEST(Pipeline, FineStageAtTheCoarseVoxelRunsOnTheCoarseGrid) {
-  const PointCloud target = terrain(15000, 21, -1.0f, 1.0f, 0.001f);
-  const Eigen::Matrix4d truth = pose(8.0, {0.2, -0.4, 1.0}, {0.06, 0.04, -0.02});
-  const PointCloud source = transformed(terrain(15000, 22, -1.0f, 1.0f, 0.001f), truth.inverse());
+  const NoisyPair pair;
   PipelineOptions o;
   o.voxel_size_m = 0.03;
   o.fine_voxel_size_m = 0.03;
   o.icp.metric = IcpMetric::kPointToPoint;
-  const auto r = register_clouds(source, target, o);
+  const auto r = register_clouds(pair.source, pair.target, o);
   ASSERT_GT(coarse_points(r), 1000u) << ::testing::PrintToString(r.stages);
   EXPECT_EQ(fine_points(r), coarse_points(r)) << ::testing::PrintToString(r.stages);
   EXPECT_TRUE(r.converged) << r.stop_reason;
-  EXPECT_LT(rotation_error_deg(truth, r.T_target_source), 0.2);
-  EXPECT_LT(translation_error_m(truth, r.T_target_source), 3e-3);
+  EXPECT_LT(rotation_error_deg(pair.truth, r.T_target_source), 0.2);
+  EXPECT_LT(translation_error_m(pair.truth, r.T_target_source), 3e-3);
 }
 
 // A source ten times denser than the target (its grids thin it to a twentieth or less) still
