@@ -395,7 +395,8 @@ def _fine_grid(cloud: PointCloud, grid: Any, thinning: int, min_points_per_cell:
     """The voxel grid of a sequence's cloud, made from every ``thinning``-th point when that
     grid still averages ``min_points_per_cell`` of them a cell (see default_sequence_options),
     else from every point. A cloud of fewer than a thousand points a step is gridded whole: too
-    small for the thinning to save anything."""
+    small for the thinning to save anything. One too sparse for it pays for the trial, a quarter
+    of its gridding (the bunny sequence's 1.85 s unchanged within the run-to-run spread)."""
     if thinning > 1 and len(cloud) >= thinning * 1000:
         np = _np()
         every = np.ascontiguousarray(np.asarray(cloud.points)[::thinning])
