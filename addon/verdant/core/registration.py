@@ -357,6 +357,16 @@ def default_sequence_options() -> dict[str, Any]:
         "loop_max_translation_voxels": 0.75,
         # At most this many a frame, one a run of the earlier frames it overlaps (loop_partners).
         "loops_per_frame": 3,
+        # A frame's shortest loop (onto the frame two back, in the run it goes on from) spans the
+        # frame's link and the one before; it is registered only when none of the previous
+        # short_loops_every - 1 frames registered theirs, or when the frame's own link is weak
+        # (below accept_fitness or accept_closeness). At 2 every link is spanned once, the last
+        # one left to the pose graph's chain when it is strong; at 1 every frame has its own and
+        # each link is spanned twice, which TUM fr1_rpy's ATE did not reward (0.522 cm against
+        # 0.472 at 2, at 24.7 against 22.9 ms a frame) nor the demo's 40-frame walk's (at 5-12
+        # cm voxels 0.16 / 0.67 / 0.84 / 1.00 / 1.23 / 2.86 cm against 0.15 / 0.70 / 0.88 / 1.01
+        # / 1.24 / 2.97, its chain alone 0.18 / 0.71 / 1.05 / 1.12 / 1.41 / 2.94).
+        "short_loops_every": 2,
         "loop_max_iterations": 25,
         "merged_voxel_size_m": 0.0,  # 0: the merged cloud keeps every point
         # A dense cloud's fine grid is made from every grid_thinning-th point when the thinned
@@ -441,6 +451,7 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
     effective = check_options(options)
     seq = with_defaults(default_sequence_options(), sequence_options, "sequence")
     _integer(seq, "loops_per_frame", 0)
+    _integer(seq, "short_loops_every", 1)
     _integer(seq, "loop_max_iterations", 1)
     _integer(seq, "grid_thinning", 1)
     for key in ("estimate_overlap_below", "accept_fitness", "accept_closeness", "loop_min_fitness"):
@@ -598,10 +609,24 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
             predicted[pair] = np.linalg.inv(poses[pair[0]]) @ poses[i]
         return near
 
+    links: dict[int, dict[str, Any]] = {}  # frame -> its kept sequential pair
+    short: dict[int, bool] = {}  # frame -> it registered its loop onto the frame two back
+
     def choose_loops(i: int) -> list[tuple[int, int]]:
+        # Called once a frame, in frame order (by the worker, then for the frames it left),
+        # and deciding on the choices before it, never on a result: the same loops whoever
+        # looks for them, whenever.
         found = {j: overlaps[(j, i)] for j in range(i - 1) if (j, i) in overlaps}
-        return [(j, i) for j in loop_partners(i, found, seq["loop_min_fitness"],
-                                              seq["loops_per_frame"])]
+        picks = loop_partners(i, found, seq["loop_min_fitness"], seq["loops_per_frame"])
+        if i - 2 in picks:
+            link = links[i]
+            weak = (link["fitness"] < seq["accept_fitness"]
+                    or _closeness(link) < seq["accept_closeness"])
+            spanned = any(short.get(i - m, False) for m in range(1, seq["short_loops_every"]))
+            if spanned and not weak:
+                picks.remove(i - 2)
+        short[i] = i - 2 in picks
+        return [(j, i) for j in picks]
 
     # While the chain runs, a worker looks for the chained frames' loops on a core of its own,
     # and while it works the chain's parallel work keeps to the chain's thread (both cores
@@ -732,6 +757,7 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
                     "the clouds may not overlap (reorder them so that neighbours overlap)",
                     {"poses": [p.tolist() for p in poses], "pairs": _public(pairs)})
             keep_edge(best)
+            links[i] = best
             poses.append(poses[i - 1] @ np.array(best["T_target_source"]))
             say(f"  {names[i]} onto {names[i - 1]}: fitness {best['fitness']:.3f}, "
                 f"RMSE {best['inlier_rmse_m'] * 1e3:.2f} mm{' (global search)' if best['global_search'] else ''}")

@@ -377,7 +377,9 @@ def test_sequence_registers_only_the_loops_that_overlap_enough():
     report = registration.register_sequence(clouds, names, options)
     assert report["loops"]["nearby_pairs"] == 3
     assert report["loops"]["registered"] == 0 and report["pose_graph"]["edges"] == 3  # none at 0.7
-    lower = registration.register_sequence(clouds, names, options, {"loop_min_fitness": 0.5})
+    # Every frame its own two-frame loop (by default one every second frame: the test below).
+    lower = registration.register_sequence(clouds, names, options,
+                                           {"loop_min_fitness": 0.5, "short_loops_every": 1})
     loops = [p for p in lower["pairs"] if p["kind"] == "loop closure"]
     assert sorted((p["target"], p["source"]) for p in loops) == [(0, 2), (1, 3)]
     assert lower["loops"]["overlapping_pairs"] == 2 and lower["loops"]["kept"] == 2
@@ -392,6 +394,33 @@ def test_sequence_registers_only_the_loops_that_overlap_enough():
         assert rot < 0.1 and shift < 0.01, (rot, shift)
     with pytest.raises(UsageError, match="loop_min_fitness"):
         registration.register_sequence(clouds, names, options, {"loop_min_fitness": 1.5})
+
+
+def test_one_short_loop_every_second_frame_spans_every_link():
+    # Strips 0.8 m apart: each frame overlaps the one two back by 60 %. A loop onto that frame
+    # spans two links, so one every second frame spans each link once: (0, 2) the links into 1
+    # and 2, (2, 4) those into 3 and 4; the last link is the chain's alone.
+    clouds, truth = windows(0.8, 6)
+    args = (clouds, [f"w{k}" for k in range(6)], {"voxel_size_m": 0.08})
+
+    def spans(report):
+        return sorted((p["target"], p["source"]) for p in report["pairs"]
+                      if p["kind"] == "loop closure")
+
+    halved = registration.register_sequence(*args, {"loop_min_fitness": 0.5})
+    assert spans(halved) == [(0, 2), (2, 4)] and halved["loops"]["kept"] == 2
+    for estimated, expected in zip(halved["poses"], truth):
+        rot, shift = pose_error(estimated, expected)
+        assert rot < 0.1 and shift < 0.01, (rot, shift)
+    every = registration.register_sequence(*args, {"loop_min_fitness": 0.5,
+                                                   "short_loops_every": 1})
+    assert spans(every) == [(0, 2), (1, 3), (2, 4), (3, 5)]
+    # A weak link (here every one: their fitness, 0.85-0.86, is below the bar raised to 0.9)
+    # gets a loop of its own whatever the frame before registered.
+    weak = registration.register_sequence(*args, {"loop_min_fitness": 0.5, "accept_fitness": 0.9})
+    assert spans(weak) == [(0, 2), (1, 3), (2, 4), (3, 5)]
+    with pytest.raises(UsageError, match="short_loops_every"):
+        registration.register_sequence(*args, {"short_loops_every": 0})
 
 
 def test_a_loops_allowance_grows_with_the_square_root_of_its_span():
@@ -452,7 +481,8 @@ def test_loops_looked_for_while_the_chain_runs_give_what_waiting_for_it_gives(mo
     # one core, where the loops wait for the whole chain.
     clouds, _ = windows(0.8, 6)
     names = [f"w{k}" for k in range(6)]
-    args = (clouds, names, {"voxel_size_m": 0.08}, {"loop_min_fitness": 0.5})
+    args = (clouds, names, {"voxel_size_m": 0.08},
+            {"loop_min_fitness": 0.5, "short_loops_every": 1})
     shared = registration.register_sequence(*args)
     monkeypatch.setattr(registration.os, "cpu_count", lambda: 1)
     waited = registration.register_sequence(*args)
@@ -498,7 +528,8 @@ def test_a_sequence_within_a_small_target_budget_gives_the_same_poses(monkeypatc
     # Targets dropped and made again, loops in runs of one target: only the memory changes.
     clouds, _ = windows(0.8, 4)
     names = [f"w{k}" for k in range(4)]
-    args = (clouds, names, {"voxel_size_m": 0.08}, {"loop_min_fitness": 0.5})
+    args = (clouds, names, {"voxel_size_m": 0.08},
+            {"loop_min_fitness": 0.5, "short_loops_every": 1})
     kept = registration.register_sequence(*args)
     monkeypatch.setattr(registration, "_TARGET_CACHE_POINTS", 1)
     dropped = registration.register_sequence(*args)
