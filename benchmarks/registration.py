@@ -332,7 +332,10 @@ def _bunny_fixed_point(o3d, rounds: int = 3) -> dict[str, Any]:
     onto the union of the other five at their current poses (multi-view ICP, Bergevin et al.
     1996), starting at the published poses, by Verdant and by Open3D's point-to-plane ICP. Were
     the published poses the data's optimum, neither would move them; what they drift to bounds
-    from below what any registration of these scans can reach against bun.conf."""
+    from below what any registration of these scans can reach against bun.conf. Then each scan
+    alone onto bun_zipper.ply, the surface zippered from all ten scans of bun.conf (four of them
+    not in the data) at its poses, from its published pose: were the poses off that surface, this
+    would move them too."""
     from verdant import _native
     from verdant.core import registration
 
@@ -373,10 +376,23 @@ def _bunny_fixed_point(o3d, rounds: int = 3) -> dict[str, Any]:
             theirs[k] = reg.registration_icp(
                 pcds[k], union, 0.002, theirs[k], reg.TransformationEstimationPointToPlane(),
                 reg.ICPConvergenceCriteria(max_iteration=100)).transformation
+    zipper = registration.load(bunny / "bun_zipper.ply")[0]
+    zipped = registration.prepare_target(zipper, {"voxel_size_m": 0.002, "method": "icp"})
+    ours_zipped = [np.array(registration.register(cloud, zipped, {
+        "voxel_size_m": 0.002, "method": "icp", "auto_overlap": True,
+        "initial": pose.tolist()})["T_target_source"]) for cloud, pose in zip(clouds, truth)]
+    surface = _o3d_cloud(o3d, zipper, np.zeros(3))
+    surface.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(16))
+    theirs_zipped = [reg.registration_icp(
+        pcd, surface, 0.002, pose, reg.TransformationEstimationPointToPlane(),
+        reg.ICPConvergenceCriteria(max_iteration=100)).transformation
+        for pcd, pose in zip(pcds, truth)]
     return {"rounds": rounds, "scans": [
         {"scan": n, "verdant_drift_deg": pose_error(a, t)[0],
-         "open3d_drift_deg": pose_error(b, t)[0]}
-        for n, a, b, t in zip(names, ours, theirs, truth)]}
+         "open3d_drift_deg": pose_error(b, t)[0],
+         "verdant_onto_zipper_deg": pose_error(c, t)[0],
+         "open3d_onto_zipper_deg": pose_error(d, t)[0]}
+        for n, a, b, c, d, t in zip(names, ours, theirs, ours_zipped, theirs_zipped, truth)]}
 
 
 def tum_inputs() -> tuple[Any, list[Any], list[str], list[np.ndarray]]:
@@ -610,6 +626,10 @@ def run(bench: Bench) -> None:
               "degrees): " + ", ".join(f"{p['scan']} {p['verdant_drift_deg']:.3f} "
                                        f"(Open3D {p['open3d_drift_deg']:.3f})"
                                        for p in fixed["scans"][1:]))
+    bench.log("  each scan alone onto bun_zipper.ply, the surface of all ten scans at the published "
+              "poses, from its published pose (degrees moved): "
+              + ", ".join(f"{p['scan']} {p['verdant_onto_zipper_deg']:.3f} "
+                          f"(Open3D {p['open3d_onto_zipper_deg']:.3f})" for p in fixed["scans"]))
     bench.log(f"\nTUM fr1_rpy, {tum['frames']} frames: Verdant ATE {tum['verdant']['ate_rmse_cm']:.2f} cm, "
               f"{tum['verdant']['ms_per_frame']:.0f} ms/frame (consecutive pairs only: "
               f"{tum['verdant_consecutive']['ate_rmse_cm']:.2f} cm, "
