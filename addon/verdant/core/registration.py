@@ -733,11 +733,23 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
                 # puts it: ICP alone from that guess too, and the better score is kept. The demo's
                 # walk, its frames gridded from every second point at 12 cm voxels, had frame 38
                 # land 4.4 voxels from the guess and 52 cm off at score 0.81; from the guess ICP
-                # converged 1 cm from it at 0.94.
-                found = attempt(i, i - 1, guess, False,
-                                "sequential, far from the guess: ICP from the guess", method="icp")
-                if found["converged"] and found["alignment_score"] > best["alignment_score"]:
-                    best = found
+                # converged 1 cm from it at 0.94. Which basin the guess lies in, a quarter of the
+                # points tell, and only where that is another basin (more than a voxel from the
+                # first pose) does every point refine the pose there: TUM fr1_rpy's frame 2 lands
+                # 2.9 voxels from its guess, and from the guess ICP lands on the same pose, which
+                # it had taken 19-21 ms to find with every point and takes 6-7 to confirm so.
+                fine = base["fine_max_points"] or len(cloud_of(i))
+                look = attempt(i, i - 1, guess, False,
+                               "sequential, far from the guess: a look from the guess",
+                               method="icp", fine_max_points=max(500, fine // 4))
+                if look["converged"] and float(np.linalg.norm(
+                        (np.array(look["T_target_source"]) - np.array(best["T_target_source"]))
+                        @ c)) > voxel:
+                    found = attempt(i, i - 1, np.array(look["T_target_source"]), False,
+                                    "sequential, far from the guess: ICP from the guess",
+                                    method="icp")
+                    if found["converged"] and found["alignment_score"] > best["alignment_score"]:
+                        best = found
             if best["degenerate"] and not best["global_search"] and base["method"] != "icp":
                 # The data leave a direction free (a lawn, a wall): along it NDT's coarse levels drift
                 # from the guess with nothing to pull them back, and the scores of poses that differ

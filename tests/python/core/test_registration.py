@@ -337,36 +337,52 @@ def test_a_pair_carried_far_from_its_guess_is_registered_again_from_it(monkeypat
     # The coarse stage may carry a frame into another basin of a self-similar surface (the demo's
     # walk: frame 38 52 cm off at a poorer score): here frame 2's first registration is moved
     # half a metre at nine tenths of its score (close enough to the surface to be accepted), and
-    # ICP alone from the constant-velocity guess finds it.
+    # ICP alone from the constant-velocity guess finds it: first a look on a quarter of the
+    # points, then every point from where the look landed.
     clouds, truth = windows(0.2, 4)  # neighbours overlap by 95 %
     names = [f"w{k}" for k in range(4)]
     real = registration.register
     calls = []
+    moved = {2}  # the calls whose pose is moved
 
     def astray(source, target, options, *args, **kwargs):
         report = real(source, target, options, *args, **kwargs)
         calls.append(options.get("method"))
-        if len(calls) == 2:  # frame 2's first attempt (the loops go through register_batch)
+        if len(calls) in moved:  # 2: frame 2's first attempt (the loops use register_batch)
             T = np.array(report["T_target_source"])
             T[0, 3] += 0.5
             report.update(T_target_source=T.tolist(),
                           alignment_score=0.9 * report["alignment_score"])
         return report
 
+    def frame_2(seq):
+        calls.clear()
+        report = registration.register_sequence(clouds, names, {"voxel_size_m": 0.08},
+                                                dict(seq, loops_per_frame=0))
+        kept = np.linalg.inv(report["poses"][1]) @ np.array(report["poses"][2])
+        return [p for p in report["pairs"] if p["source"] == 2], pose_error(kept, relative)[1]
+
     monkeypatch.setattr(registration, "register", astray)
-    report = registration.register_sequence(clouds, names, {"voxel_size_m": 0.08},
-                                            {"loops_per_frame": 0})
-    kinds = [p["kind"] for p in report["pairs"] if p["source"] == 2]
-    assert kinds == ["sequential", "sequential, far from the guess: ICP from the guess"]
     relative = np.linalg.inv(truth[1]) @ truth[2]
-    kept = np.linalg.inv(report["poses"][1]) @ np.array(report["poses"][2])
-    assert pose_error(kept, relative)[1] < 0.01
+    far, shift = frame_2({})
+    assert [p["kind"] for p in far] == [
+        "sequential", "sequential, far from the guess: a look from the guess",
+        "sequential, far from the guess: ICP from the guess"]
+    assert calls[2:4] == ["icp", "icp"]
+    assert "ICP on 2500 points" in far[1]["stages"][-1]
+    assert "ICP on 2500" not in far[2]["stages"][-1]
+    assert shift < 0.01
+    # A look that lands where the first attempt did (here moved alike) confirms it: nothing more
+    # is registered, and the first pose stays.
+    moved = {2, 3}
+    far, shift = frame_2({})
+    assert [p["kind"] for p in far] == [
+        "sequential", "sequential, far from the guess: a look from the guess"]
+    assert shift > 0.4
     # Without the retry the moved pose stays.
-    calls.clear()
-    report = registration.register_sequence(clouds, names, {"voxel_size_m": 0.08},
-                                            {"loops_per_frame": 0, "retry_beyond_voxels": 0.0})
-    kept = np.linalg.inv(report["poses"][1]) @ np.array(report["poses"][2])
-    assert pose_error(kept, relative)[1] > 0.4
+    moved = {2}
+    far, shift = frame_2({"retry_beyond_voxels": 0.0})
+    assert [p["kind"] for p in far] == ["sequential"] and shift > 0.4
 
 
 def test_sequence_registers_only_the_loops_that_overlap_enough():
