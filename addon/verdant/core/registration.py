@@ -14,7 +14,7 @@ import math
 import os
 import threading
 import time
-from typing import Any, Callable, Iterator, Sequence
+from typing import Any, Callable, Collection, Iterator, Sequence
 
 from . import ingest
 from .errors import Cancelled, UsageError, VerdantError
@@ -367,6 +367,13 @@ def default_sequence_options() -> dict[str, Any]:
         # cm voxels 0.16 / 0.67 / 0.84 / 1.00 / 1.23 / 2.86 cm against 0.15 / 0.70 / 0.88 / 1.01
         # / 1.24 / 2.97, its chain alone 0.18 / 0.71 / 1.05 / 1.12 / 1.41 / 2.94).
         "short_loops_every": 2,
+        # Of a frame's nearby earlier frames (their clouds' centres closer than half their sizes'
+        # sum) the overlap is measured for at most this many, the nearest and the frame two back
+        # (0: every one); the others are left out of the runs loop_partners forms, neither
+        # overlapping nor gaps. Measuring every one grew with the square of the frames: a
+        # 200-frame walk of the demo's path, each frame near nearly every other, measured 19,594
+        # pairs (about 10 s of work, its chain 3.5 s).
+        "overlaps_per_frame": 12,
         "loop_max_iterations": 25,
         "merged_voxel_size_m": 0.0,  # 0: the merged cloud keeps every point
         # A dense cloud's fine grid is made from every grid_thinning-th point when the thinned
@@ -439,7 +446,7 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
     over all kept pairs, weighted by their information matrices, gives the final poses. Returns
     ``poses`` (one 4x4 ``T_world_frame`` per cloud), ``pairs`` (every registration tried, kept
     or not; a loop's with its ``predicted_overlap``), ``loops`` (how many pairs were near,
-    overlapping, registered and kept) and ``pose_graph``.
+    measured, overlapping, registered and kept) and ``pose_graph``.
     Raises :class:`NotConvergedError` when a cloud cannot be joined to the ones before it.
     """
     np = _np()
@@ -452,6 +459,7 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
     seq = with_defaults(default_sequence_options(), sequence_options, "sequence")
     _integer(seq, "loops_per_frame", 0)
     _integer(seq, "short_loops_every", 1)
+    _integer(seq, "overlaps_per_frame", 0)
     _integer(seq, "loop_max_iterations", 1)
     _integer(seq, "grid_thinning", 1)
     for key in ("estimate_overlap_below", "accept_fitness", "accept_closeness", "loop_min_fitness"):
@@ -592,7 +600,9 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
     inlier = base["inlier_distance_m"] or 3.0 * voxel
     predicted: dict[tuple[int, int], Any] = {}
     overlaps: dict[tuple[int, int], float] = {}
-    nearby: list[tuple[int, int]] = []
+    nearby: list[tuple[int, int]] = []  # the pairs whose overlap was measured
+    nearby_count = [0] * n  # a frame's nearby earlier frames, measured or not
+    unmeasured: dict[int, set[int]] = {}  # frame -> nearby earlier frames left unmeasured
     candidates: list[tuple[int, int]] = []
     loop_results: dict[tuple[int, int], Any] = {}
     wanted = seq["loops_per_frame"] > 0
@@ -602,12 +612,18 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
         return poses[k][:3, :3] @ centroids[k] + poses[k][:3, 3]
 
     def nearby_of(i: int) -> list[tuple[int, int]]:
+        # The pairs to measure: the nearby frames nearest first, the frame two back always.
         here = centre(i)
-        near = [(j, i) for j in range(i - 1)
-                if np.linalg.norm(here - centre(j)) < 0.5 * (sizes[i] + sizes[j])]
-        for pair in near:
+        distances = {j: float(np.linalg.norm(here - centre(j))) for j in range(i - 1)}
+        near = sorted((d, j) for j, d in distances.items() if d < 0.5 * (sizes[i] + sizes[j]))
+        nearby_count[i] = len(near)
+        cap = seq["overlaps_per_frame"] or len(near)
+        measured = {j for _, j in near[:cap]} | ({i - 2} & {j for _, j in near})
+        unmeasured[i] = {j for _, j in near} - measured
+        pairs = [(j, i) for j in sorted(measured)]
+        for pair in pairs:
             predicted[pair] = np.linalg.inv(poses[pair[0]]) @ poses[i]
-        return near
+        return pairs
 
     links: dict[int, dict[str, Any]] = {}  # frame -> its kept sequential pair
     short: dict[int, bool] = {}  # frame -> it registered its loop onto the frame two back
@@ -617,7 +633,8 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
         # and deciding on the choices before it, never on a result: the same loops whoever
         # looks for them, whenever.
         found = {j: overlaps[(j, i)] for j in range(i - 1) if (j, i) in overlaps}
-        picks = loop_partners(i, found, seq["loop_min_fitness"], seq["loops_per_frame"])
+        picks = loop_partners(i, found, seq["loop_min_fitness"], seq["loops_per_frame"],
+                              unmeasured.get(i, set()))
         if i - 2 in picks:
             link = links[i]
             weak = (link["fitness"] < seq["accept_fitness"]
@@ -853,7 +870,7 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
         "sequential_poses": [p.tolist() for p in poses],
         "names": list(names),
         "pairs": _public(pairs),
-        "loops": {"nearby_pairs": len(nearby),
+        "loops": {"nearby_pairs": sum(nearby_count), "measured_pairs": len(nearby),
                   "overlapping_pairs": sum(v >= seq["loop_min_fitness"] for v in overlaps.values()),
                   "registered": len(candidates),
                   "kept": sum(1 for p in pairs if p["kind"] == "loop closure" and p.get("kept"))},
@@ -880,25 +897,27 @@ def _closeness(report: dict[str, Any]) -> float:
 
 
 def loop_partners(frame: int, overlaps: dict[int, float], min_overlap: float,
-                  most: int) -> list[int]:
+                  most: int, unknown: Collection[int] = ()) -> list[int]:
     """The earlier frames a frame's loop closures go to, ascending.
 
-    ``overlaps`` holds the predicted overlap of ``frame`` with earlier frames (those missing do
-    not overlap). The frames before ``frame - 1`` that overlap by ``min_overlap`` fall in runs,
-    newest first: the run that goes on from ``frame - 1`` (the frames the camera has just left)
-    and, past frames that do not overlap, runs it comes back to. One loop a run, at most
-    ``most``: in the first, its newest frame (the shortest span, the likeliest to hold); in a
-    run come back to, the frame that overlaps most. Every nearby overlapping frame had been a
-    candidate before (up to three: the earliest, a middle and the second-last), and scored
-    against the ground truth the long spans were the bad loops: on the demo's 40-frame walk the
-    kept loops spanning 5, 7 and 8 frames were on average 2.9, 4.3 and 16.9 cm off at fitness
-    0.71-0.89, those spanning 2 and 3 frames 0.13 and 0.05 cm; TUM fr1_rpy's ATE 0.667 ->
-    0.605 cm from 10 loops instead of 18 (at 1.5, 2.5 and 3 cm voxels 0.625, 0.656, 0.748 ->
-    0.543, 0.580, 0.588); the bunny's worst poses 0.384 and 0.249 -> 0.396 and 0.281 deg.
+    ``overlaps`` holds the predicted overlap of ``frame`` with earlier frames (those missing do not
+    overlap; those in ``unknown`` were not measured, and are passed over). The frames before
+    ``frame - 1`` that overlap by ``min_overlap`` fall in runs, newest first: the run that goes on
+    from ``frame - 1`` (the frames the camera has just left) and, past frames that do not overlap,
+    runs it comes back to. One loop a run, at most ``most``: in the first, its newest frame (the
+    shortest span, the likeliest to hold); in a run come back to, the frame that overlaps most.
+    Every nearby overlapping frame had been a candidate before (up to three: the earliest, a middle
+    and the second-last), and scored against the ground truth the long spans were the bad loops: on
+    the demo's 40-frame walk the kept loops spanning 5, 7 and 8 frames were on average 2.9, 4.3 and
+    16.9 cm off at fitness 0.71-0.89, those spanning 2 and 3 frames 0.13 and 0.05 cm; TUM fr1_rpy's
+    ATE 0.667 -> 0.605 cm from 10 loops instead of 18 (at 1.5, 2.5 and 3 cm voxels 0.625, 0.656,
+    0.748 -> 0.543, 0.580, 0.588); the bunny's worst poses 0.384 and 0.249 -> 0.396 and 0.281 deg.
     """
     runs: list[list[int]] = []
     gap = True
     for j in range(frame - 2, -1, -1):
+        if j in unknown:
+            continue
         if overlaps.get(j, 0.0) < min_overlap:
             gap = True
             continue

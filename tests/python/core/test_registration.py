@@ -282,7 +282,8 @@ def test_cli_sequence_of_overlapping_windows(tmp_path):
         assert rot < 0.1 and shift < 0.01, (rot, shift)
     assert (tmp_path / "merged.ply").is_file()
     # Windows 0 and 2 lie near each other but share a fifth of their area: not worth a loop.
-    assert report["loops"] == {"nearby_pairs": 1, "overlapping_pairs": 0, "registered": 0, "kept": 0}
+    assert report["loops"] == {"nearby_pairs": 1, "measured_pairs": 1, "overlapping_pairs": 0,
+                               "registered": 0, "kept": 0}
     result = verdant("register", "--sequence", *files, "--voxel-size", "0.08", "--loops-per-frame",
                      "0", "--out", tmp_path / "odometry.ply", "--json", tmp_path / "o.json")
     assert result.returncode == 0, result.stderr
@@ -412,29 +413,30 @@ def test_sequence_registers_only_the_loops_that_overlap_enough():
         registration.register_sequence(clouds, names, options, {"loop_min_fitness": 1.5})
 
 
+def loop_spans(report):
+    """(target, source) of a sequence report's loop closures, sorted."""
+    return sorted((p["target"], p["source"]) for p in report["pairs"]
+                  if p["kind"] == "loop closure")
+
+
 def test_one_short_loop_every_second_frame_spans_every_link():
     # Strips 0.8 m apart: each frame overlaps the one two back by 60 %. A loop onto that frame
     # spans two links, so one every second frame spans each link once: (0, 2) the links into 1
     # and 2, (2, 4) those into 3 and 4; the last link is the chain's alone.
     clouds, truth = windows(0.8, 6)
     args = (clouds, [f"w{k}" for k in range(6)], {"voxel_size_m": 0.08})
-
-    def spans(report):
-        return sorted((p["target"], p["source"]) for p in report["pairs"]
-                      if p["kind"] == "loop closure")
-
     halved = registration.register_sequence(*args, {"loop_min_fitness": 0.5})
-    assert spans(halved) == [(0, 2), (2, 4)] and halved["loops"]["kept"] == 2
+    assert loop_spans(halved) == [(0, 2), (2, 4)] and halved["loops"]["kept"] == 2
     for estimated, expected in zip(halved["poses"], truth):
         rot, shift = pose_error(estimated, expected)
         assert rot < 0.1 and shift < 0.01, (rot, shift)
     every = registration.register_sequence(*args, {"loop_min_fitness": 0.5,
                                                    "short_loops_every": 1})
-    assert spans(every) == [(0, 2), (1, 3), (2, 4), (3, 5)]
+    assert loop_spans(every) == [(0, 2), (1, 3), (2, 4), (3, 5)]
     # A weak link (here every one: their fitness, 0.85-0.86, is below the bar raised to 0.9)
     # gets a loop of its own whatever the frame before registered.
     weak = registration.register_sequence(*args, {"loop_min_fitness": 0.5, "accept_fitness": 0.9})
-    assert spans(weak) == [(0, 2), (1, 3), (2, 4), (3, 5)]
+    assert loop_spans(weak) == [(0, 2), (1, 3), (2, 4), (3, 5)]
     with pytest.raises(UsageError, match="short_loops_every"):
         registration.register_sequence(*args, {"short_loops_every": 0})
 
@@ -465,6 +467,28 @@ def test_a_loops_allowance_grows_with_the_square_root_of_its_span():
 def test_loop_partners_take_one_frame_a_run_of_overlapping_frames(overlaps, most, expected):
     # frame - 1 (8) is the chain's own pair and never a partner, whatever its overlap.
     assert registration.loop_partners(9, {**overlaps, 8: 1.0}, 0.7, most) == expected
+
+
+def test_loop_partners_pass_over_frames_not_measured():
+    # 5 and 4 were near but not measured: no gap, so 7 to 2 are one run, its newest taken.
+    overlaps = {7: 0.8, 6: 0.9, 3: 0.75, 2: 0.95, 0: 0.85}
+    assert registration.loop_partners(9, overlaps, 0.7, 3, unknown={5, 4}) == [0, 7]
+    assert registration.loop_partners(9, overlaps, 0.7, 3) == [0, 2, 7]
+
+
+def test_a_frame_measures_the_overlap_of_its_nearest_frames_only():
+    # Strips 0.2 m apart: every frame is near every other. Capped at two a frame, each measures
+    # the two nearest (the frame two back among them) and finds the same loops.
+    clouds, truth = windows(0.2, 8)
+    args = (clouds, [f"w{k}" for k in range(8)], {"voxel_size_m": 0.08})
+    every = registration.register_sequence(*args, {"overlaps_per_frame": 0})
+    capped = registration.register_sequence(*args, {"overlaps_per_frame": 2})
+    assert every["loops"]["measured_pairs"] == every["loops"]["nearby_pairs"] == 21
+    assert capped["loops"]["nearby_pairs"] == 21 and capped["loops"]["measured_pairs"] == 11
+    assert loop_spans(capped) == loop_spans(every) == [(0, 2), (2, 4), (4, 6)]
+    for estimated, expected in zip(capped["poses"], truth):
+        rot, shift = pose_error(estimated, expected)
+        assert rot < 0.1 and shift < 0.01, (rot, shift)
 
 
 def test_a_link_of_little_overlap_that_no_loop_confirms_is_reported():
