@@ -1,8 +1,8 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include "verdant/registration/pose_graph.hpp"
 
-#include <Eigen/Cholesky>
 #include <Eigen/Geometry>
+#include <Eigen/SparseCholesky>
 #include <algorithm>
 #include <cmath>
 #include <numeric>
@@ -34,9 +34,14 @@ Eigen::Matrix4d perturbed(const Eigen::Matrix4d& T, const Vector6d& delta) {
   return T * D;
 }
 
+Vector6d edge_error(const Eigen::Matrix4d& from, const Eigen::Matrix4d& to,
+                    const PoseGraphEdge& edge, const Eigen::Matrix4d& measured_inverse) {
+  return error_about(from.inverse() * to * measured_inverse, edge.pivot);
+}
+
 Vector6d edge_error(const std::vector<Eigen::Matrix4d>& poses, const PoseGraphEdge& edge,
                     const Eigen::Matrix4d& measured_inverse) {
-  return error_about(poses[edge.from].inverse() * poses[edge.to] * measured_inverse, edge.pivot);
+  return edge_error(poses[edge.from], poses[edge.to], edge, measured_inverse);
 }
 
 double huber_weight(double sigmas, double threshold) { return sigmas <= threshold ? 1.0 : threshold / sigmas; }
@@ -97,12 +102,25 @@ PoseGraphResult optimize_pose_graph(const std::vector<Eigen::Matrix4d>& initial_
   const std::size_t dim = 6 * n;
   const double h = 1e-6;
   result.stop_reason = "iteration cap (" + std::to_string(options.max_iterations) + ") reached";
+  // The normal equations are sparse: a node's block meets only the nodes it shares an edge with
+  // (a chain and its loops). Solved densely, a 200-frame walk's graph of 1,200 unknowns took 1.3 s
+  // of the sequence's 4.5, and the cost grows with the cube of the frames.
+  const auto fixed = static_cast<Eigen::Index>(options.fixed_node);
+  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> solver;
+  bool analysed = false;
+  std::vector<Eigen::Triplet<double>> entries;
   for (int iteration = 0; iteration < options.max_iterations; ++iteration) {
-    Eigen::MatrixXd H = Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(dim), static_cast<Eigen::Index>(dim));
+    entries.clear();
     Eigen::VectorXd b = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(dim));
+    const auto add_block = [&](Eigen::Index r, Eigen::Index c, const Matrix6d& block) {
+      for (int u = 0; u < 6; ++u)
+        for (int v = 0; v < 6; ++v) entries.emplace_back(6 * r + u, 6 * c + v, block(u, v));
+    };
     for (std::size_t k = 0; k < edges.size(); ++k) {
       const PoseGraphEdge& e = edges[k];
-      const Vector6d err = edge_error(result.poses, e, measured_inverse[k]);
+      const Eigen::Matrix4d& from = result.poses[e.from];
+      const Eigen::Matrix4d& to = result.poses[e.to];
+      const Vector6d err = edge_error(from, to, e, measured_inverse[k]);
       const double sigmas = std::sqrt(std::max(0.0, err.dot(information[k] * err)));
       const Matrix6d W = huber_weight(sigmas, options.huber_sigma) * information[k];
       // Jacobians by central differences: exact to 1e-9 here and free of SE(3) Jacobian algebra.
@@ -110,38 +128,47 @@ PoseGraphResult optimize_pose_graph(const std::vector<Eigen::Matrix4d>& initial_
       for (int c = 0; c < 6; ++c) {
         Vector6d d = Vector6d::Zero();
         d[c] = h;
-        auto poses = result.poses;
-        poses[e.from] = perturbed(result.poses[e.from], d);
-        const Vector6d plus_i = edge_error(poses, e, measured_inverse[k]);
-        poses[e.from] = perturbed(result.poses[e.from], -d);
-        const Vector6d minus_i = edge_error(poses, e, measured_inverse[k]);
-        poses[e.from] = result.poses[e.from];
-        poses[e.to] = perturbed(result.poses[e.to], d);
-        const Vector6d plus_j = edge_error(poses, e, measured_inverse[k]);
-        poses[e.to] = perturbed(result.poses[e.to], -d);
-        const Vector6d minus_j = edge_error(poses, e, measured_inverse[k]);
-        Ji.col(c) = (plus_i - minus_i) / (2 * h);
-        Jj.col(c) = (plus_j - minus_j) / (2 * h);
+        Ji.col(c) = (edge_error(perturbed(from, d), to, e, measured_inverse[k]) -
+                     edge_error(perturbed(from, -d), to, e, measured_inverse[k])) /
+                    (2 * h);
+        Jj.col(c) = (edge_error(from, perturbed(to, d), e, measured_inverse[k]) -
+                     edge_error(from, perturbed(to, -d), e, measured_inverse[k])) /
+                    (2 * h);
       }
-      const auto i = static_cast<Eigen::Index>(6 * e.from), j = static_cast<Eigen::Index>(6 * e.to);
-      H.block<6, 6>(i, i) += Ji.transpose() * W * Ji;
-      H.block<6, 6>(j, j) += Jj.transpose() * W * Jj;
-      H.block<6, 6>(i, j) += Ji.transpose() * W * Jj;
-      H.block<6, 6>(j, i) += Jj.transpose() * W * Ji;
-      b.segment<6>(i) -= Ji.transpose() * W * err;
-      b.segment<6>(j) -= Jj.transpose() * W * err;
+      // The fixed node's rows and columns stay out: they become the identity with no gradient.
+      const auto i = static_cast<Eigen::Index>(e.from), j = static_cast<Eigen::Index>(e.to);
+      if (i != fixed) {
+        add_block(i, i, Ji.transpose() * W * Ji);
+        b.segment<6>(6 * i) -= Ji.transpose() * W * err;
+      }
+      if (j != fixed) {
+        add_block(j, j, Jj.transpose() * W * Jj);
+        b.segment<6>(6 * j) -= Jj.transpose() * W * err;
+      }
+      if (i != fixed && j != fixed) {
+        add_block(i, j, Ji.transpose() * W * Jj);
+        add_block(j, i, Jj.transpose() * W * Ji);
+      }
     }
-    // The fixed node: its rows and columns become the identity with no gradient.
-    const auto f = static_cast<Eigen::Index>(6 * options.fixed_node);
-    H.middleRows(f, 6).setZero();
-    H.middleCols(f, 6).setZero();
-    H.block<6, 6>(f, f).setIdentity();
-    b.segment<6>(f).setZero();
+    add_block(fixed, fixed, Matrix6d::Identity());
+    Eigen::SparseMatrix<double> H(static_cast<Eigen::Index>(dim), static_cast<Eigen::Index>(dim));
+    H.setFromTriplets(entries.begin(), entries.end());  // duplicates summed
+    if (!analysed) {
+      solver.analyzePattern(H);  // the pattern is the edges', the same every iteration
+      analysed = true;
+    }
+    const Eigen::VectorXd diagonal = H.diagonal();
     bool improved = false;
     for (int attempt = 0; attempt < 10 && !improved; ++attempt) {
-      Eigen::MatrixXd damped = H;
-      damped.diagonal() += lambda * (H.diagonal().array().abs() + 1e-9).matrix();
-      const Eigen::VectorXd delta = damped.ldlt().solve(b);
+      Eigen::SparseMatrix<double> damped = H;
+      // Every diagonal entry is stored (each node has an edge, the fixed one its identity).
+      damped.diagonal() += lambda * (diagonal.array().abs() + 1e-9).matrix();
+      solver.factorize(damped);
+      if (solver.info() != Eigen::Success) {
+        lambda *= 10.0;  // not positive definite at this damping: damp more
+        continue;
+      }
+      const Eigen::VectorXd delta = solver.solve(b);
       if (!delta.allFinite()) break;
       auto trial = result.poses;
       for (std::size_t node = 0; node < n; ++node) {

@@ -84,6 +84,37 @@ TEST(PoseGraph, OneWrongLoopClosureIsDownWeighted) {
   EXPECT_GT(r.edge_sigmas[5], 3.0);
 }
 
+TEST(PoseGraph, ALongWalkAboutAFixedNodeInTheMiddleReachesTheTruth) {
+  // 1,000 poses, 6,000 unknowns (a long RGB-D sequence's graph): a chain and a loop every tenth
+  // frame, each node started off by its own small error, node 500 held.
+  std::vector<Eigen::Matrix4d> truth;
+  for (int k = 0; k < 1000; ++k) {
+    truth.push_back(
+        pose(0.3 * k, Eigen::Vector3d::UnitZ(), {0.05 * k, std::sin(0.02 * k), 0.001 * k}));
+  }
+  std::vector<PoseGraphEdge> edges;
+  for (std::size_t k = 1; k < truth.size(); ++k) {
+    edges.push_back(edge(k - 1, k, truth[k - 1].inverse() * truth[k], 100));
+    if (k >= 10 && k % 10 == 0)
+      edges.push_back(edge(k - 10, k, truth[k - 10].inverse() * truth[k], 100));
+  }
+  std::vector<Eigen::Matrix4d> start = truth;
+  for (std::size_t k = 0; k < start.size(); ++k) {
+    if (k != 500)
+      start[k] =
+          start[k] * pose(0.5 * std::sin(k), {1.0, 2.0, -1.0}, {0.01 * std::cos(k), 0.01, -0.005});
+  }
+  PoseGraphOptions options;
+  options.fixed_node = 500;
+  const auto r = optimize_pose_graph(start, edges, options);
+  ASSERT_TRUE(r.converged) << r.stop_reason;
+  EXPECT_EQ(r.poses[500], truth[500]);
+  for (std::size_t k = 0; k < truth.size(); k += 37) {
+    EXPECT_LT(rotation_error_deg(truth[k], r.poses[k]), 1e-4) << k;
+    EXPECT_LT(translation_error_m(truth[k], r.poses[k]), 1e-6) << k;
+  }
+}
+
 TEST(PoseGraph, BadGraphsGetAClearError) {
   const auto truth = ring();
   std::vector<PoseGraphEdge> edges{edge(0, 1, truth[1], 1)};
