@@ -607,15 +607,22 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
     loop_results: dict[tuple[int, int], Any] = {}
     wanted = seq["loops_per_frame"] > 0
 
+    centres: dict[int, Any] = {}  # a chained frame's cloud centre in the first frame
+
     def centre(k: int) -> Any:
-        cloud_of(k)  # for its centroid
-        return poses[k][:3, :3] @ centroids[k] + poses[k][:3, 3]
+        if k not in centres:
+            cloud_of(k)  # for its centroid
+            centres[k] = poses[k][:3, :3] @ centroids[k] + poses[k][:3, 3]
+        return centres[k]
 
     def nearby_of(i: int) -> list[tuple[int, int]]:
-        # The pairs to measure: the nearby frames nearest first, the frame two back always.
+        # The pairs to measure: the nearby frames nearest first, the frame two back always. The
+        # distances to every earlier frame at once: a long sequence asks for thousands a frame.
         here = centre(i)
-        distances = {j: float(np.linalg.norm(here - centre(j))) for j in range(i - 1)}
-        near = sorted((d, j) for j, d in distances.items() if d < 0.5 * (sizes[i] + sizes[j]))
+        distances = np.linalg.norm(np.array([centre(j) for j in range(i - 1)]).reshape(-1, 3)
+                                   - here, axis=1)
+        reach = 0.5 * (sizes[i] + np.asarray(sizes[:i - 1], dtype=float))
+        near = sorted((float(distances[j]), j) for j in np.flatnonzero(distances < reach).tolist())
         nearby_count[i] = len(near)
         cap = seq["overlaps_per_frame"] or len(near)
         measured = {j for _, j in near[:cap]} | ({i - 2} & {j for _, j in near})
