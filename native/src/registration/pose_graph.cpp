@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include "verdant/registration/pose_graph.hpp"
 
+#include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
 #include <Eigen/SparseCholesky>
 #include <algorithm>
@@ -67,6 +68,16 @@ PoseGraphResult optimize_pose_graph(const std::vector<Eigen::Matrix4d>& initial_
     }
     check_rigid(e.T_from_to, "an edge's transform");
     if (!e.information.allFinite() || !e.pivot.allFinite()) throw std::invalid_argument("an edge's information is not finite");
+    // An information matrix is J^T J of some registration: a negative eigenvalue would reward
+    // error along it.
+    const Eigen::SelfAdjointEigenSolver<Matrix6d> spectrum(
+        0.5 * (e.information + e.information.transpose()), Eigen::EigenvaluesOnly);
+    if (spectrum.eigenvalues().minCoeff() <
+        -1e-9 * std::max(1.0, spectrum.eigenvalues().cwiseAbs().maxCoeff())) {
+      throw std::invalid_argument(
+          "an edge's information matrix has a negative eigenvalue; it must be positive "
+          "semi-definite (J^T J of a registration)");
+    }
     parent[find(e.from)] = find(e.to);
   }
   for (std::size_t i = 0; i < n; ++i) {
@@ -159,6 +170,7 @@ PoseGraphResult optimize_pose_graph(const std::vector<Eigen::Matrix4d>& initial_
     }
     const Eigen::VectorXd diagonal = H.diagonal();
     bool improved = false;
+    bool solved = false;  // some damped system was factored and gave a finite step
     for (int attempt = 0; attempt < 10 && !improved; ++attempt) {
       Eigen::SparseMatrix<double> damped = H;
       // Every diagonal entry is stored (each node has an edge, the fixed one its identity).
@@ -170,6 +182,7 @@ PoseGraphResult optimize_pose_graph(const std::vector<Eigen::Matrix4d>& initial_
       }
       const Eigen::VectorXd delta = solver.solve(b);
       if (!delta.allFinite()) break;
+      solved = true;
       auto trial = result.poses;
       for (std::size_t node = 0; node < n; ++node) {
         trial[node] = perturbed(result.poses[node], delta.segment<6>(static_cast<Eigen::Index>(6 * node)));
@@ -189,6 +202,14 @@ PoseGraphResult optimize_pose_graph(const std::vector<Eigen::Matrix4d>& initial_
       } else {
         lambda *= 10.0;
       }
+    }
+    if (!improved && !solved) {
+      // Not a minimum found but a system that could not be solved: the poses are the last iterate.
+      result.stop_reason =
+          "the damped normal equations could not be solved (not positive definite, "
+          "or a step that is not finite): check the edges' information matrices";
+      result.iterations = iteration + 1;
+      break;
     }
     if (!improved) {
       // No damped step lowers the cost: at a minimum (or it could not move at all).

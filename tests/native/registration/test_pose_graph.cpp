@@ -123,6 +123,22 @@ TEST(PoseGraph, BadGraphsGetAClearError) {
   Eigen::Matrix4d sheared = truth[1];
   sheared(0, 1) += 0.3;
   EXPECT_THROW(optimize_pose_graph({truth[0], truth[1]}, {edge(0, 1, sheared, 1)}), std::invalid_argument);
+  // An information matrix with a negative eigenvalue would reward error along it.
+  PoseGraphEdge negative = edge(0, 1, truth[1], 1);
+  negative.information(2, 2) = -1.0;
+  EXPECT_THROW(optimize_pose_graph({truth[0], truth[1]}, {negative}), std::invalid_argument);
+}
+
+TEST(PoseGraph, NormalEquationsThatCannotBeSolvedAreNotConvergence) {
+  // Information so large (1e308) that the normal equations overflow: no step can be taken, and the
+  // result says so instead of calling the start a minimum.
+  const auto truth = ring();
+  std::vector<Eigen::Matrix4d> start{
+      truth[0], truth[1] * pose(2.0, Eigen::Vector3d::UnitZ(), {0.1, 0.0, 0.0})};
+  const auto r = optimize_pose_graph(start, {edge(0, 1, truth[0].inverse() * truth[1], 1e308)});
+  EXPECT_FALSE(r.converged);
+  EXPECT_NE(r.stop_reason.find("could not be solved"), std::string::npos) << r.stop_reason;
+  EXPECT_TRUE(r.poses[1].isApprox(start[1]));
 }
 
 }  // namespace
