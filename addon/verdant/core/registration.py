@@ -713,7 +713,17 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
                 return  # the worker's error (a frame it gridded ahead) is raised below
             velocity = np.linalg.inv(poses[i - 2]) @ poses[i - 1] if i >= 2 else np.eye(4)
             guess = velocity  # frame i in frame i-1, moving as the last step did
-            best = attempt(i, i - 1, guess, False, "sequential")
+            # Where the last step's motion leaves less overlap than the fixed ratio assumes, the
+            # overlap is estimated (FICP) from the start: the attempt at the fixed ratio would
+            # only be followed by that one (TUM fr1_rpy's frame 11, 0.894 of it at its guess and
+            # 0.899 registered, then 0.884 and the better score estimated: TUM 22.2-22.5 -> 21.4-
+            # 21.6 ms a frame, the bunny's sequence, four of its five pairs so, 1.87 -> 1.59 s, the
+            # same poses). The second frame has only the identity, where the overlap measures the
+            # guess, not the pair (TUM's frame 1: 0.39 there, 0.97 registered).
+            low = (i >= 2 and not base["auto_overlap"] and _native.overlap_at(
+                cloud_of(i), target_of(i - 1), guess, inlier, 1000) < seq["estimate_overlap_below"])
+            best = attempt(i, i - 1, guess, False,
+                           "sequential, estimated overlap" if low else "sequential")
             tried = [best]
             # Less overlap than the fixed ratio assumes: estimate it (FICP) from the same guess,
             # then search every orientation. Poses of one pair compare by their MSAC score.
@@ -723,7 +733,7 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
                 if best["converged"] and best["fitness"] >= enough and (
                         _closeness(best) >= seq["accept_closeness"]):
                     continue
-                if retry.endswith("estimated overlap") and base["auto_overlap"]:
+                if retry.endswith("estimated overlap") and (base["auto_overlap"] or low):
                     continue
                 found = attempt(i, i - 1, guess if "overlap" in retry else np.eye(4),
                                 retry.endswith("global search"), retry)

@@ -386,6 +386,27 @@ def test_a_pair_carried_far_from_its_guess_is_registered_again_from_it(monkeypat
     assert [p["kind"] for p in far] == ["sequential"] and shift > 0.4
 
 
+def test_a_pair_of_little_overlap_at_its_guess_estimates_it_from_the_start():
+    # Strips 1.2 m apart share 70 % of their area, below estimate_overlap_below (0.9): from the
+    # third frame on, whose guess carries the last step's motion, the overlap at the guess says
+    # so and FICP runs first, where the second frame, from the identity, tries the fixed ratio
+    # and then FICP.
+    clouds, truth = windows(1.2, 4)
+    args = (clouds, [f"w{k}" for k in range(4)], {"voxel_size_m": 0.08})
+    report = registration.register_sequence(*args, {"loops_per_frame": 0, "accept_fitness": 0.5})
+    kinds = [[p["kind"] for p in report["pairs"] if p["source"] == k] for k in range(1, 4)]
+    assert kinds == [["sequential", "sequential, estimated overlap"],
+                     ["sequential, estimated overlap"], ["sequential, estimated overlap"]]
+    for estimated, expected in zip(report["poses"], truth):
+        rot, shift = pose_error(estimated, expected)
+        assert rot < 0.1 and shift < 0.01, (rot, shift)
+    # Below the bar the fixed ratio is tried first, as for the second frame.
+    fixed = registration.register_sequence(*args, {"loops_per_frame": 0, "accept_fitness": 0.5,
+                                                   "estimate_overlap_below": 0.6})
+    assert [[p["kind"] for p in fixed["pairs"] if p["source"] == k] for k in range(1, 4)] == [
+        ["sequential"]] * 3
+
+
 def test_sequence_registers_only_the_loops_that_overlap_enough():
     # Strips 0.8 m apart: neighbours share 80 % of their area, two apart 60 %, three apart 40 %.
     clouds, truth = windows(0.8, 4)
