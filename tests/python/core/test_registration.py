@@ -507,6 +507,8 @@ def test_a_frame_measures_the_overlap_of_its_nearest_frames_only():
     assert every["loops"]["measured_pairs"] == every["loops"]["nearby_pairs"] == 21
     assert capped["loops"]["nearby_pairs"] == 21 and capped["loops"]["measured_pairs"] == 11
     assert loop_spans(capped) == loop_spans(every) == [(0, 2), (2, 4), (4, 6)]
+    with pytest.raises(UsageError, match="overlaps_per_frame must be an integer of at least 0"):
+        registration.register_sequence(*args, {"overlaps_per_frame": -1})
     for estimated, expected in zip(capped["poses"], truth):
         rot, shift = pose_error(estimated, expected)
         assert rot < 0.1 and shift < 0.01, (rot, shift)
