@@ -625,8 +625,9 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
         near = sorted((float(distances[j]), j) for j in np.flatnonzero(distances < reach).tolist())
         nearby_count[i] = len(near)
         cap = seq["overlaps_per_frame"] or len(near)
-        measured = {j for _, j in near[:cap]} | ({i - 2} & {j for _, j in near})
-        unmeasured[i] = {j for _, j in near} - measured
+        every = {j for _, j in near}
+        measured = {j for _, j in near[:cap]} | ({i - 2} & every)
+        unmeasured[i] = every - measured
         pairs = [(j, i) for j in sorted(measured)]
         for pair in pairs:
             predicted[pair] = np.linalg.inv(poses[pair[0]]) @ poses[i]
@@ -757,8 +758,12 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
                     best = found
             c = np.append(centroids[i], 1.0)
 
+            def apart(a: Any, b: Any) -> float:
+                # How far two poses of frame i put its cloud's centroid.
+                return float(np.linalg.norm((np.array(a) - np.array(b)) @ c))
+
             def off_guess(r: dict[str, Any]) -> float:
-                return float(np.linalg.norm((np.array(r["T_target_source"]) - guess) @ c))
+                return apart(r["T_target_source"], guess)
 
             beyond = seq["retry_beyond_voxels"]
             if (beyond > 0 and i >= 2 and not best["degenerate"] and not best["global_search"]
@@ -776,9 +781,8 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
                 look = attempt(i, i - 1, guess, False,
                                "sequential, far from the guess: a look from the guess",
                                method="icp", fine_max_points=max(500, fine // 4))
-                if look["converged"] and float(np.linalg.norm(
-                        (np.array(look["T_target_source"]) - np.array(best["T_target_source"]))
-                        @ c)) > voxel:
+                if look["converged"] and apart(look["T_target_source"],
+                                               best["T_target_source"]) > voxel:
                     found = attempt(i, i - 1, np.array(look["T_target_source"]), False,
                                     "sequential, far from the guess: ICP from the guess",
                                     method="icp")
