@@ -391,8 +391,13 @@ def default_sequence_options() -> dict[str, Any]:
         "grid_min_points_per_cell": 2.0,
         # A sequential pair that lands this many voxels from its constant-velocity guess is
         # registered again by ICP alone from the guess, and the better-scoring pose is kept (0:
-        # never). From the third frame on: the second has only the identity to start from.
-        "retry_beyond_voxels": 2.0,
+        # never). From the third frame on: the second has only the identity to start from. At 2
+        # the demo's 40-frame walk at 5 cm voxels, thinned to 7,000 fine points a pair, had its
+        # frame 10 land 2.0 voxels from the truth at fitness 0.999 and score 0.965 (0.973 there),
+        # unlooked at (ATE 4.43 cm; 0.27 at 1.5). TUM fr1_rpy, the bunny's sequence, the walk at
+        # 5-12 cm and a 200-frame walk print the same errors at 1.5 as at 2, in the same time; at
+        # 1 TUM looks three times, 21.5 -> 23.4 ms a frame.
+        "retry_beyond_voxels": 1.5,
     }
 
 

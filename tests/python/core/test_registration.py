@@ -345,13 +345,14 @@ def test_a_pair_carried_far_from_its_guess_is_registered_again_from_it(monkeypat
     real = registration.register
     calls = []
     moved = {2}  # the calls whose pose is moved
+    by = [0.5]  # how far along x, in metres
 
     def astray(source, target, options, *args, **kwargs):
         report = real(source, target, options, *args, **kwargs)
         calls.append(options.get("method"))
         if len(calls) in moved:  # 2: frame 2's first attempt (the loops use register_batch)
             T = np.array(report["T_target_source"])
-            T[0, 3] += 0.5
+            T[0, 3] += by[0]
             report.update(T_target_source=T.tolist(),
                           alignment_score=0.9 * report["alignment_score"])
         return report
@@ -384,6 +385,16 @@ def test_a_pair_carried_far_from_its_guess_is_registered_again_from_it(monkeypat
     moved = {2}
     far, shift = frame_2({"retry_beyond_voxels": 0.0})
     assert [p["kind"] for p in far] == ["sequential"] and shift > 0.4
+    # A slip of 1.75 voxels (14 cm at 8 cm) is looked at too: beyond the default 1.5, not the 2
+    # voxels once used.
+    by[0] = 0.14
+    far, shift = frame_2({})
+    assert [p["kind"] for p in far][1:] == [
+        "sequential, far from the guess: a look from the guess",
+        "sequential, far from the guess: ICP from the guess"]
+    assert shift < 0.01
+    far, shift = frame_2({"retry_beyond_voxels": 2.0})
+    assert [p["kind"] for p in far] == ["sequential"] and shift > 0.1
 
 
 def test_a_pair_of_little_overlap_at_its_guess_estimates_it_from_the_start():
