@@ -889,6 +889,7 @@ def register_sequence(clouds: Sequence[PointCloud], names: Sequence[str],
         warnings.append(f"the pose graph did not converge ({graph['stop_reason']}): the poses "
                         "are its last iterate")
     warnings += _unconfirmed_links(pairs, names, seq["accept_fitness"], seq["accept_closeness"])
+    warnings += _free_directions(pairs, names)
     return {
         "voxel_size_m": voxel,
         "warnings": warnings,
@@ -986,6 +987,26 @@ def _unconfirmed_links(pairs: list[dict[str, Any]], names: Sequence[str],
             out.append(f"{names[source]} rests on its registration onto {names[target]} alone, "
                        f"{' and '.join(weak)}, and no loop closure spans it: check that pose, or "
                        "add a scan that overlaps both")
+    return out
+
+
+def _free_directions(pairs: list[dict[str, Any]], names: Sequence[str]) -> list[str]:
+    """Warnings for consecutive links kept although their data leave a direction free.
+
+    Such a pair is flagged ``degenerate`` (a lawn, a wall: its normal equations nearly singular).
+    Where it can, the sequence keeps the pose nearest the constant-velocity guess among those
+    that fit as well, so along that direction the pose is the guess's: right when the motion is
+    steady, off when it is not, and nothing else in the report would say so (the demo's walk ends
+    on its lawn, frames 38 and 39; thinned to 5,000 fine points at 5 cm voxels, its frame 39
+    kept a pose 2.6 voxels off at fitness 0.982).
+    """
+    out = []
+    for p in pairs:
+        if p["kind"].startswith("sequential") and p.get("kept") and p["degenerate"]:
+            free = ", ".join(p["weak_directions"]) or "a direction"
+            out.append(f"{names[p['source']]} onto {names[p['target']]}: the data leave {free} "
+                       f"(in {names[p['target']]}'s frame) free, so along it the pose is not fixed "
+                       "by them: check it, or add a scan with more relief in view")
     return out
 
 

@@ -397,6 +397,24 @@ def test_a_pair_carried_far_from_its_guess_is_registered_again_from_it(monkeypat
     assert [p["kind"] for p in far] == ["sequential"] and shift > 0.1
 
 
+def test_sequence_warns_of_links_whose_data_leave_a_direction_free():
+    # Strips of flat ground 0.2 m apart: nothing fixes a link's shift along the ground, and the
+    # report says so for each link, naming the direction; hilly strips get no such warning.
+    rng = np.random.default_rng(5)
+    xs, ys = np.meshgrid(np.arange(0, 4.6, 0.04), np.arange(0, 3, 0.04))
+    ground = np.column_stack([xs.ravel(), ys.ravel(), rng.normal(0, 0.002, xs.size)])
+    strips = [cloud(ground[(ground[:, 0] >= 0.2 * k) & (ground[:, 0] < 0.2 * k + 4.0)])
+              for k in range(4)]
+    names = [f"s{k}" for k in range(4)]
+    flat = registration.register_sequence(strips, names, {"voxel_size_m": 0.08})
+    free = [w for w in flat["warnings"] if "is not fixed by them" in w]
+    assert len(free) == 3, flat["warnings"]
+    assert free[0].startswith("s1 onto s0: the data leave translation along (")
+    hilly, _ = windows(0.2, 4)
+    report = registration.register_sequence(hilly, names, {"voxel_size_m": 0.08})
+    assert not [w for w in report["warnings"] if "is not fixed by them" in w], report["warnings"]
+
+
 def test_a_pair_of_little_overlap_at_its_guess_estimates_it_from_the_start():
     # Strips 1.2 m apart share 70 % of their area, below estimate_overlap_below (0.9): from the
     # third frame on, whose guess carries the last step's motion, the overlap at the guess says
