@@ -377,10 +377,26 @@ RegistrationResult icp(const Buffer<Eigen::Vector3f>& source, const Target& targ
     // The step moved no point farther than this: x' - x = (dR - I) x + dt with
     // |(dR - I) x| <= angle |x|, and x = R s + t.
     const double lever = extent + result.T_target_source.block<3, 1>(0, 3).norm();
-    result.T_target_source = next;
-    result.iterations = iteration + 1;
     const double moved = step.block<3, 1>(0, 3).norm();
     const double turned = rotation_angle(step.block<3, 3>(0, 0));
+    // No point of the source lies farther than `lever` from the target's origin, nor any kept
+    // pair's target point much farther, so a step that moves the source twice that has thrown it
+    // off the target: the linearised solve of pairs far from their surfaces (a poor start; the
+    // bunny's 180 scan onto 090 from the identity turned 0.5-2.9 rad a step, then moved 35 m
+    // and went on to 20 km in 50 iterations). Stopped there, with the pose before the step.
+    if (moved > 2.0 * lever) {
+      result.iterations = iteration;
+      result.converged = false;
+      char reason[200];
+      std::snprintf(reason, sizeof(reason),
+                    "diverged: step %d would have moved the source %.3g m, beyond the %.3g m it "
+                    "and the target reach: they do not overlap from where they started",
+                    iteration + 1, moved, lever);
+      result.stop_reason = reason;
+      break;
+    }
+    result.T_target_source = next;
+    result.iterations = iteration + 1;
     {
       // The next search looks only as far as search_reach times the farthest kept pair,
       // widened by how far this step moved any point: the pairs beyond are trimmed away unless

@@ -448,6 +448,25 @@ TEST(PipelineRealData, StanfordBunny045Onto000) {
   EXPECT_FALSE(r.degenerate);
 }
 
+TEST(PipelineRealData, AnIcpThrownOffTheTargetStopsAsDiverged) {
+  // The bunny's 180 scan onto its 090 from the identity: 90 degrees apart, beyond NDT's basin,
+  // so the fine stage starts from a poor pose, and its point-to-plane steps of 0.5-2.9 rad threw
+  // the source 35 m in one step and 20 km in 50. It stops at that step, not converged, with the
+  // pose before it (within the clouds' reach of the target).
+  VERDANT_SHARED_FILE(source_path, "stanford-bunny-scans/bun180.ply");
+  VERDANT_SHARED_FILE(target_path, "stanford-bunny-scans/bun090.ply");
+  const PointCloud source = io::read_cloud(source_path).cloud;
+  const PointCloud target = io::read_cloud(target_path).cloud;
+  PipelineOptions o;
+  o.voxel_size_m = 0.002;
+  const auto r = register_clouds(source, target, o);
+  EXPECT_FALSE(r.converged);
+  ASSERT_FALSE(r.stages.empty());
+  EXPECT_NE(r.stages.back().find("diverged: step"), std::string::npos) << r.stages.back();
+  const double shift = r.T_target_source.block<3, 1>(0, 3).norm();
+  EXPECT_LT(shift, 1.0);
+}
+
 TEST(PipelineRealData, PclTestBun0OntoBun4) {
   // PCL's own registration test (test/registration/test_registration.cpp): bun0 onto bun4 by
   // ICP from the identity (max correspondence 5 cm, 50 iterations) reaches a mean squared

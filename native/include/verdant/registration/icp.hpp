@@ -42,6 +42,8 @@ struct IcpOptions {
 // from `initial` (local frame). The result's transform is in the target's local frame and the
 // quality metrics are not filled in (see evaluate). `matches`, when given, receives each source
 // point's last match: hints for evaluate over the same source, whose searches then start there.
+// A step that would move the source farther than twice its farthest point lies from the target's
+// origin stops the run, not converged ("diverged: ..."), with the pose before that step.
 RegistrationResult icp(const Buffer<Eigen::Vector3f>& source, const Target& target,
                        const Eigen::Matrix4d& initial, const IcpOptions& options,
                        const ProgressCallback& progress = {},
