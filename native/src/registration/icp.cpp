@@ -379,11 +379,11 @@ RegistrationResult icp(const Buffer<Eigen::Vector3f>& source, const Target& targ
     const double lever = extent + result.T_target_source.block<3, 1>(0, 3).norm();
     const double moved = step.block<3, 1>(0, 3).norm();
     const double turned = rotation_angle(step.block<3, 3>(0, 0));
-    // No point of the source lies farther than `lever` from the target's origin, nor any kept
-    // pair's target point much farther, so a step that moves the source twice that has thrown it
-    // off the target: the linearised solve of pairs far from their surfaces (a poor start; the
-    // bunny's 180 scan onto 090 from the identity turned 0.5-2.9 rad a step, then moved 35 m
-    // and went on to 20 km in 50 iterations). Stopped there, with the pose before the step.
+    // Every source point lies within `lever` of the target frame's origin: a step that moves the
+    // source more than twice that far has not refined a pose but thrown it off the target, as the
+    // linearised solve does with pairs far from their surfaces (a poor start: the bunny's 180
+    // scan onto 090 from the identity turned 0.5-2.9 rad a step, then moved 35 m, and went on to
+    // 20 km in 50 iterations). Stopped there, with the pose before the step.
     if (moved > 2.0 * lever) {
       result.iterations = iteration;
       result.converged = false;
